@@ -1,0 +1,2 @@
+//! The coil-driver policy (being written).
+#![no_std]

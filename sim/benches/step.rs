@@ -1,0 +1,34 @@
+//! One physics step for 4, 16 and 25 swimmers, and a reset.
+//! Run: `cargo bench -p sim --bench step`.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use sim::{EnvConfig, Preset, SwarmEnv};
+
+fn step(c: &mut Criterion) {
+    for n in [4usize, 16, 25] {
+        let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2, n)).unwrap();
+        env.reset(Some(1)).unwrap();
+        let start = env.state().clone();
+        let mut state = start.clone();
+        let params = env.config().params;
+        let mut k = 0u32;
+        c.bench_function(&format!("step/n={n}"), |b| {
+            b.iter(|| {
+                k = k.wrapping_add(1);
+                if k.is_multiple_of(400) {
+                    state = start.clone();
+                }
+                let theta_m = (k % 628) as f32 * 0.01 - core::f32::consts::PI;
+                black_box(state.step(&params, black_box(theta_m)).unwrap())
+            })
+        });
+    }
+    let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2, 16)).unwrap();
+    env.reset(Some(1)).unwrap();
+    c.bench_function("reset/env-2/n=16", |b| b.iter(|| env.reset(None).unwrap()));
+}
+
+criterion_group!(benches, step);
+criterion_main!(benches);

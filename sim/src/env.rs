@@ -1,0 +1,537 @@
+//! The paper's environments (SPEC section 3) behind a Gymnasium-like API.
+
+use core::f32::consts::PI;
+
+use rand_core::SeedableRng;
+
+use crate::obs::Encoding;
+use crate::rng::{self, EpisodeRng};
+use crate::{angle, Params, SimError, State, StepResult, Target};
+
+/// Draws of a random target before [`SimError::TargetUnplaceable`].
+const MAX_TARGET_DRAWS: u32 = 10_000;
+
+/// Where the target of an episode comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum TargetRule {
+    /// The same target every episode.
+    Fixed(Target),
+    /// `x_t, y_t ~ U(-half_width, half_width)` each, then `r_t ~ U(r_min, r_max)`,
+    /// drawn again while the target contains a swimmer.
+    Random {
+        /// Half-width of the square the centre is drawn from (um).
+        half_width: f32,
+        /// Smallest radius (um).
+        r_min: f32,
+        /// Largest radius (um).
+        r_max: f32,
+    },
+}
+
+impl TargetRule {
+    /// The paper's fixed target `(10.56, 41.63, 9.36)`.
+    pub const PAPER_FIXED: TargetRule = TargetRule::Fixed(Target {
+        x: 10.56,
+        y: 41.63,
+        r: 9.36,
+    });
+    /// The paper's random target: centre in `[-100, 100]^2`, radius in `[5, 20]`.
+    pub const PAPER_RANDOM: TargetRule = TargetRule::Random {
+        half_width: 100.0,
+        r_min: 5.0,
+        r_max: 20.0,
+    };
+
+    fn validate(&self) -> Result<(), SimError> {
+        match *self {
+            TargetRule::Fixed(t) => t.validate(),
+            TargetRule::Random {
+                half_width,
+                r_min,
+                r_max,
+            } => {
+                let bad = |name, value, why| Err(SimError::BadParameter { name, value, why });
+                if !(half_width.is_finite() && half_width >= 0.0) {
+                    return bad("half_width", half_width, "must be finite and non-negative");
+                }
+                if !(r_min.is_finite() && r_min > 0.0) {
+                    return Err(SimError::BadRadius(r_min));
+                }
+                if !(r_max.is_finite() && r_max >= r_min) {
+                    return bad("r_max", r_max, "must be finite and at least r_min");
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// The target curriculum of `env-2-omc`: the centre is drawn from a square of
+/// half-width `d(e) = d_f - (d_f - d_s) exp(-e / t_d)` after `e` finished episodes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Curriculum {
+    /// Starting half-width `d_s` (um). Default 20.
+    pub d_s: f32,
+    /// Final half-width `d_f` (um). Default 100.
+    pub d_f: f32,
+    /// Decay constant `t_d` in episodes. Default 1000 (the paper used 2000 for 25 swimmers).
+    pub t_d: f32,
+}
+
+impl Default for Curriculum {
+    fn default() -> Self {
+        Curriculum {
+            d_s: 20.0,
+            d_f: 100.0,
+            t_d: 1000.0,
+        }
+    }
+}
+
+impl Curriculum {
+    /// Half-width of the target square after `episodes_finished` episodes.
+    ///
+    /// ```
+    /// let c = sim::Curriculum::default();
+    /// assert_eq!(c.half_width(0), 20.0);
+    /// assert!((c.half_width(1_000_000) - 100.0).abs() < 1e-4);
+    /// ```
+    pub fn half_width(&self, episodes_finished: u64) -> f32 {
+        let e = episodes_finished as f32;
+        self.d_f - (self.d_f - self.d_s) * libm::expf(-e / self.t_d)
+    }
+
+    /// Checks that all three constants are finite, `d_s, d_f >= 0` and `t_d > 0`.
+    pub fn validate(&self) -> Result<(), SimError> {
+        for (name, value, ok) in [
+            ("d_s", self.d_s, self.d_s >= 0.0),
+            ("d_f", self.d_f, self.d_f >= 0.0),
+            ("t_d", self.t_d, self.t_d > 0.0),
+        ] {
+            if !(value.is_finite() && ok) {
+                return Err(SimError::BadParameter {
+                    name,
+                    value,
+                    why: "must be finite and non-negative (t_d positive)",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The rows of the paper's Table 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum Preset {
+    /// Fixed target, full state.
+    Env0,
+    /// Fixed target, positions only.
+    Env1a,
+    /// Fixed target, mean of all swimmers.
+    Env1b,
+    /// Fixed target, mean of the swimmers not yet absorbed.
+    Env1c,
+    /// Random target, full state.
+    Env2,
+    /// Random target, full state and bearing, 4 parallel envs.
+    Env2Om,
+    /// As `Env2Om` with the target curriculum and 2 parallel envs.
+    Env2Omc,
+}
+
+impl Preset {
+    /// Every preset, in the order of Table 1.
+    pub const ALL: [Preset; 7] = [
+        Preset::Env0,
+        Preset::Env1a,
+        Preset::Env1b,
+        Preset::Env1c,
+        Preset::Env2,
+        Preset::Env2Om,
+        Preset::Env2Omc,
+    ];
+
+    /// The name used by the paper and the CLI, e.g. `"env-2-omc"`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Preset::Env0 => "env-0",
+            Preset::Env1a => "env-1a",
+            Preset::Env1b => "env-1b",
+            Preset::Env1c => "env-1c",
+            Preset::Env2 => "env-2",
+            Preset::Env2Om => "env-2-om",
+            Preset::Env2Omc => "env-2-omc",
+        }
+    }
+
+    /// Parses a name produced by [`Preset::name`].
+    ///
+    /// ```
+    /// assert_eq!(sim::Preset::from_name("env-1c"), Some(sim::Preset::Env1c));
+    /// ```
+    pub fn from_name(s: &str) -> Option<Self> {
+        Preset::ALL.into_iter().find(|p| p.name() == s)
+    }
+
+    /// The observation the policy sees.
+    pub const fn encoding(self) -> Encoding {
+        match self {
+            Preset::Env0 | Preset::Env2 => Encoding::Full,
+            Preset::Env1a => Encoding::Positions,
+            Preset::Env1b => Encoding::Mean,
+            Preset::Env1c => Encoding::MeanFree,
+            Preset::Env2Om | Preset::Env2Omc => Encoding::FullBearing,
+        }
+    }
+
+    /// Where targets come from (for `env-2-omc`, the curriculum sets the half-width).
+    pub const fn target_rule(self) -> TargetRule {
+        match self {
+            Preset::Env0 | Preset::Env1a | Preset::Env1b | Preset::Env1c => TargetRule::PAPER_FIXED,
+            Preset::Env2 | Preset::Env2Om | Preset::Env2Omc => TargetRule::PAPER_RANDOM,
+        }
+    }
+
+    /// Parallel environments the paper trained with.
+    pub const fn num_envs(self) -> usize {
+        match self {
+            Preset::Env2Om => 4,
+            Preset::Env2Omc => 2,
+            _ => 1,
+        }
+    }
+
+    /// The target curriculum, for `env-2-omc` only.
+    pub fn curriculum(self) -> Option<Curriculum> {
+        match self {
+            Preset::Env2Omc => Some(Curriculum::default()),
+            _ => None,
+        }
+    }
+}
+
+/// Everything that defines an environment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct EnvConfig {
+    /// Number of swimmers, `1..=MAX_SWIMMERS`.
+    pub swimmers: usize,
+    /// Physical constants.
+    pub params: Params,
+    /// Observation encoding.
+    pub encoding: Encoding,
+    /// Target of each episode.
+    pub target: TargetRule,
+}
+
+impl EnvConfig {
+    /// The configuration of a preset with `swimmers` swimmers and default physics.
+    /// With a curriculum, the half-width starts at the curriculum's `d(0)`.
+    pub fn preset(preset: Preset, swimmers: usize) -> Self {
+        let mut target = preset.target_rule();
+        if let (Some(c), TargetRule::Random { half_width, .. }) = (preset.curriculum(), &mut target)
+        {
+            *half_width = c.half_width(0);
+        }
+        EnvConfig {
+            swimmers,
+            params: Params::default(),
+            encoding: preset.encoding(),
+            target,
+        }
+    }
+
+    /// Length of the observation vector.
+    pub fn obs_len(&self) -> usize {
+        self.encoding.len(self.swimmers)
+    }
+
+    /// Checks swimmer count, physics and target rule.
+    pub fn validate(&self) -> Result<(), SimError> {
+        if self.swimmers == 0 {
+            return Err(SimError::NoSwimmers);
+        }
+        if self.swimmers > crate::MAX_SWIMMERS {
+            return Err(SimError::TooManySwimmers { got: self.swimmers });
+        }
+        self.params.validate()?;
+        self.target.validate()
+    }
+}
+
+/// One environment: `reset(seed)`, `step(theta_m)`, `observe(buffer)`.
+///
+/// Each reset lays the swimmers on the grid, draws their orientations and the
+/// target from the environment's own RNG; `reset(Some(seed))` reseeds it first,
+/// `reset(None)` continues its stream (as Gymnasium's vector environments do
+/// after the first seeded reset).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct SwarmEnv {
+    config: EnvConfig,
+    state: State,
+    rng: EpisodeRng,
+    /// True between a reset and the end of its episode.
+    running: bool,
+}
+
+impl SwarmEnv {
+    /// A new environment; call [`SwarmEnv::reset`] before stepping it.
+    pub fn new(config: EnvConfig) -> Result<Self, SimError> {
+        config.validate()?;
+        let target = match config.target {
+            TargetRule::Fixed(t) => t,
+            TargetRule::Random { r_max, .. } => Target {
+                x: 0.0,
+                y: 0.0,
+                r: r_max,
+            },
+        };
+        let state = State::grid(config.swimmers, config.params.spacing, target, |_| 0.0)?;
+        Ok(SwarmEnv {
+            config,
+            state,
+            rng: EpisodeRng::seed_from_u64(0),
+            running: false,
+        })
+    }
+
+    /// Starts an episode. On error nothing changes.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<(), SimError> {
+        let mut rng = match seed {
+            Some(s) => EpisodeRng::seed_from_u64(s),
+            None => self.rng.clone(),
+        };
+        let cfg = &self.config;
+        let placeholder = Target {
+            x: 0.0,
+            y: 0.0,
+            r: 1.0,
+        };
+        let mut state = State::grid(cfg.swimmers, cfg.params.spacing, placeholder, |_| {
+            angle::wrap(rng::uniform(&mut rng, -PI, PI))
+        })?;
+        state.target = match cfg.target {
+            TargetRule::Fixed(t) => {
+                if let Some(i) = (0..state.len()).find(|&i| t.contains(state.x()[i], state.y()[i]))
+                {
+                    return Err(SimError::TargetContainsSwimmer(i));
+                }
+                t
+            }
+            TargetRule::Random {
+                half_width,
+                r_min,
+                r_max,
+            } => draw_target(&mut rng, &state, half_width, r_min, r_max)?,
+        };
+        self.state = state;
+        self.rng = rng;
+        self.running = true;
+        Ok(())
+    }
+
+    /// One step with field angle `theta_m`. After the episode ends, reset first.
+    pub fn step(&mut self, theta_m: f32) -> Result<StepResult, SimError> {
+        if !self.running {
+            return Err(SimError::EpisodeOver);
+        }
+        let result = self.state.step(&self.config.params, theta_m)?;
+        self.running = !(result.terminated || result.truncated);
+        Ok(result)
+    }
+
+    /// Writes the configured observation into `out`; returns its length.
+    pub fn observe(&self, out: &mut [f32]) -> Result<usize, SimError> {
+        Ok(crate::obs::encode(
+            self.config.encoding,
+            &self.state.view(),
+            out,
+        )?)
+    }
+
+    /// The current state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.config
+    }
+
+    /// Sets the half-width of the random target square from the next reset on
+    /// (the curriculum's `d(e)`). An error for a fixed target or a bad value.
+    pub fn set_target_half_width(&mut self, d: f32) -> Result<(), SimError> {
+        match &mut self.config.target {
+            TargetRule::Random { half_width, .. } => {
+                if !(d.is_finite() && d >= 0.0) {
+                    return Err(SimError::BadParameter {
+                        name: "half_width",
+                        value: d,
+                        why: "must be finite and non-negative",
+                    });
+                }
+                *half_width = d;
+                Ok(())
+            }
+            TargetRule::Fixed(_) => Err(SimError::BadParameter {
+                name: "half_width",
+                value: d,
+                why: "this environment's target is fixed",
+            }),
+        }
+    }
+}
+
+fn draw_target(
+    rng: &mut EpisodeRng,
+    state: &State,
+    half_width: f32,
+    r_min: f32,
+    r_max: f32,
+) -> Result<Target, SimError> {
+    for _ in 0..MAX_TARGET_DRAWS {
+        let x = rng::uniform(rng, -half_width, half_width);
+        let y = rng::uniform(rng, -half_width, half_width);
+        let r = rng::uniform(rng, r_min, r_max);
+        let t = Target { x, y, r };
+        if !state
+            .x()
+            .iter()
+            .zip(state.y())
+            .any(|(&sx, &sy)| t.contains(sx, sy))
+        {
+            return Ok(t);
+        }
+    }
+    Err(SimError::TargetUnplaceable(MAX_TARGET_DRAWS))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn curriculum_schedule() {
+        let c = Curriculum::default();
+        assert_eq!(c.half_width(0), 20.0);
+        let at_td = 100.0 - 80.0 * libm::expf(-1.0);
+        assert_eq!(c.half_width(1000), at_td);
+        assert!((at_td - (100.0 - 80.0 / core::f32::consts::E)).abs() < 1e-4);
+        assert!((c.half_width(100_000) - 100.0).abs() < 1e-5);
+        let c = Curriculum {
+            d_s: 10.0,
+            d_f: 50.0,
+            t_d: 2000.0,
+        };
+        assert!((c.half_width(2000) - (50.0 - 40.0 / core::f32::consts::E)).abs() < 1e-4);
+        assert!(Curriculum { t_d: 0.0, ..c }.validate().is_err());
+    }
+
+    #[test]
+    fn presets_match_table_1() {
+        assert_eq!(Preset::ALL.len(), 7);
+        for p in Preset::ALL {
+            assert_eq!(Preset::from_name(p.name()), Some(p));
+        }
+        assert_eq!(EnvConfig::preset(Preset::Env0, 16).obs_len(), 51);
+        assert_eq!(EnvConfig::preset(Preset::Env1a, 9).obs_len(), 21);
+        assert_eq!(EnvConfig::preset(Preset::Env1b, 16).obs_len(), 6);
+        assert_eq!(EnvConfig::preset(Preset::Env2Om, 16).obs_len(), 52);
+        assert_eq!(Preset::Env2Om.num_envs(), 4);
+        assert_eq!(Preset::Env2Omc.num_envs(), 2);
+        let TargetRule::Random { half_width, .. } = EnvConfig::preset(Preset::Env2Omc, 25).target
+        else {
+            panic!("env-2-omc has a random target")
+        };
+        assert_eq!(half_width, 20.0);
+        assert_eq!(Preset::Env1c.target_rule(), TargetRule::PAPER_FIXED);
+    }
+
+    #[test]
+    fn reset_draws_targets_without_swimmers_inside() {
+        let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2Omc, 25)).unwrap();
+        env.reset(Some(1)).unwrap();
+        for _ in 0..200 {
+            env.reset(None).unwrap();
+            let s = env.state();
+            let t = s.target;
+            assert!(t.x.abs() <= 20.0 && t.y.abs() <= 20.0 && (5.0..=20.0).contains(&t.r));
+            assert!(!s.x().iter().zip(s.y()).any(|(&x, &y)| t.contains(x, y)));
+            assert!(s
+                .phi()
+                .iter()
+                .all(|&p| p > -core::f32::consts::PI && p <= core::f32::consts::PI));
+        }
+    }
+
+    #[test]
+    fn reset_reports_impossible_targets() {
+        let mut cfg = EnvConfig::preset(Preset::Env2, 4);
+        cfg.target = TargetRule::Random {
+            half_width: 0.0,
+            r_min: 5.0,
+            r_max: 6.0,
+        };
+        let mut env = SwarmEnv::new(cfg).unwrap();
+        assert_eq!(
+            env.reset(Some(0)),
+            Err(SimError::TargetUnplaceable(MAX_TARGET_DRAWS))
+        );
+        cfg.target = TargetRule::Fixed(Target {
+            x: 0.0,
+            y: 0.0,
+            r: 50.0,
+        });
+        let mut env = SwarmEnv::new(cfg).unwrap();
+        assert_eq!(env.reset(Some(0)), Err(SimError::TargetContainsSwimmer(0)));
+        assert_eq!(env.step(0.0), Err(SimError::EpisodeOver));
+    }
+
+    #[test]
+    fn same_seed_same_episode_and_stream_continues() {
+        let cfg = EnvConfig::preset(Preset::Env2, 9);
+        let (mut a, mut b) = (SwarmEnv::new(cfg).unwrap(), SwarmEnv::new(cfg).unwrap());
+        a.reset(Some(5)).unwrap();
+        b.reset(Some(5)).unwrap();
+        assert_eq!(a.state(), b.state());
+        a.reset(None).unwrap();
+        assert_ne!(a.state(), b.state());
+        b.reset(Some(6)).unwrap();
+        assert_ne!(a.state(), b.state());
+    }
+
+    #[test]
+    fn step_after_end_is_an_error() {
+        let mut cfg = EnvConfig::preset(Preset::Env0, 4);
+        cfg.params.max_steps = 2;
+        let mut env = SwarmEnv::new(cfg).unwrap();
+        assert_eq!(env.step(0.0), Err(SimError::EpisodeOver));
+        env.reset(Some(0)).unwrap();
+        env.step(0.0).unwrap();
+        assert!(env.step(0.0).unwrap().truncated);
+        assert_eq!(env.step(0.0), Err(SimError::EpisodeOver));
+    }
+
+    #[test]
+    fn bad_configs_are_rejected() {
+        let mut cfg = EnvConfig::preset(Preset::Env0, 0);
+        assert_eq!(SwarmEnv::new(cfg).unwrap_err(), SimError::NoSwimmers);
+        cfg.swimmers = 4;
+        cfg.target = TargetRule::Fixed(Target {
+            x: 0.0,
+            y: 0.0,
+            r: -2.0,
+        });
+        assert_eq!(SwarmEnv::new(cfg).unwrap_err(), SimError::BadRadius(-2.0));
+        let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env0, 4)).unwrap();
+        assert!(env.set_target_half_width(50.0).is_err());
+        let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2, 4)).unwrap();
+        assert!(env.set_target_half_width(f32::NAN).is_err());
+        assert!(env.set_target_half_width(50.0).is_ok());
+    }
+}

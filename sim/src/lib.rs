@@ -1,0 +1,60 @@
+//! Float-exact model of a swarm of magnetic helical micro-swimmers, and the
+//! environments of Jagadish & Varma's swarm-navigation experiments.
+//!
+//! # Why it is built this way
+//!
+//! A policy trained against this simulator is flashed onto a coil-driver
+//! microcontroller, and the project's tests replay exported policies through it
+//! to prove that the firmware sees what training saw. That only works if the
+//! same seed and the same actions give the same bits everywhere, so:
+//!
+//! - everything is `f32`, every transcendental function comes from the `libm`
+//!   crate (never `f32::sin`, which calls the platform's math library), every sum
+//!   runs in a fixed order, and nothing is fused or reordered;
+//! - randomness comes from a seeded [`rand_pcg::Pcg32`] and is turned into floats
+//!   by fixed bit manipulation (see [`rng`]);
+//! - there is no allocation (capacity [`MAX_SWIMMERS`]) and no panic: every bad
+//!   input is a [`SimError`] and leaves the state untouched.
+//!
+//! The observation encodings ([`obs`]) live here, not in the trainer or the
+//! controller: both depend on this crate, so the bytes a policy was trained on and
+//! the bytes the firmware feeds it come from one function and cannot drift apart.
+//!
+//! # Layout
+//!
+//! - [`State`]: the swimmers and the target, and one physics step ([`State::step`]).
+//! - [`obs`]: the five observation encodings shared by training and deployment.
+//! - [`SwarmEnv`], [`EnvConfig`], [`Preset`], [`Curriculum`]: the paper's
+//!   environments with a Gymnasium-like `reset` / `step` API.
+//!
+//! # Example
+//!
+//! ```
+//! use sim::{EnvConfig, Preset, SwarmEnv};
+//!
+//! let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env0, 4)).unwrap();
+//! env.reset(Some(7)).unwrap();
+//! let mut obs = [0.0f32; 15];
+//! assert_eq!(env.observe(&mut obs).unwrap(), 15);
+//! let step = env.step(1.2).unwrap();
+//! assert!(!step.terminated && !step.truncated);
+//! ```
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod angle;
+mod env;
+mod error;
+pub mod obs;
+mod params;
+pub mod rng;
+mod state;
+
+pub use env::{Curriculum, EnvConfig, Preset, SwarmEnv, TargetRule};
+pub use error::SimError;
+pub use params::{Params, Target};
+pub use state::{State, StepResult};
+
+/// Largest swarm a [`State`] holds: storage is fixed-size, nothing is allocated.
+pub const MAX_SWIMMERS: usize = 64;

@@ -1,0 +1,332 @@
+//! The observation encodings, shared by training and deployment.
+//!
+//! This module is the only implementation of the encodings in SPEC section 2:
+//! the trainer's environments and the firmware's controller both call
+//! [`encode`], so a policy always sees at deployment the very bytes it was
+//! trained on. It works on a borrowed [`SwarmView`] of raw slices, because the
+//! firmware holds the swarm state in its own buffers, not in a [`crate::State`].
+//!
+//! Cost: one pass over the swimmers, plus one `sinf` and one `cosf` per swimmer
+//! for the circular mean of the `mean`/`mean-free` encodings and one `atan2f`
+//! for the bearing. No allocation, no panic.
+
+use crate::Target;
+
+/// Which observation vector a policy sees. Sizes are for `N` swimmers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum Encoding {
+    /// `x_1, y_1, ..., x_N, y_N, phi_1..phi_N, x_t, y_t, r_t`: `3N + 3` values.
+    Full,
+    /// `x_1, y_1, ..., x_N, y_N, x_t, y_t, r_t`: `2N + 3` values.
+    Positions,
+    /// `mean_x, mean_y, mean_phi` over all swimmers, then the target: 6 values.
+    Mean,
+    /// As [`Encoding::Mean`] over the swimmers not yet absorbed (all of them when
+    /// none is left): 6 values.
+    MeanFree,
+    /// [`Encoding::Full`], then the bearing `atan2(y_t - mean_y, x_t - mean_x)`:
+    /// `3N + 4` values.
+    FullBearing,
+}
+
+impl Encoding {
+    /// Every encoding, in the order of SPEC section 2.
+    pub const ALL: [Encoding; 5] = [
+        Encoding::Full,
+        Encoding::Positions,
+        Encoding::Mean,
+        Encoding::MeanFree,
+        Encoding::FullBearing,
+    ];
+
+    /// Length of the observation vector for `n` swimmers.
+    ///
+    /// ```
+    /// use sim::obs::Encoding;
+    /// assert_eq!(Encoding::Full.len(16), 51);
+    /// assert_eq!(Encoding::MeanFree.len(16), 6);
+    /// ```
+    pub const fn len(self, n: usize) -> usize {
+        match self {
+            Encoding::Full => 3 * n + 3,
+            Encoding::Positions => 2 * n + 3,
+            Encoding::Mean | Encoding::MeanFree => 6,
+            Encoding::FullBearing => 3 * n + 4,
+        }
+    }
+
+    /// The encoding's name as the CLI and exported files spell it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Encoding::Full => "full",
+            Encoding::Positions => "positions",
+            Encoding::Mean => "mean",
+            Encoding::MeanFree => "mean-free",
+            Encoding::FullBearing => "full-bearing",
+        }
+    }
+
+    /// Parses a name produced by [`Encoding::name`].
+    ///
+    /// ```
+    /// use sim::obs::Encoding;
+    /// assert_eq!(Encoding::from_name("full-bearing"), Some(Encoding::FullBearing));
+    /// assert_eq!(Encoding::from_name("nope"), None);
+    /// ```
+    pub fn from_name(s: &str) -> Option<Self> {
+        Encoding::ALL.into_iter().find(|e| e.name() == s)
+    }
+}
+
+/// A borrowed view of a swarm: one entry per swimmer in each slice.
+#[derive(Debug, Clone, Copy)]
+pub struct SwarmView<'a> {
+    /// Positions x (um).
+    pub x: &'a [f32],
+    /// Positions y (um).
+    pub y: &'a [f32],
+    /// Orientations (rad).
+    pub phi: &'a [f32],
+    /// Whether each swimmer has been absorbed by the target.
+    pub absorbed: &'a [bool],
+    /// The target.
+    pub target: Target,
+}
+
+impl SwarmView<'_> {
+    /// Number of swimmers, if all four slices agree and it is at least 1.
+    pub fn len(&self) -> Result<usize, ObsError> {
+        let n = self.x.len();
+        if self.y.len() != n || self.phi.len() != n || self.absorbed.len() != n {
+            return Err(ObsError::LengthMismatch);
+        }
+        if n == 0 {
+            return Err(ObsError::NoSwimmers);
+        }
+        Ok(n)
+    }
+
+    /// True when the view holds no swimmer.
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+}
+
+/// Why an observation could not be encoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ObsError {
+    /// The view holds no swimmer.
+    #[error("the swarm has no swimmer")]
+    NoSwimmers,
+    /// The slices of the view differ in length.
+    #[error("x, y, phi and absorbed must have one entry per swimmer")]
+    LengthMismatch,
+    /// The output buffer is shorter than the encoding.
+    #[error("output buffer holds {got} values, the encoding needs {needed}")]
+    BufferTooSmall {
+        /// Values the encoding writes.
+        needed: usize,
+        /// Length of the buffer given.
+        got: usize,
+    },
+}
+
+/// Mean position and circular mean orientation of the swimmers selected by `keep`.
+/// Sums run in index order. Returns `None` when no swimmer is selected.
+fn swarm_mean(view: &SwarmView<'_>, keep: impl Fn(bool) -> bool) -> Option<(f32, f32, f32)> {
+    let (mut sx, mut sy, mut ss, mut sc, mut count) = (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0u32);
+    let rows = view.x.iter().zip(view.y).zip(view.phi).zip(view.absorbed);
+    for (((&x, &y), &phi), &absorbed) in rows {
+        if keep(absorbed) {
+            sx += x;
+            sy += y;
+            ss += libm::sinf(phi);
+            sc += libm::cosf(phi);
+            count += 1;
+        }
+    }
+    if count == 0 {
+        return None;
+    }
+    let k = count as f32;
+    Some((sx / k, sy / k, libm::atan2f(ss, sc)))
+}
+
+/// Mean position of all swimmers, summed in index order.
+pub fn mean_position(x: &[f32], y: &[f32]) -> (f32, f32) {
+    let k = x.len() as f32;
+    let sx: f32 = x.iter().fold(0.0, |a, &v| a + v);
+    let sy: f32 = y.iter().fold(0.0, |a, &v| a + v);
+    (sx / k, sy / k)
+}
+
+/// Writes the observation `encoding` of `view` into `out[..encoding.len(n)]` and
+/// returns that length. Values past it are left as they were.
+///
+/// ```
+/// use sim::obs::{encode, Encoding, SwarmView};
+/// use sim::Target;
+/// let view = SwarmView {
+///     x: &[1.0, 3.0], y: &[0.0, 2.0], phi: &[0.0, 0.0], absorbed: &[false, true],
+///     target: Target { x: 10.0, y: 0.0, r: 2.0 },
+/// };
+/// let mut out = [0.0f32; 6];
+/// assert_eq!(encode(Encoding::MeanFree, &view, &mut out), Ok(6));
+/// assert_eq!(out, [1.0, 0.0, 0.0, 10.0, 0.0, 2.0]);
+/// ```
+pub fn encode(
+    encoding: Encoding,
+    view: &SwarmView<'_>,
+    out: &mut [f32],
+) -> Result<usize, ObsError> {
+    let n = view.len()?;
+    let needed = encoding.len(n);
+    let got = out.len();
+    let out = out
+        .get_mut(..needed)
+        .ok_or(ObsError::BufferTooSmall { needed, got })?;
+    let target = [view.target.x, view.target.y, view.target.r];
+
+    // Every branch writes exactly `needed` values: the chained iterators below
+    // have that many items, and zip stops at the shorter side.
+    let mut put = |values: &mut dyn Iterator<Item = f32>| {
+        for (slot, v) in out.iter_mut().zip(values) {
+            *slot = v;
+        }
+    };
+    let xy = view.x.iter().zip(view.y).flat_map(|(&x, &y)| [x, y]);
+    match encoding {
+        Encoding::Full => put(&mut xy.chain(view.phi.iter().copied()).chain(target)),
+        Encoding::Positions => put(&mut xy.chain(target)),
+        Encoding::FullBearing => {
+            let (mx, my) = mean_position(view.x, view.y);
+            let bearing = libm::atan2f(view.target.y - my, view.target.x - mx);
+            put(&mut xy
+                .chain(view.phi.iter().copied())
+                .chain(target)
+                .chain([bearing]))
+        }
+        Encoding::Mean | Encoding::MeanFree => {
+            let all = |_: bool| true;
+            let m = if encoding == Encoding::MeanFree {
+                swarm_mean(view, |absorbed| !absorbed).or_else(|| swarm_mean(view, all))
+            } else {
+                swarm_mean(view, all)
+            };
+            // n >= 1, so the all-swimmer mean always exists.
+            let (mx, my, mphi) = m.unwrap_or((0.0, 0.0, 0.0));
+            put(&mut [mx, my, mphi].into_iter().chain(target))
+        }
+    }
+    Ok(needed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::f32::consts::FRAC_PI_2;
+
+    fn view<'a>(x: &'a [f32], y: &'a [f32], phi: &'a [f32], absorbed: &'a [bool]) -> SwarmView<'a> {
+        SwarmView {
+            x,
+            y,
+            phi,
+            absorbed,
+            target: Target {
+                x: 10.0,
+                y: 20.0,
+                r: 5.0,
+            },
+        }
+    }
+
+    #[test]
+    fn sizes_match_the_paper() {
+        let expect = [(4, 15, 11), (9, 30, 21), (16, 51, 35)];
+        for (n, full, pos) in expect {
+            assert_eq!(Encoding::Full.len(n), full);
+            assert_eq!(Encoding::Positions.len(n), pos);
+            assert_eq!(Encoding::Mean.len(n), 6);
+            assert_eq!(Encoding::MeanFree.len(n), 6);
+            assert_eq!(Encoding::FullBearing.len(n), 3 * n + 4);
+        }
+    }
+
+    #[test]
+    fn names_round_trip() {
+        for e in Encoding::ALL {
+            assert_eq!(Encoding::from_name(e.name()), Some(e));
+        }
+    }
+
+    #[test]
+    fn contents_on_a_hand_built_state() {
+        let (x, y, phi) = ([1.0, 3.0, 5.0], [2.0, 4.0, 6.0], [0.0, FRAC_PI_2, 0.5]);
+        let absorbed = [false, false, true];
+        let v = view(&x, &y, &phi, &absorbed);
+        let mut out = [f32::NAN; 16];
+
+        assert_eq!(encode(Encoding::Full, &v, &mut out), Ok(12));
+        assert_eq!(
+            out[..12],
+            [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 0.0, FRAC_PI_2, 0.5, 10.0, 20.0, 5.0]
+        );
+
+        assert_eq!(encode(Encoding::Positions, &v, &mut out), Ok(9));
+        assert_eq!(out[..9], [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 10.0, 20.0, 5.0]);
+
+        assert_eq!(encode(Encoding::FullBearing, &v, &mut out), Ok(13));
+        // mean (3, 4): bearing of (7, 16)
+        assert_eq!(out[12], libm::atan2f(16.0, 7.0));
+        assert_eq!(
+            out[..12],
+            [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 0.0, FRAC_PI_2, 0.5, 10.0, 20.0, 5.0]
+        );
+
+        assert_eq!(encode(Encoding::Mean, &v, &mut out), Ok(6));
+        assert_eq!(out[..2], [3.0, 4.0]);
+        let s = libm::sinf(0.0) + libm::sinf(FRAC_PI_2) + libm::sinf(0.5);
+        let c = libm::cosf(0.0) + libm::cosf(FRAC_PI_2) + libm::cosf(0.5);
+        assert_eq!(out[2], libm::atan2f(s, c));
+        assert_eq!(out[3..6], [10.0, 20.0, 5.0]);
+
+        // mean-free: swimmers 0 and 1 only: (2, 3), circular mean of 0 and pi/2 is pi/4.
+        assert_eq!(encode(Encoding::MeanFree, &v, &mut out), Ok(6));
+        assert_eq!(out[..2], [2.0, 3.0]);
+        assert!((out[2] - core::f32::consts::FRAC_PI_4).abs() < 1e-6);
+    }
+
+    #[test]
+    fn mean_free_falls_back_to_all_when_everyone_is_absorbed() {
+        let (x, y, phi) = ([1.0, 3.0], [2.0, 4.0], [0.0, 0.0]);
+        let v = view(&x, &y, &phi, &[true, true]);
+        let mut a = [0.0; 6];
+        let mut b = [0.0; 6];
+        encode(Encoding::MeanFree, &v, &mut a).unwrap();
+        encode(Encoding::Mean, &v, &mut b).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a[..3], [2.0, 3.0, 0.0]);
+    }
+
+    #[test]
+    fn errors_are_reported() {
+        let mut out = [0.0; 4];
+        let v = view(&[1.0], &[2.0], &[0.0], &[false]);
+        assert_eq!(
+            encode(Encoding::Full, &v, &mut out),
+            Err(ObsError::BufferTooSmall { needed: 6, got: 4 })
+        );
+        let bad = view(&[1.0, 2.0], &[2.0], &[0.0], &[false]);
+        assert_eq!(
+            encode(Encoding::Mean, &bad, &mut out),
+            Err(ObsError::LengthMismatch)
+        );
+        let empty = view(&[], &[], &[], &[]);
+        assert_eq!(
+            encode(Encoding::Mean, &empty, &mut out),
+            Err(ObsError::NoSwimmers)
+        );
+    }
+}
