@@ -52,8 +52,8 @@ impl TargetRule {
                 r_max,
             } => {
                 let bad = |name, value, why| Err(SimError::BadParameter { name, value, why });
-                if !(half_width.is_finite() && half_width >= 0.0) {
-                    return bad("half_width", half_width, "must be finite and non-negative");
+                if !half_width_ok(half_width) {
+                    return bad("half_width", half_width, HALF_WIDTH_RULE);
                 }
                 if !(r_min.is_finite() && r_min > 0.0) {
                     return Err(SimError::BadRadius(r_min));
@@ -258,6 +258,16 @@ impl EnvConfig {
             return Err(SimError::TooManySwimmers { got: self.swimmers });
         }
         self.params.validate()?;
+        // The reset grid spans about ceil(sqrt(N)) * spacing in each direction:
+        // found by fuzzing, a larger span put swimmers at infinity.
+        let span = self.params.spacing * crate::state::ceil_sqrt(self.swimmers) as f32;
+        if !span.is_finite() {
+            return Err(SimError::BadParameter {
+                name: "spacing",
+                value: self.params.spacing,
+                why: "the reset grid, spacing * ceil(sqrt(N)), must be finite",
+            });
+        }
         self.target.validate()
     }
 }
@@ -368,11 +378,11 @@ impl SwarmEnv {
     pub fn set_target_half_width(&mut self, d: f32) -> Result<(), SimError> {
         match &mut self.config.target {
             TargetRule::Random { half_width, .. } => {
-                if !(d.is_finite() && d >= 0.0) {
+                if !half_width_ok(d) {
                     return Err(SimError::BadParameter {
                         name: "half_width",
                         value: d,
-                        why: "must be finite and non-negative",
+                        why: HALF_WIDTH_RULE,
                     });
                 }
                 *half_width = d;
@@ -385,6 +395,16 @@ impl SwarmEnv {
             }),
         }
     }
+}
+
+/// Why a half-width was refused.
+const HALF_WIDTH_RULE: &str = "must be non-negative and at most f32::MAX / 2";
+
+/// A half-width the target draw can use: the draw spans `2 * half_width`,
+/// which must stay finite (found by fuzzing: a larger one drew an infinite
+/// target centre).
+fn half_width_ok(d: f32) -> bool {
+    d >= 0.0 && (2.0 * d).is_finite()
 }
 
 fn draw_target(
@@ -528,10 +548,37 @@ mod tests {
             r: -2.0,
         });
         assert_eq!(SwarmEnv::new(cfg).unwrap_err(), SimError::BadRadius(-2.0));
+        let mut huge_grid = EnvConfig::preset(Preset::Env0, 16);
+        huge_grid.params.spacing = 1.0e38;
+        assert!(matches!(
+            SwarmEnv::new(huge_grid),
+            Err(SimError::BadParameter {
+                name: "spacing",
+                ..
+            })
+        ));
         let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env0, 4)).unwrap();
         assert!(env.set_target_half_width(50.0).is_err());
         let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2, 4)).unwrap();
         assert!(env.set_target_half_width(f32::NAN).is_err());
+        // Finite but so large that the drawing square's width overflows.
+        assert!(env.set_target_half_width(f32::MAX).is_err());
+        let before = env.clone();
+        assert!(env.set_target_half_width(-1.0).is_err());
+        assert_eq!(env, before);
+        let mut wide = EnvConfig::preset(Preset::Env2, 4);
+        wide.target = TargetRule::Random {
+            half_width: 3.0e38,
+            r_min: 5.0,
+            r_max: 20.0,
+        };
+        assert!(matches!(
+            SwarmEnv::new(wide),
+            Err(SimError::BadParameter {
+                name: "half_width",
+                ..
+            })
+        ));
         assert!(env.set_target_half_width(50.0).is_ok());
     }
 }

@@ -63,6 +63,13 @@ pub enum SimError {
     /// The fixed target contains a swimmer at reset.
     #[error("the fixed target contains swimmer {0} at reset")]
     TargetContainsSwimmer(usize),
+    /// A step would move a swimmer out of f32's range (a position or heading
+    /// overflowing to infinity): the state's values or the action are too large.
+    #[error("swimmer {index} would leave the range of f32 in this step: positions or theta_m are too large")]
+    OutOfRange {
+        /// Index of the first such swimmer.
+        index: usize,
+    },
     /// `step` was called after the episode ended (or before the first reset).
     #[error("the episode is over (or was never started): call reset first")]
     EpisodeOver,

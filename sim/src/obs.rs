@@ -151,7 +151,9 @@ fn swarm_mean(view: &SwarmView<'_>, keep: impl Fn(bool) -> bool) -> Option<(f32,
         return None;
     }
     let k = count as f32;
-    Some((sx / k, sy / k, libm::atan2f(ss, sc)))
+    // atan2 returns -pi for a negative x and a sign-negative zero or tiny y;
+    // wrap maps it to pi, the range every angle of the model lives in.
+    Some((sx / k, sy / k, crate::angle::wrap(libm::atan2f(ss, sc))))
 }
 
 /// Mean position of all swimmers, summed in index order.
@@ -164,6 +166,11 @@ pub fn mean_position(x: &[f32], y: &[f32]) -> (f32, f32) {
 
 /// Writes the observation `encoding` of `view` into `out[..encoding.len(n)]` and
 /// returns that length. Values past it are left as they were.
+///
+/// Orientations are written wrapped into `(-pi, pi]` ([`crate::angle::wrap`]):
+/// a `sim::State` holds them wrapped already (unchanged bits), but a raw view
+/// from the firmware may use another range, e.g. `[0, 2 pi)`, and the policy
+/// must see what training saw.
 ///
 /// ```
 /// use sim::obs::{encode, Encoding, SwarmView};
@@ -197,16 +204,15 @@ pub fn encode(
         }
     };
     let xy = view.x.iter().zip(view.y).flat_map(|(&x, &y)| [x, y]);
+    let phi = view.phi.iter().map(|&p| crate::angle::wrap(p));
     match encoding {
-        Encoding::Full => put(&mut xy.chain(view.phi.iter().copied()).chain(target)),
+        Encoding::Full => put(&mut xy.chain(phi).chain(target)),
         Encoding::Positions => put(&mut xy.chain(target)),
         Encoding::FullBearing => {
             let (mx, my) = mean_position(view.x, view.y);
-            let bearing = libm::atan2f(view.target.y - my, view.target.x - mx);
-            put(&mut xy
-                .chain(view.phi.iter().copied())
-                .chain(target)
-                .chain([bearing]))
+            // Wrapped like the circular mean: atan2 can return -pi.
+            let bearing = crate::angle::wrap(libm::atan2f(view.target.y - my, view.target.x - mx));
+            put(&mut xy.chain(phi).chain(target).chain([bearing]))
         }
         Encoding::Mean | Encoding::MeanFree => {
             let all = |_: bool| true;
@@ -251,6 +257,54 @@ mod tests {
             assert_eq!(Encoding::Mean.len(n), 6);
             assert_eq!(Encoding::MeanFree.len(n), 6);
             assert_eq!(Encoding::FullBearing.len(n), 3 * n + 4);
+        }
+    }
+
+    #[test]
+    fn computed_angles_are_never_minus_pi() {
+        // Found by fuzzing: atan2(-0.0, negative) is -pi, outside (-pi, pi].
+        let target = Target {
+            x: 0.0,
+            y: -0.0,
+            r: 0.5,
+        };
+        let v = SwarmView {
+            x: &[1.0],
+            y: &[0.0],
+            phi: &[core::f32::consts::PI],
+            absorbed: &[false],
+            target,
+        };
+        assert_eq!(libm::atan2f(-0.0, -1.0), -core::f32::consts::PI);
+        let mut out = [0.0f32; 7];
+        assert_eq!(encode(Encoding::FullBearing, &v, &mut out), Ok(7));
+        assert_eq!(out[6], core::f32::consts::PI);
+        // sin(pi) is a tiny negative number in f32: the circular mean lands on -pi.
+        let v = SwarmView {
+            phi: &[-core::f32::consts::PI * 0.999_999_9],
+            ..v
+        };
+        for enc in [Encoding::Mean, Encoding::MeanFree] {
+            assert_eq!(encode(enc, &v, &mut out), Ok(6));
+            assert!(out[2] > -core::f32::consts::PI && out[2] <= core::f32::consts::PI);
+        }
+    }
+
+    #[test]
+    fn orientations_are_written_wrapped() {
+        let two_pi = 2.0 * core::f32::consts::PI;
+        let (x, y, absorbed) = ([0.0, 6.0], [0.0, 0.0], [false, false]);
+        let raw = [0.5 + two_pi, -3.0];
+        let v = view(&x, &y, &raw, &absorbed);
+        let mut out = [0.0f32; 10];
+        for enc in [Encoding::Full, Encoding::FullBearing] {
+            encode(enc, &v, &mut out).unwrap();
+            assert_eq!(
+                out[4..6],
+                [crate::angle::wrap(0.5 + two_pi), -3.0],
+                "{enc:?}"
+            );
+            assert!((out[4] - 0.5).abs() < 1e-6);
         }
     }
 

@@ -82,7 +82,8 @@ impl Default for Params {
 
 impl Params {
     /// Checks every constant: all finite, `spacing`, `dt`, `max_distance` positive,
-    /// `speed` and `hyd_coeff` non-negative, `rho_cap` in `[0, 1]`, `max_steps >= 1`.
+    /// `speed` and `hyd_coeff` non-negative, `rho_cap` in `[0, 1]`, `max_steps >= 1`,
+    /// and the step length `speed * dt` finite.
     ///
     /// ```
     /// let mut p = sim::Params::default();
@@ -132,6 +133,10 @@ impl Params {
             if !ok {
                 return bad(name, value, why);
             }
+        }
+        // Each is finite, but the step length they make can still overflow.
+        if !(self.speed * self.dt).is_finite() {
+            return bad("dt", self.dt, "speed * dt must be finite");
         }
         if self.max_steps == 0 {
             return bad("max_steps", 0.0, "must be at least 1");

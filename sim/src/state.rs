@@ -181,7 +181,8 @@ impl State {
     /// `theta_i = rho_i (theta_m - pi/2) + (1 - rho_i) theta_m`, all at once from
     /// the positions at the start of the step; its orientation becomes
     /// `wrap(theta_i)`. A moving swimmer that lands in the target is absorbed.
-    /// A non-finite `theta_m` or invalid `params` is an error and changes nothing.
+    /// A non-finite `theta_m`, invalid `params` or a move that would leave f32's
+    /// range ([`SimError::OutOfRange`]) is an error and changes nothing.
     ///
     /// ```
     /// use sim::{Params, State, Target};
@@ -202,24 +203,37 @@ impl State {
         let step_len = params.speed * params.dt;
         let theta_hyd = theta_m - FRAC_PI_2;
         let target = self.target;
-        let mut reward = 0u32;
-        let rows = self
-            .x
-            .iter_mut()
-            .zip(self.y.iter_mut())
-            .zip(self.phi.iter_mut());
-        for (((x, y), phi), (absorbed, &rho_i)) in rows.zip(self.absorbed.iter_mut().zip(&rho[..n]))
-        {
-            if *absorbed {
+        // Every move is computed before any is stored, so a swarm pushed out of
+        // f32's range (positions or angles near f32::MAX) is an error that
+        // leaves the state untouched instead of a state holding inf or NaN.
+        let mut moved = [(0.0f32, 0.0f32, 0.0f32); MAX_SWIMMERS];
+        for i in 0..n {
+            if self.absorbed[i] {
                 continue;
             }
+            let rho_i = rho[i];
             let theta_i = rho_i * theta_hyd + (1.0 - rho_i) * theta_m;
             let (sin, cos) = libm::sincosf(theta_i);
-            *x += step_len * cos;
-            *y += step_len * sin;
-            *phi = angle::wrap(theta_i);
-            if target.contains(*x, *y) {
-                *absorbed = true;
+            let next = (
+                self.x[i] + step_len * cos,
+                self.y[i] + step_len * sin,
+                angle::wrap(theta_i),
+            );
+            if !(next.0.is_finite() && next.1.is_finite() && next.2.is_finite()) {
+                return Err(SimError::OutOfRange { index: i });
+            }
+            moved[i] = next;
+        }
+        let mut reward = 0u32;
+        for (i, &(x, y, phi)) in moved[..n].iter().enumerate() {
+            if self.absorbed[i] {
+                continue;
+            }
+            self.x[i] = x;
+            self.y[i] = y;
+            self.phi[i] = phi;
+            if target.contains(x, y) {
+                self.absorbed[i] = true;
                 reward += 1;
             }
         }
@@ -289,7 +303,7 @@ fn check_count(n: usize) -> Result<(), SimError> {
 }
 
 /// Smallest `c` with `c * c >= n`.
-fn ceil_sqrt(n: usize) -> usize {
+pub(crate) fn ceil_sqrt(n: usize) -> usize {
     let mut c = 1;
     while c * c < n {
         c += 1;
@@ -557,6 +571,27 @@ mod tests {
             Err(SimError::BadParameter { name: "speed", .. })
         ));
         assert_eq!(s, before);
+        // Found by fuzzing: each finite, but v * dt overflows.
+        let huge_dt = Params {
+            dt: f32::MAX,
+            ..Params::default()
+        };
+        assert!(matches!(
+            s.step(&huge_dt, 0.0),
+            Err(SimError::BadParameter { name: "dt", .. })
+        ));
+        assert_eq!(s, before);
+        // A swimmer at the edge of f32's range: the step would overflow. The
+        // swimmer before it must not have moved either.
+        let mut edge = State::new(&[0.0, f32::MAX], &[0.0, 0.0], &[0.0; 2], FAR).unwrap();
+        let edge_before = edge.clone();
+        let p = Params {
+            speed: 1e32,
+            dt: 1.0,
+            ..Params::default()
+        };
+        assert_eq!(edge.step(&p, 0.0), Err(SimError::OutOfRange { index: 1 }));
+        assert_eq!(edge, edge_before);
         assert_eq!(State::new(&[], &[], &[], FAR), Err(SimError::NoSwimmers));
         assert!(matches!(
             State::new(&[0.0], &[0.0], &[0.0], Target { r: 0.0, ..FAR }),

@@ -1,0 +1,380 @@
+//! Runs a compiled-in policy on the emulated Cortex-M4F and checks every
+//! `theta_m` against the bits the host computed (see build.rs):
+//!
+//! 1. each recorded state (and each hostile one): learned policy and baseline,
+//!    bits and status;
+//! 2. the reference rollout of the policy's `META` and one of the baseline, run
+//!    entirely on the MCU (the `sim` crate is no_std too): digest, steps and
+//!    absorbed count;
+//! 3. peak stack of one `act` call, by stack painting.
+//!
+//! Exits qemu with status 0 when everything matches, 1 otherwise. No core::fmt:
+//! output is written with a tiny integer printer, so the image has no
+//! formatting machinery (and no panic path: see check-no-panic.sh).
+#![no_std]
+#![no_main]
+
+use cortex_m_rt::entry;
+use cortex_m_semihosting::hio;
+
+use controller::sim::Target;
+#[cfg(not(feature = "footprint"))]
+use controller::sim::{EnvConfig, Preset, SwarmEnv};
+use controller::Baseline;
+#[cfg(not(feature = "footprint"))]
+use controller::{rollout, Action};
+
+#[allow(dead_code, clippy::approx_constant, clippy::excessive_precision)]
+mod policy {
+    include!(concat!(env!("OUT_DIR"), "/policy.rs"));
+}
+
+#[cfg(not(feature = "footprint"))]
+mod cases {
+    include!(concat!(env!("OUT_DIR"), "/cases.rs"));
+}
+
+const PAINT: u32 = 0x5AA5_C33C;
+/// Bytes painted below the current stack pointer.
+const PAINT_BYTES: usize = 16 * 1024;
+/// Gap left under main's frame before painting starts.
+const GAP: usize = 64;
+
+fn print(s: &str) {
+    if let Ok(mut out) = hio::hstdout() {
+        let _ = out.write_all(s.as_bytes());
+    }
+}
+
+fn print_u64(mut v: u64) {
+    let mut buf = [0u8; 20];
+    let mut len = 0;
+    for slot in buf.iter_mut().rev() {
+        *slot = b'0' + (v % 10) as u8;
+        v /= 10;
+        len += 1;
+        if v == 0 {
+            break;
+        }
+    }
+    let digits = buf.get(buf.len().saturating_sub(len)..).unwrap_or(&[]);
+    if let Ok(s) = core::str::from_utf8(digits) {
+        print(s);
+    }
+}
+
+fn print_hex(v: u64) {
+    let mut buf = [0u8; 16];
+    for (k, b) in buf.iter_mut().enumerate() {
+        let nib = (v >> ((15 - k as u32) * 4)) as u8 & 0xf;
+        *b = if nib < 10 {
+            b'0' + nib
+        } else {
+            b'a' + nib - 10
+        };
+    }
+    print("0x");
+    if let Ok(s) = core::str::from_utf8(&buf) {
+        print(s);
+    }
+}
+
+/// Ends qemu with `code` (semihosting SYS_EXIT_EXTENDED).
+fn exit(code: u32) -> ! {
+    let block = [0x20026usize, code as usize];
+    // SAFETY: semihosting call 0x20 with its two-word parameter block.
+    unsafe {
+        cortex_m_semihosting::syscall(0x20, &block);
+    }
+    loop {
+        cortex_m::asm::nop();
+    }
+}
+
+/// Fills the `PAINT_BYTES` below `sp - GAP` with `PAINT`.
+#[inline(always)]
+fn paint(sp: usize) -> usize {
+    let bottom = sp - GAP - PAINT_BYTES;
+    let mut p = bottom;
+    while p < sp - GAP {
+        // SAFETY: RAM below the live stack, unused until the measured call.
+        unsafe { core::ptr::write_volatile(p as *mut u32, PAINT) };
+        p += 4;
+    }
+    bottom
+}
+
+/// Bytes of stack below `sp` touched since `paint`.
+#[inline(always)]
+fn used(sp: usize, bottom: usize) -> usize {
+    let mut p = bottom;
+    // SAFETY: reads the painted region.
+    while p < sp - GAP && unsafe { core::ptr::read_volatile(p as *const u32) } == PAINT {
+        p += 4;
+    }
+    sp - p
+}
+
+#[cfg(not(feature = "footprint"))]
+fn state(
+    k: usize,
+) -> (
+    &'static [f32],
+    &'static [f32],
+    &'static [f32],
+    &'static [bool],
+    Target,
+) {
+    let t = cases::TARGET[k];
+    (
+        &cases::X[k],
+        &cases::Y[k],
+        &cases::PHI[k],
+        &cases::ABSORBED[k],
+        Target {
+            x: t[0],
+            y: t[1],
+            r: t[2],
+        },
+    )
+}
+
+/// `POLICY.act`, never inlined (its whole frame is measured).
+#[cfg(not(feature = "footprint"))]
+#[inline(never)]
+fn policy_act(x: &[f32], y: &[f32], phi: &[f32], ab: &[bool], t: Target) -> Action {
+    policy::POLICY.act(x, y, phi, ab, t)
+}
+
+/// `Baseline::act`, never inlined.
+#[cfg(not(feature = "footprint"))]
+#[inline(never)]
+fn baseline_act(x: &[f32], y: &[f32], phi: &[f32], ab: &[bool], t: Target) -> Action {
+    Baseline::default().act(x, y, phi, ab, t)
+}
+
+#[cfg(not(feature = "footprint"))]
+fn check(what: &str, k: usize, a: Action, bits: u32, status: u8) -> bool {
+    let ok = a.theta_m.to_bits() == bits && a.status as u8 == status;
+    if !ok {
+        print("MISMATCH ");
+        print(what);
+        print(" case ");
+        print_u64(k as u64);
+        print(": got ");
+        print_hex(a.theta_m.to_bits() as u64);
+        print(" status ");
+        print_u64(a.status as u64);
+        print(", host ");
+        print_hex(bits as u64);
+        print(" status ");
+        print_u64(status as u64);
+        print("\n");
+    }
+    ok
+}
+
+/// What a coil driver runs each control period: the learned policy, and the
+/// baseline when the policy cannot answer. Not inlined, so that its frame is
+/// below the painted stack pointer and the measurement sees all of it.
+#[cfg(feature = "footprint")]
+#[inline(never)]
+fn act_with_fallback(
+    x: &[f32],
+    y: &[f32],
+    phi: &[f32],
+    ab: &[bool],
+    t: Target,
+) -> controller::Action {
+    let a = policy::POLICY.act(x, y, phi, ab, t);
+    if a.is_ok() {
+        a
+    } else {
+        Baseline::default().act(x, y, phi, ab, t)
+    }
+}
+
+/// The deployment footprint: only what a coil driver needs (learned policy,
+/// baseline fallback, the encoder), on a state in RAM. Prints the answer's
+/// bits and the peak stack of the call.
+#[cfg(feature = "footprint")]
+#[entry]
+fn main() -> ! {
+    const N: usize = policy::POLICY.swimmers;
+    let mut x = [0.0f32; N];
+    let mut y = [0.0f32; N];
+    for (i, (x, y)) in x.iter_mut().zip(y.iter_mut()).enumerate() {
+        *x = (i % 5) as f32 * 6.0;
+        *y = (i / 5) as f32 * 6.0;
+    }
+    let (x, y) = (core::hint::black_box(x), core::hint::black_box(y));
+    let phi = core::hint::black_box([0.5f32; N]);
+    let ab = core::hint::black_box([false; N]);
+    let t = core::hint::black_box(Target {
+        x: 40.0,
+        y: -30.0,
+        r: 8.0,
+    });
+    let sp = cortex_m::register::msp::read() as usize;
+    let bottom = paint(sp);
+    let a = act_with_fallback(&x, &y, &phi, &ab, t);
+    let stack = used(sp, bottom);
+    // SysTick on the core clock around one more call: under qemu with
+    // `-icount shift=0` virtual time advances 1 ns per instruction, so the ticks
+    // (25 MHz on mps2-an386) count instructions in units of 40.
+    let ticks = cortex_m::Peripherals::take().map(|p| {
+        let mut syst = p.SYST;
+        syst.set_clock_source(cortex_m::peripheral::syst::SystClkSource::Core);
+        syst.set_reload(0x00ff_ffff);
+        syst.clear_current();
+        syst.enable_counter();
+        let start = cortex_m::peripheral::SYST::get_current();
+        let again = act_with_fallback(&x, &y, &phi, &ab, t);
+        let end = cortex_m::peripheral::SYST::get_current();
+        let _ = core::hint::black_box(again);
+        start.wrapping_sub(end) & 0x00ff_ffff
+    });
+    print("footprint: theta_m bits ");
+    print_hex(u64::from(a.theta_m.to_bits()));
+    print(", status ");
+    print_u64(a.status as u64);
+    print(", peak stack of act ");
+    print_u64(stack as u64);
+    print(" B (policy + fallback), systick ticks per act ");
+    print_u64(u64::from(ticks.unwrap_or(0)));
+    print("\n");
+    exit(u32::from(!a.is_ok()))
+}
+
+#[cfg(not(feature = "footprint"))]
+#[entry]
+fn main() -> ! {
+    let mut failures = 0u32;
+    let p = &policy::POLICY;
+    if p.checked().is_err() {
+        print("compiled-in policy fails its check\n");
+        exit(1);
+    }
+    let baseline = Baseline::default();
+
+    // Peak stack of one policy call and one baseline call.
+    let sp = cortex_m::register::msp::read() as usize;
+    let bottom = paint(sp);
+    let (x, y, phi, ab, t) = state(0);
+    let a = policy_act(x, y, phi, ab, t);
+    let policy_stack = used(sp, bottom);
+    let bottom = paint(sp);
+    let b = baseline_act(x, y, phi, ab, t);
+    let baseline_stack = used(sp, bottom);
+    failures += u32::from(!check(
+        "policy",
+        0,
+        a,
+        cases::POLICY_BITS[0],
+        cases::POLICY_STATUS[0],
+    ));
+    failures += u32::from(!check(
+        "baseline",
+        0,
+        b,
+        cases::BASELINE_BITS[0],
+        cases::BASELINE_STATUS[0],
+    ));
+
+    for k in 0..cases::K {
+        let (x, y, phi, ab, t) = state(k);
+        let a = p.act(x, y, phi, ab, t);
+        failures += u32::from(!check(
+            "policy",
+            k,
+            a,
+            cases::POLICY_BITS[k],
+            cases::POLICY_STATUS[k],
+        ));
+        let b = baseline.act(x, y, phi, ab, t);
+        failures += u32::from(!check(
+            "baseline",
+            k,
+            b,
+            cases::BASELINE_BITS[k],
+            cases::BASELINE_STATUS[k],
+        ));
+        // Slices of different lengths: a status, never an out-of-bounds read.
+        let short = p.act(x.split_last().map_or(x, |(_, rest)| rest), y, phi, ab, t);
+        failures += u32::from(!check(
+            "short",
+            k,
+            short,
+            0,
+            controller::Status::LengthMismatch as u8,
+        ));
+    }
+
+    // The reference rollouts, entirely on the MCU.
+    let meta = &policy::META;
+    let preset = Preset::from_name(meta.preset).unwrap_or(Preset::Env2Om);
+    let rollouts_ok = match SwarmEnv::new(EnvConfig::preset(preset, meta.swimmers)) {
+        Ok(mut env) => {
+            let b = rollout(&baseline, &mut env, cases::BASELINE_ROLLOUT_SEED, &mut []);
+            if let Some(w) = meta.reference.target_half_width {
+                if env.set_target_half_width(w).is_err() {
+                    failures += 1;
+                }
+            }
+            let mut first = [0u32; 8];
+            let r = rollout(p, &mut env, meta.reference.seed, &mut first);
+            match (r, b) {
+                (Ok(r), Ok(b)) => {
+                    let same = r.digest == meta.reference.digest
+                        && r.steps == meta.reference.steps
+                        && r.absorbed == meta.reference.absorbed
+                        && first
+                            .iter()
+                            .zip(meta.reference.first_actions)
+                            .all(|(a, b)| a == b)
+                        && b.digest == cases::BASELINE_ROLLOUT_DIGEST
+                        && b.steps == cases::BASELINE_ROLLOUT_STEPS;
+                    print("reference rollout: ");
+                    print_u64(r.steps as u64);
+                    print(" steps, ");
+                    print_u64(r.absorbed as u64);
+                    print(" absorbed, digest ");
+                    print_hex(r.digest);
+                    print(if same {
+                        " (matches host)\n"
+                    } else {
+                        " (DIFFERS from host)\n"
+                    });
+                    same
+                }
+                _ => false,
+            }
+        }
+        Err(_) => false,
+    };
+    failures += u32::from(!rollouts_ok);
+
+    print("swimmers ");
+    print_u64(cases::N as u64);
+    print(", cases ");
+    print_u64(cases::K as u64);
+    print(", peak stack: policy act ");
+    print_u64(policy_stack as u64);
+    print(" B, baseline act ");
+    print_u64(baseline_stack as u64);
+    print(" B\n");
+    if failures == 0 {
+        print("firmware: all theta_m bits match the host\n");
+        exit(0);
+    }
+    print("firmware: ");
+    print_u64(failures as u64);
+    print(" mismatches\n");
+    exit(1)
+}
+
+#[panic_handler]
+fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
+    print("panic\n");
+    exit(101)
+}

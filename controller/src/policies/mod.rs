@@ -1,0 +1,213 @@
+//! The exported, trained policies compiled into this crate.
+//!
+//! Each policy is one data-only file `NAME.rs` beside this one, written by the
+//! trainer through `controller::export` (feature `std`): a `pub static POLICY:
+//! Policy<OBS>` and a `pub const META: PolicyMeta<'static>`. The trainer then adds
+//! it here between the `BEGIN`/`END` markers (`controller::export::register_policy`
+//! does that edit): one documented `pub mod NAME;` line and one
+//! `exported!(NAME)` entry in [`ALL`] (`exported_bf16!(NAME)` for a policy
+//! whose weight matrices are stored as [`Bf16`]).
+//!
+//! Every entry is checked when this crate compiles (sizes, finite weights,
+//! non-negative variances, metadata consistent with the weights): a corrupt
+//! export is a compile error, not a runtime surprise.
+//!
+//! No policy is checked in until one has been trained: test policies are
+//! generated in the tests, never stored here.
+
+use crate::{Action, Bf16, Controller, Policy, PolicyError, PolicyMeta, PolicyRef};
+use sim::obs::SwarmView;
+
+/// A checked compiled-in policy in either weight storage.
+#[derive(Debug, Clone, Copy)]
+pub enum StoredPolicy {
+    /// `f32` weights: exactly the trained policy.
+    F32(PolicyRef<'static>),
+    /// [`Bf16`] weight matrices: the trained policy rounded (see [`Bf16`]).
+    Bf16(PolicyRef<'static, Bf16>),
+}
+
+impl StoredPolicy {
+    /// `theta_m` for a raw swarm state ([`PolicyRef::act`]).
+    pub fn act(
+        &self,
+        x: &[f32],
+        y: &[f32],
+        phi: &[f32],
+        absorbed: &[bool],
+        target: sim::Target,
+    ) -> Action {
+        self.act_view(&SwarmView {
+            x,
+            y,
+            phi,
+            absorbed,
+            target,
+        })
+    }
+
+    /// [`StoredPolicy::act`] on a [`SwarmView`].
+    pub fn act_view(&self, view: &SwarmView<'_>) -> Action {
+        match self {
+            StoredPolicy::F32(p) => p.act_view(view),
+            StoredPolicy::Bf16(p) => p.act_view(view),
+        }
+    }
+
+    /// [`StoredPolicy::act_view`] with `libm::tanhf` even under `fast-math`
+    /// ([`PolicyRef::act_view_exact`]).
+    pub fn act_view_exact(&self, view: &SwarmView<'_>) -> Action {
+        match self {
+            StoredPolicy::F32(p) => p.act_view_exact(view),
+            StoredPolicy::Bf16(p) => p.act_view_exact(view),
+        }
+    }
+
+    /// Observation length.
+    pub const fn obs_len(&self) -> usize {
+        match self {
+            StoredPolicy::F32(p) => p.obs_len(),
+            StoredPolicy::Bf16(p) => p.obs_len(),
+        }
+    }
+}
+
+impl Controller for StoredPolicy {
+    fn act_view(&self, view: &SwarmView<'_>) -> Action {
+        StoredPolicy::act_view(self, view)
+    }
+}
+
+/// One compiled-in policy: its checked forward pass and what training recorded.
+#[derive(Debug, Clone, Copy)]
+pub struct ExportedPolicy {
+    /// The checked forward pass over the `static` arrays.
+    pub policy: StoredPolicy,
+    /// What training recorded, including the reference rollout.
+    pub meta: &'static PolicyMeta<'static>,
+}
+
+/// Checks that `meta` agrees with the policy's sizes.
+const fn check_meta(
+    meta: &PolicyMeta<'_>,
+    swimmers: usize,
+    encoding: sim::obs::Encoding,
+    hidden: usize,
+) -> Result<(), PolicyError> {
+    if meta.swimmers != swimmers {
+        return Err(PolicyError::MetaMismatch { field: "swimmers" });
+    }
+    if meta.encoding as u8 != encoding as u8 {
+        return Err(PolicyError::MetaMismatch { field: "encoding" });
+    }
+    if meta.hidden != hidden {
+        return Err(PolicyError::MetaMismatch { field: "hidden" });
+    }
+    Ok(())
+}
+
+impl ExportedPolicy {
+    /// Checks `policy` ([`PolicyRef::new`]) and that `meta` agrees with it
+    /// (swimmers, encoding, hidden width).
+    pub const fn new<const OBS: usize, const H: usize>(
+        policy: &'static Policy<OBS, H>,
+        meta: &'static PolicyMeta<'static>,
+    ) -> Result<ExportedPolicy, PolicyError> {
+        let checked = match policy.checked() {
+            Ok(p) => p,
+            Err(e) => return Err(e),
+        };
+        match check_meta(meta, policy.swimmers, policy.encoding, H) {
+            Ok(()) => Ok(ExportedPolicy {
+                policy: StoredPolicy::F32(checked),
+                meta,
+            }),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// [`ExportedPolicy::new`] for a policy with [`Bf16`] weight matrices.
+    pub const fn new_bf16<const OBS: usize, const H: usize>(
+        policy: &'static Policy<OBS, H, Bf16>,
+        meta: &'static PolicyMeta<'static>,
+    ) -> Result<ExportedPolicy, PolicyError> {
+        let checked = match policy.checked() {
+            Ok(p) => p,
+            Err(e) => return Err(e),
+        };
+        match check_meta(meta, policy.swimmers, policy.encoding, H) {
+            Ok(()) => Ok(ExportedPolicy {
+                policy: StoredPolicy::Bf16(checked),
+                meta,
+            }),
+            Err(e) => Err(e),
+        }
+    }
+}
+
+impl Controller for ExportedPolicy {
+    fn act_view(&self, view: &SwarmView<'_>) -> Action {
+        self.policy.act_view(view)
+    }
+}
+
+/// Builds an [`ExportedPolicy`] from module `$m` at compile time. Used only in
+/// the initializer of [`ALL`], so its `panic!` is a compile-time error and never
+/// code in the binary.
+#[allow(unused_macros)]
+macro_rules! exported {
+    ($m:ident) => {
+        match ExportedPolicy::new(&$m::POLICY, &$m::META) {
+            Ok(p) => p,
+            Err(e) => panic_on(e),
+        }
+    };
+}
+
+/// [`exported!`] for a policy stored with [`Bf16`] weight matrices.
+#[allow(unused_macros)]
+macro_rules! exported_bf16 {
+    ($m:ident) => {
+        match ExportedPolicy::new_bf16(&$m::POLICY, &$m::META) {
+            Ok(p) => p,
+            Err(e) => panic_on(e),
+        }
+    };
+}
+
+/// Compile-time failure for a corrupt export (evaluated in `const` context only).
+#[allow(dead_code)]
+const fn panic_on(e: PolicyError) -> ExportedPolicy {
+    match e {
+        PolicyError::BadSwimmerCount { .. } => panic!("exported policy: bad swimmer count"),
+        PolicyError::BadHidden { .. } => panic!("exported policy: bad hidden width"),
+        PolicyError::BadLength { .. } => panic!("exported policy: an array has the wrong length"),
+        PolicyError::NonFinite { .. } => panic!("exported policy: a value is NaN or infinite"),
+        PolicyError::NegativeVariance { .. } => panic!("exported policy: a variance is negative"),
+        PolicyError::MetaMismatch { .. } => panic!("exported policy: META disagrees with POLICY"),
+    }
+}
+
+// BEGIN EXPORTED MODULES (edited by controller::export::register_policy)
+// END EXPORTED MODULES
+
+/// Every exported policy, in the order they were registered.
+///
+/// ```
+/// for p in controller::policies::ALL {
+///     assert_eq!(p.meta.obs_len(), p.policy.obs_len());
+/// }
+/// ```
+pub static ALL: &[ExportedPolicy] = &[
+    // BEGIN EXPORTED ENTRIES
+    // END EXPORTED ENTRIES
+];
+
+/// The exported policy named `name` (its module name), if any.
+///
+/// ```
+/// assert!(controller::policies::find("no-such-policy").is_none());
+/// ```
+pub fn find(name: &str) -> Option<&'static ExportedPolicy> {
+    ALL.iter().find(|p| p.meta.name == name)
+}

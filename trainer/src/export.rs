@@ -1,0 +1,320 @@
+//! `trainer export`: a run's policy as a Rust source file for the controller crate, in
+//! the controller's own format ([`controller::export::write_policy_source`]), with its
+//! metadata and a reference rollout computed with the controller's forward pass.
+//!
+//! # The reference rollout
+//!
+//! [`controller::PolicyMeta`] records the preset and swarm size, not every physical
+//! constant, so the reference episode runs in the environment the metadata describes:
+//! `EnvConfig::preset(preset, swimmers)`, the target half-width `d_f` for a curriculum
+//! run, reset with the evaluation's first seed ([`crate::eval::episode_seed`]). The
+//! replay test in `tests` rebuilds exactly that environment. A run trained with other
+//! physics still exports (its evaluation figures use its own environment), with a note.
+//!
+//! # Registration
+//!
+//! When the output file's folder holds a `mod.rs` (as `controller/src/policies/` does),
+//! the policy is registered there with [`controller::export::register_policy`]; a policy
+//! already registered is left as it is, so exporting again only replaces the file. The
+//! policy file is written before `mod.rs`, each atomically, so `mod.rs` never names a
+//! missing file.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use controller::{
+    rollout, Algorithm, EvalSummary, PolicyMeta, PolicyParts, PolicyRef, ReferenceRollout,
+};
+use sim::obs::Encoding;
+use sim::{EnvConfig, SwarmEnv};
+
+use crate::checkpoint::write_atomic;
+use crate::eval::{episode_seed, evaluate_checkpoint, EvalReport};
+use crate::ppo::{Algo, Trainer};
+use crate::run::{Checkpoint, RunConfig};
+
+/// Actions whose bits are written out in full beside the digest, for a readable first
+/// difference when a replay does not match.
+pub const FIRST_ACTIONS: usize = 16;
+
+/// The actor and its frozen normalisation in the controller's layout
+/// ([`controller::PolicyParts`]), owned.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OwnedPolicy {
+    /// Observation encoding.
+    pub encoding: Encoding,
+    /// Swarm size.
+    pub swimmers: usize,
+    /// Hidden width.
+    pub hidden: usize,
+    /// `[obs][hidden]`: `w1[j * hidden + i]` from input `j` to hidden unit `i`.
+    pub w1: Vec<f32>,
+    /// `[hidden]`.
+    pub b1: Vec<f32>,
+    /// `[hidden][hidden]`: `w2[j * hidden + i]` from `h1_j` to `h2_i`.
+    pub w2: Vec<f32>,
+    /// `[hidden]`.
+    pub b2: Vec<f32>,
+    /// `[hidden]`.
+    pub w3: Vec<f32>,
+    /// Output bias.
+    pub b3: f32,
+    /// Observation mean.
+    pub obs_mean: Vec<f32>,
+    /// Observation variance.
+    pub obs_var: Vec<f32>,
+}
+
+/// The controller's weight layout: `w[j * out + i]` is the weight from input `j` to
+/// unit `i` (an `out x in` matrix stored column by column).
+fn controller_layout(m: nalgebra::DMatrixView<'_, f32>) -> Vec<f32> {
+    (0..m.ncols())
+        .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)]))
+        .collect()
+}
+
+impl OwnedPolicy {
+    /// The trainer's actor mean and merged observation statistics.
+    pub fn from_trainer(trainer: &Trainer, config: &RunConfig) -> Result<OwnedPolicy> {
+        let actor = trainer.actor();
+        let env = &config.train.env;
+        if actor.input_len() != env.obs_len() || actor.output_len() != 1 {
+            bail!(
+                "the policy takes {} inputs, but `{}` observations of {} swimmers have {}",
+                actor.input_len(),
+                env.encoding.name(),
+                env.swimmers,
+                env.obs_len()
+            );
+        }
+        let (obs_mean, obs_var) = trainer.obs_mean_var();
+        let w3 = controller_layout(actor.weight(2));
+        Ok(OwnedPolicy {
+            encoding: env.encoding,
+            swimmers: env.swimmers,
+            hidden: w3.len(),
+            w1: controller_layout(actor.weight(0)),
+            b1: actor.bias(0).iter().copied().collect(),
+            w2: controller_layout(actor.weight(1)),
+            b2: actor.bias(1).iter().copied().collect(),
+            w3,
+            b3: actor.bias(2)[0],
+            obs_mean,
+            obs_var,
+        })
+    }
+
+    /// A checked [`PolicyRef`] over the arrays (the controller's forward pass).
+    pub fn as_ref(&self) -> Result<PolicyRef<'_>> {
+        PolicyRef::new(PolicyParts {
+            encoding: self.encoding,
+            swimmers: self.swimmers,
+            hidden: self.hidden,
+            w1: &self.w1,
+            b1: &self.b1,
+            w2: &self.w2,
+            b2: &self.b2,
+            w3: &self.w3,
+            b3: self.b3,
+            obs_mean: &self.obs_mean,
+            obs_var: &self.obs_var,
+        })
+        .map_err(|e| anyhow::anyhow!("the trained policy is not a valid controller policy: {e}"))
+    }
+}
+
+/// The reference episode the metadata describes, run with `policy`: the preset's
+/// environment, the half-width `half_width` if set, reset with `seed`.
+pub fn reference_rollout(
+    policy: &PolicyRef<'_>,
+    preset: &str,
+    swimmers: usize,
+    half_width: Option<f32>,
+    seed: u64,
+    first_actions: &mut [u32],
+) -> Result<controller::RolloutSummary> {
+    let p = sim::Preset::from_name(preset).with_context(|| format!("unknown preset `{preset}`"))?;
+    let mut env = SwarmEnv::new(EnvConfig::preset(p, swimmers))
+        .context("cannot build the reference environment")?;
+    if let Some(w) = half_width {
+        env.set_target_half_width(w)
+            .context("cannot set the reference target half-width")?;
+    }
+    rollout(policy, &mut env, seed, first_actions).context("reference rollout")
+}
+
+/// What an export wrote.
+#[derive(Debug, Clone)]
+pub struct ExportSummary {
+    /// The policy file.
+    pub file: PathBuf,
+    /// The `mod.rs` the policy was registered in (newly or already).
+    pub registered_in: Option<PathBuf>,
+    /// The evaluation recorded in the metadata.
+    pub eval: EvalReport,
+    /// Reference rollout: steps, absorbed, digest.
+    pub reference: (u32, u32, u64),
+}
+
+/// Exports the policy of `ck` to `out` under module name `name` (see the module docs).
+pub fn export_checkpoint(
+    ck: &Checkpoint,
+    out: &Path,
+    name: &str,
+    eval_episodes: u32,
+    seed: Option<u64>,
+) -> Result<ExportSummary> {
+    controller::export::check_name(name).map_err(|e| anyhow::anyhow!("{e}"))?;
+    ck.check_shapes()?;
+    let cfg = &ck.config;
+    let owned = OwnedPolicy::from_trainer(&ck.trainer, cfg)?;
+    let policy = owned.as_ref()?;
+    let seed = seed.unwrap_or(cfg.seed());
+    let eval = evaluate_checkpoint(ck, eval_episodes, Some(seed))?;
+    let half_width = cfg.train.curriculum.map(|c| c.d_f);
+    let mut first = [0u32; FIRST_ACTIONS];
+    let ref_seed = episode_seed(seed, 0);
+    let r = reference_rollout(
+        &policy,
+        &cfg.preset,
+        cfg.swimmers,
+        half_width,
+        ref_seed,
+        &mut first,
+    )?;
+    let used = (r.steps as usize).min(FIRST_ACTIONS);
+    let reference = ReferenceRollout {
+        seed: ref_seed,
+        target_half_width: half_width,
+        steps: r.steps,
+        absorbed: r.absorbed,
+        digest: r.digest,
+        first_actions: &first[..used],
+    };
+    let preset = cfg.preset()?;
+    let mut meta_env = EnvConfig::preset(preset, cfg.swimmers);
+    if let (Some(w), sim::TargetRule::Random { half_width, .. }) =
+        (reference.target_half_width, &mut meta_env.target)
+    {
+        *half_width = w;
+    }
+    let mut run_env = cfg.train.env;
+    if let (Some(w), sim::TargetRule::Random { half_width, .. }) =
+        (reference.target_half_width, &mut run_env.target)
+    {
+        *half_width = w;
+    }
+    if meta_env != run_env {
+        eprintln!(
+            "note: the run's environment differs from preset {}'s defaults; the reference rollout uses the preset's \
+             environment (what the metadata records), the evaluation figures the run's own",
+            cfg.preset
+        );
+    }
+    let train_return = ck.return_last100();
+    let meta = PolicyMeta {
+        name,
+        preset: &cfg.preset,
+        swimmers: cfg.swimmers,
+        encoding: owned.encoding,
+        hidden: owned.hidden,
+        algorithm: match cfg.algo() {
+            Algo::Ppo => Algorithm::Ppo,
+            Algo::Rpo => Algorithm::Rpo,
+        },
+        seed: cfg.seed(),
+        total_steps: ck.trainer.global_step(),
+        train_return,
+        eval: EvalSummary {
+            episodes: eval.episodes,
+            first_seed: eval.first_seed,
+            mean_absorbed: eval.policy.mean_absorbed as f32,
+            success_rate: eval.policy.success_rate as f32,
+        },
+        reference,
+    };
+    let source = controller::export::write_policy_source(&policy, &meta)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    write_atomic(out, source.as_bytes())?;
+    let registered_in = register(out, &meta)?;
+    Ok(ExportSummary {
+        file: out.to_path_buf(),
+        registered_in,
+        eval,
+        reference: (
+            meta.reference.steps,
+            meta.reference.absorbed,
+            meta.reference.digest,
+        ),
+    })
+}
+
+/// Registers the policy in the `mod.rs` beside `out`, if there is one; idempotent.
+fn register(out: &Path, meta: &PolicyMeta<'_>) -> Result<Option<PathBuf>> {
+    let dir = match out.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let mod_path = dir.join("mod.rs");
+    if !mod_path.exists() {
+        return Ok(None);
+    }
+    let stem = out.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+    if stem != meta.name {
+        bail!(
+            "{} would be registered in {} as `{}`, but a module of that name must be in {}.rs",
+            out.display(),
+            mod_path.display(),
+            meta.name,
+            meta.name
+        );
+    }
+    let text = std::fs::read_to_string(&mod_path)
+        .with_context(|| format!("cannot read {}", mod_path.display()))?;
+    if text.contains(&format!("pub mod {};", meta.name)) {
+        return Ok(Some(mod_path));
+    }
+    let doc = format!(
+        "`{}` on `{}`, {} swimmers, seed {}, {} steps (training return {:.2}, eval mean absorbed {:.2} over {} episodes).",
+        meta.algorithm.name(),
+        meta.preset,
+        meta.swimmers,
+        meta.seed,
+        meta.total_steps,
+        meta.train_return,
+        meta.eval.mean_absorbed,
+        meta.eval.episodes
+    );
+    let new = controller::export::register_policy(&text, meta.name, &doc).map_err(|e| {
+        anyhow::anyhow!("cannot register the policy in {}: {e}", mod_path.display())
+    })?;
+    write_atomic(&mod_path, new.as_bytes())?;
+    Ok(Some(mod_path))
+}
+
+/// `trainer export --run DIR --out FILE`: the module name is FILE's stem.
+pub fn export_run(
+    run: &Path,
+    out: &Path,
+    eval_episodes: u32,
+    seed: Option<u64>,
+) -> Result<ExportSummary> {
+    if out.extension().and_then(|e| e.to_str()) != Some("rs") {
+        bail!(
+            "--out must name a Rust source file NAME.rs, got {}",
+            out.display()
+        );
+    }
+    let name = out
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or_default()
+        .to_string();
+    controller::export::check_name(&name)
+        .map_err(|e| anyhow::anyhow!("bad --out {}: {e}", out.display()))?;
+    if eval_episodes == 0 {
+        bail!("--eval-episodes must be at least 1");
+    }
+    let ck = Checkpoint::load(run)?;
+    export_checkpoint(&ck, out, &name, eval_episodes, seed)
+}

@@ -1,0 +1,150 @@
+//! Adam as torch's `optim.Adam` (no weight decay, no amsgrad): bias-corrected moments, with
+//! epsilon added to `sqrt(v) / sqrt(1 - beta2^t)` as torch does (not to `sqrt(v_hat)` inside
+//! the root, and not before the bias correction).
+
+use serde::{Deserialize, Serialize};
+
+use crate::kernels;
+
+/// Adam's hyperparameters and moment estimates for one flat parameter vector.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Adam {
+    /// Decay of the first moment (torch default 0.9).
+    pub beta1: f64,
+    /// Decay of the second moment (torch default 0.999).
+    pub beta2: f64,
+    /// Added to the bias-corrected root of the second moment (cleanRL uses 1e-5).
+    pub eps: f32,
+    /// Steps taken so far (torch's `state["step"]`).
+    pub step: u64,
+    m: Vec<f32>,
+    v: Vec<f32>,
+}
+
+impl Adam {
+    /// Fresh state for `len` parameters with torch's betas and the given epsilon.
+    pub fn new(len: usize, eps: f32) -> Self {
+        Adam {
+            beta1: 0.9,
+            beta2: 0.999,
+            eps,
+            step: 0,
+            m: vec![0.0; len],
+            v: vec![0.0; len],
+        }
+    }
+
+    /// Number of parameters this state covers.
+    pub fn len(&self) -> usize {
+        self.m.len()
+    }
+
+    /// True when it covers no parameter.
+    pub fn is_empty(&self) -> bool {
+        self.m.is_empty()
+    }
+
+    /// First-moment estimate.
+    pub fn first_moment(&self) -> &[f32] {
+        &self.m
+    }
+
+    /// Second-moment estimate.
+    pub fn second_moment(&self) -> &[f32] {
+        &self.v
+    }
+
+    /// One update of `params` (several slices that together hold `len()` parameters, in
+    /// order) from `grads` (same shapes) at learning rate `lr`.
+    ///
+    /// # Panics
+    /// If the slices do not add up to `len()` parameters or the shapes differ.
+    pub fn step(&mut self, lr: f64, params: &mut [&mut [f32]], grads: &[&[f32]]) {
+        assert_eq!(
+            params.len(),
+            grads.len(),
+            "Adam::step: params and grads differ in count"
+        );
+        self.step += 1;
+        // torch computes these scalars in Python floats (f64).
+        let t = self.step as f64;
+        let bc1 = 1.0 - self.beta1.powf(t);
+        let bc2 = 1.0 - self.beta2.powf(t);
+        let step_size = (lr / bc1) as f32;
+        let bc2_sqrt = bc2.sqrt() as f32;
+        let coefficients = kernels::AdamCoefficients {
+            one_minus_beta1: (1.0 - self.beta1) as f32,
+            beta2: self.beta2 as f32,
+            one_minus_beta2: (1.0 - self.beta2) as f32,
+            step_size,
+            bc2_sqrt,
+            eps: self.eps,
+        };
+        let mut off = 0;
+        for (p, g) in params.iter_mut().zip(grads) {
+            assert_eq!(
+                p.len(),
+                g.len(),
+                "Adam::step: a parameter and its gradient differ in length"
+            );
+            let end = off + p.len();
+            kernels::adam_update(
+                p,
+                g,
+                &mut self.m[off..end],
+                &mut self.v[off..end],
+                coefficients,
+            );
+            off = end;
+        }
+        assert_eq!(
+            off,
+            self.m.len(),
+            "Adam::step: parameters do not cover the state"
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_steps_match_hand_computation() {
+        // Parameter 1.0, gradients 0.5 then -1.0, lr 0.1, eps 1e-5.
+        let mut adam = Adam::new(1, 1e-5);
+        let mut p = [1.0f32];
+        adam.step(0.1, &mut [&mut p[..]], &[&[0.5][..]]);
+        // m1 = 0.05, v1 = 0.00025; m_hat = 0.5, sqrt(v1)/sqrt(0.001) = 0.5.
+        let p1 = 1.0 - 0.1 * 0.5 / (0.5 + 1e-5);
+        assert!((p[0] as f64 - p1).abs() < 1e-6, "{} vs {p1}", p[0]);
+        adam.step(0.1, &mut [&mut p[..]], &[&[-1.0][..]]);
+        let m2 = 0.9 * 0.05 - 0.1; // -0.055
+        let v2 = 0.999 * 0.00025 + 0.001 * 1.0; // 0.00124975
+        let bc1 = 1.0 - 0.81;
+        let bc2: f64 = 1.0 - 0.998001;
+        let p2 = p1 - (0.1 / bc1) * m2 / (f64::sqrt(v2) / bc2.sqrt() + 1e-5);
+        assert!((p[0] as f64 - p2).abs() < 1e-5, "{} vs {p2}", p[0]);
+        assert_eq!(adam.step, 2);
+        assert!((adam.first_moment()[0] as f64 - m2).abs() < 1e-7);
+        assert!((adam.second_moment()[0] as f64 - v2).abs() < 1e-8);
+    }
+
+    #[test]
+    fn several_slices_share_one_state() {
+        let mut a = Adam::new(3, 1e-8);
+        let mut b = Adam::new(3, 1e-8);
+        let mut p = [0.1f32, -0.2, 0.3];
+        let mut q1 = [0.1f32];
+        let mut q2 = [-0.2f32, 0.3];
+        let g = [1.0f32, 2.0, -3.0];
+        for _ in 0..3 {
+            a.step(1e-2, &mut [&mut p[..]], &[&g[..]]);
+            b.step(1e-2, &mut [&mut q1[..], &mut q2[..]], &[&g[..1], &g[1..]]);
+        }
+        assert_eq!(p[0], q1[0]);
+        assert_eq!(&p[1..], &q2[..]);
+        // Each step moves a parameter by about lr against the sign of its gradient.
+        assert!((p[0] - (0.1 - 0.03)).abs() < 1e-4);
+    }
+}

@@ -1,0 +1,359 @@
+//! `trainer simulate`: replays an explicit scenario through [`sim::State::step`] so that
+//! anyone can check the physics against their own model.
+//!
+//! # Scenario (JSON)
+//!
+//! ```json
+//! {
+//!   "swimmers": [[0.0, 0.0, 0.0], [6.0, 0.0, 1.57]],
+//!   "target": [20.0, 0.0, 2.5],
+//!   "actions": [0.0, 0.0, 0.1],
+//!   "params": { "speed": 10.0, "max_steps": 500 }
+//! }
+//! ```
+//!
+//! - `swimmers`: `[x, y, phi]` per swimmer (um, um, rad), at least one, at most
+//!   [`sim::MAX_SWIMMERS`]; none starts absorbed, and `phi` is wrapped into `(-pi, pi]`.
+//! - `target`: `[x, y, r]` (um), `r > 0`.
+//! - `actions`: `theta_m` of each step (rad), any finite angle (the sim does not clip).
+//! - `params` (optional): overrides of [`sim::Params`] by field name: `spacing`,
+//!   `speed`, `dt`, `hyd_coeff`, `rho_cap`, `max_distance`, `max_steps`. `spacing`
+//!   only matters for a grid reset and is accepted for completeness.
+//!
+//! Unknown keys, wrong types, strings or `null` in place of numbers, numbers that
+//! overflow `f32`, no swimmer, a non-positive radius and bad parameters are errors,
+//! reported before anything is printed.
+//!
+//! # Output (JSON Lines on stdout)
+//!
+//! One object per step `k = 1, 2, ...`, after the `k`-th action:
+//! `{"step": k, "positions": [[x, y], ...], "orientations": [phi, ...],
+//! "absorbed": [bool, ...], "reward": n, "terminated": b, "truncated": b}`.
+//! The replay stops after the step that terminates or truncates the episode, or when
+//! the actions run out. Floats are printed as the shortest decimal that parses back
+//! to the same `f32`.
+
+use std::io::Write;
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use sim::{Params, State, Target};
+
+/// The scenario as it appears in the file, before validation.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    swimmers: Vec<Vec<f64>>,
+    target: Vec<f64>,
+    actions: Vec<f64>,
+    #[serde(default)]
+    params: RawParams,
+}
+
+/// Overrides of [`sim::Params`]; every field optional, unknown fields rejected.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawParams {
+    spacing: Option<f64>,
+    speed: Option<f64>,
+    dt: Option<f64>,
+    hyd_coeff: Option<f64>,
+    rho_cap: Option<f64>,
+    max_distance: Option<f64>,
+    max_steps: Option<u32>,
+}
+
+/// A validated scenario: an initial [`State`], the physics and the actions.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// The initial state (step 0, nothing absorbed).
+    pub state: State,
+    /// The physical constants.
+    pub params: Params,
+    /// `theta_m` of each step (rad), all finite.
+    pub actions: Vec<f32>,
+}
+
+/// One line of the output.
+#[derive(Debug, Serialize)]
+pub struct StepLine {
+    /// Steps done, from 1.
+    pub step: u32,
+    /// `[x, y]` of every swimmer (um).
+    pub positions: Vec<[f32; 2]>,
+    /// `phi` of every swimmer (rad).
+    pub orientations: Vec<f32>,
+    /// Absorbed flags.
+    pub absorbed: Vec<bool>,
+    /// Swimmers absorbed in this step.
+    pub reward: u32,
+    /// The episode terminated in this step.
+    pub terminated: bool,
+    /// The episode was truncated in this step.
+    pub truncated: bool,
+}
+
+/// `v` as an `f32`, or an error naming `what` when it is not a finite `f32`.
+fn finite_f32(v: f64, what: &str) -> Result<f32> {
+    let x = v as f32;
+    if !x.is_finite() {
+        bail!("{what} = {v} is not a finite 32-bit float");
+    }
+    Ok(x)
+}
+
+impl Scenario {
+    /// Parses and validates a scenario from JSON text.
+    ///
+    /// ```
+    /// let s = trainer::simulate::Scenario::parse(
+    ///     r#"{"swimmers": [[0, 0, 0]], "target": [5, 0, 1], "actions": [0]}"#).unwrap();
+    /// assert_eq!(s.state.len(), 1);
+    /// assert!(trainer::simulate::Scenario::parse(r#"{"swimmers": []}"#).is_err());
+    /// ```
+    pub fn parse(text: &str) -> Result<Scenario> {
+        let raw: RawScenario = serde_json::from_str(text).context("malformed scenario JSON")?;
+        if raw.swimmers.is_empty() {
+            bail!("`swimmers` is empty: a scenario needs at least 1 swimmer");
+        }
+        if raw.swimmers.len() > sim::MAX_SWIMMERS {
+            bail!(
+                "`swimmers` has {} entries, at most {} are supported",
+                raw.swimmers.len(),
+                sim::MAX_SWIMMERS
+            );
+        }
+        let n = raw.swimmers.len();
+        let (mut x, mut y, mut phi) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        for (i, s) in raw.swimmers.iter().enumerate() {
+            let [sx, sy, sp] = s[..] else {
+                bail!(
+                    "swimmer {i} must be [x, y, phi] (3 numbers), got {} numbers",
+                    s.len()
+                );
+            };
+            x.push(finite_f32(sx, &format!("swimmer {i} x"))?);
+            y.push(finite_f32(sy, &format!("swimmer {i} y"))?);
+            phi.push(finite_f32(sp, &format!("swimmer {i} phi"))?);
+        }
+        let [tx, ty, tr] = raw.target[..] else {
+            bail!(
+                "`target` must be [x, y, r] (3 numbers), got {} numbers",
+                raw.target.len()
+            );
+        };
+        let target = Target {
+            x: finite_f32(tx, "target x")?,
+            y: finite_f32(ty, "target y")?,
+            r: finite_f32(tr, "target r")?,
+        };
+        if target.r <= 0.0 {
+            bail!("target radius must be positive, got {}", target.r);
+        }
+        let actions = raw
+            .actions
+            .iter()
+            .enumerate()
+            .map(|(k, &a)| finite_f32(a, &format!("action {k} (theta_m)")))
+            .collect::<Result<Vec<f32>>>()?;
+        let mut params = Params::default();
+        let p = &raw.params;
+        for (field, value, name) in [
+            (&mut params.spacing, p.spacing, "spacing"),
+            (&mut params.speed, p.speed, "speed"),
+            (&mut params.dt, p.dt, "dt"),
+            (&mut params.hyd_coeff, p.hyd_coeff, "hyd_coeff"),
+            (&mut params.rho_cap, p.rho_cap, "rho_cap"),
+            (&mut params.max_distance, p.max_distance, "max_distance"),
+        ] {
+            if let Some(v) = value {
+                *field = finite_f32(v, &format!("params.{name}"))?;
+            }
+        }
+        if let Some(m) = p.max_steps {
+            params.max_steps = m;
+        }
+        params.validate().context("bad `params`")?;
+        let state = State::new(&x, &y, &phi, target).context("bad scenario")?;
+        Ok(Scenario {
+            state,
+            params,
+            actions,
+        })
+    }
+
+    /// Steps the scenario to its end, writing one JSON line per step to `out`.
+    /// Returns the number of steps taken.
+    pub fn run(mut self, out: &mut dyn Write) -> Result<u32> {
+        let mut steps = 0;
+        for (k, &theta_m) in self.actions.iter().enumerate() {
+            let result = self
+                .state
+                .step(&self.params, theta_m)
+                .with_context(|| format!("step {} (action {k})", k + 1))?;
+            steps += 1;
+            let s = &self.state;
+            let line = StepLine {
+                step: s.steps,
+                positions: s.x().iter().zip(s.y()).map(|(&x, &y)| [x, y]).collect(),
+                orientations: s.phi().to_vec(),
+                absorbed: s.absorbed().to_vec(),
+                reward: result.reward,
+                terminated: result.terminated,
+                truncated: result.truncated,
+            };
+            serde_json::to_writer(&mut *out, &line).context("writing a step to stdout")?;
+            out.write_all(b"\n").context("writing a step to stdout")?;
+            if result.terminated || result.truncated {
+                break;
+            }
+        }
+        out.flush().context("writing to stdout")?;
+        Ok(steps)
+    }
+}
+
+/// `trainer simulate --scenario FILE`: reads, validates and replays the scenario,
+/// printing JSON Lines to stdout.
+pub fn simulate_file(path: &std::path::Path) -> Result<()> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read scenario file {}", path.display()))?;
+    let scenario =
+        Scenario::parse(&text).with_context(|| format!("invalid scenario {}", path.display()))?;
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    scenario.run(&mut out)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lines(text: &str) -> Vec<serde_json::Value> {
+        let mut out = Vec::new();
+        Scenario::parse(text).unwrap().run(&mut out).unwrap();
+        String::from_utf8(out)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn lone_swimmer_moves_one_um_per_step_and_is_absorbed() {
+        // One swimmer: rho = 0, so it moves v*dt = 1 um along theta_m = 0 each step.
+        // Target at x = 10, r = 2.5: x = 8 is the first position inside (10 - 8 = 2 <= 2.5).
+        let out = lines(
+            r#"{"swimmers": [[0, 0, 0.5]], "target": [10, 0, 2.5], "actions": [0,0,0,0,0,0,0,0,0,0,0,0]}"#,
+        );
+        assert_eq!(out.len(), 8, "stops at the terminating step");
+        for (k, l) in out.iter().enumerate() {
+            assert_eq!(l["step"], k as u64 + 1);
+            assert_eq!(
+                l["positions"][0][0].as_f64().unwrap() as f32,
+                (k + 1) as f32
+            );
+            assert_eq!(l["positions"][0][1], 0.0);
+            assert_eq!(l["orientations"][0], 0.0);
+        }
+        let last = &out[7];
+        assert_eq!(last["absorbed"][0], true);
+        assert_eq!(last["reward"], 1);
+        assert_eq!(last["terminated"], true);
+        assert_eq!(last["truncated"], false);
+        assert_eq!(out[6]["absorbed"][0], false);
+        assert_eq!(out[6]["reward"], 0);
+    }
+
+    #[test]
+    fn stops_when_actions_run_out_and_honours_params() {
+        // speed 20 -> 2 um per step along +y; max_steps 2 truncates after step 2.
+        let out = lines(
+            r#"{"swimmers": [[0, 0, 0]], "target": [100, 0, 1], "actions": [1.5707964, 1.5707964, 1.5707964],
+                "params": {"speed": 20, "max_steps": 2}}"#,
+        );
+        assert_eq!(out.len(), 2);
+        assert_eq!(out[1]["truncated"], true);
+        assert!((out[1]["positions"][0][1].as_f64().unwrap() - 4.0).abs() < 1e-5);
+        let few = lines(r#"{"swimmers": [[0, 0, 0]], "target": [100, 0, 1], "actions": [0]}"#);
+        assert_eq!(few.len(), 1);
+        assert_eq!(few[0]["terminated"], false);
+    }
+
+    #[test]
+    fn floats_round_trip_as_f32() {
+        let text = r#"{"swimmers": [[0.1, 0.2, 0.3], [6.1, 0.7, -3]], "target": [30, 40, 5], "actions": [0.123, 2.5, -1.1]}"#;
+        let mut sc = Scenario::parse(text).unwrap();
+        let out = lines(text);
+        for (k, &a) in sc.actions.clone().iter().enumerate() {
+            sc.state.step(&sc.params, a).unwrap();
+            let s = &sc.state;
+            for (i, ((x, y), phi)) in s.x().iter().zip(s.y()).zip(s.phi()).enumerate() {
+                let got = |v: &serde_json::Value| (v.as_f64().unwrap() as f32).to_bits();
+                assert_eq!(got(&out[k]["positions"][i][0]), x.to_bits());
+                assert_eq!(got(&out[k]["positions"][i][1]), y.to_bits());
+                assert_eq!(got(&out[k]["orientations"][i]), phi.to_bits());
+            }
+        }
+    }
+
+    fn err(text: &str) -> String {
+        format!("{:#}", Scenario::parse(text).unwrap_err())
+    }
+
+    #[test]
+    fn malformed_scenarios_name_the_problem() {
+        let ok_tail = r#""target": [10, 0, 1], "actions": [0]"#;
+        assert!(err("{").contains("malformed scenario JSON"));
+        assert!(
+            err(r#"{"swimmers": [[0,0,0]], "actions": [0]}"#).contains("missing field `target`")
+        );
+        assert!(err(&format!(r#"{{"swimmers": [], {ok_tail}}}"#)).contains("at least 1 swimmer"));
+        assert!(err(&format!(r#"{{"swimmers": [[0, 0]], {ok_tail}}}"#))
+            .contains("swimmer 0 must be [x, y, phi]"));
+        assert!(
+            err(&format!(r#"{{"swimmers": [[0, "NaN", 0]], {ok_tail}}}"#))
+                .contains("invalid type: string")
+        );
+        assert!(
+            err(&format!(r#"{{"swimmers": [[0, null, 0]], {ok_tail}}}"#))
+                .contains("invalid type: null")
+        );
+        assert!(
+            err(&format!(r#"{{"swimmers": [[0, 1e39, 0]], {ok_tail}}}"#)).contains("swimmer 0 y")
+        );
+        assert!(
+            err(r#"{"swimmers": [[0,0,0]], "target": [10, 0, -1], "actions": [0]}"#)
+                .contains("radius must be positive")
+        );
+        assert!(
+            err(r#"{"swimmers": [[0,0,0]], "target": [10, 0, 0], "actions": [0]}"#)
+                .contains("radius must be positive")
+        );
+        assert!(
+            err(r#"{"swimmers": [[0,0,0]], "target": [10, 0], "actions": [0]}"#)
+                .contains("`target` must be [x, y, r]")
+        );
+        assert!(
+            err(r#"{"swimmers": [[0,0,0]], "target": [10, 0, 1], "actions": [0, 1e300]}"#)
+                .contains("action 1")
+        );
+        assert!(err(r#"{"swimmers": [[0,0,0]], "target": [10, 0, 1], "actions": [0], "params": {"sped": 1}}"#)
+            .contains("unknown field `sped`"));
+        assert!(err(
+            r#"{"swimmers": [[0,0,0]], "target": [10, 0, 1], "actions": [0], "params": {"dt": -1}}"#
+        )
+        .contains("dt"));
+        assert!(err(
+            r#"{"swimmers": [[0,0,0]], "target": [10, 0, 1], "actions": [0], "extra": 1}"#
+        )
+        .contains("unknown field `extra`"));
+        let many = vec!["[0,0,0]"; 65].join(",");
+        assert!(err(&format!(r#"{{"swimmers": [{many}], {ok_tail}}}"#)).contains("at most 64"));
+    }
+}

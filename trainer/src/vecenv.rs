@@ -1,0 +1,278 @@
+//! `num_envs` swarm environments stepped in lockstep, as cleanRL builds them: gymnasium's
+//! `SyncVectorEnv` (same-step autoreset) over environments each wrapped in
+//! `RecordEpisodeStatistics`, `ClipAction`, `NormalizeObservation` (+ clip to [-10, 10]) and
+//! `NormalizeReward` (+ clip to [-10, 10]).
+//!
+//! cleanRL applies the wrappers inside each environment's constructor, so every
+//! environment keeps its own observation and reward statistics; this module does the same.
+//! The order of one step of environment `i` follows the wrapper stack:
+//!
+//! 1. the action is clipped to `[-pi, pi]` and the swarm steps;
+//! 2. the raw reward (swimmers absorbed) is added to the episode's return and length;
+//! 3. the new observation updates the running statistics, then is normalised and clipped;
+//! 4. the discounted return updates the reward statistics, the reward is scaled and clipped;
+//! 5. if the episode terminated or was truncated, it is recorded, the curriculum (if any)
+//!    sets the target half-width from the episodes finished so far across all
+//!    environments, the environment resets, and the reset observation (which also updates
+//!    the statistics) replaces the final one.
+
+use core::f32::consts::PI;
+
+use serde::{Deserialize, Serialize};
+use sim::{Curriculum, EnvConfig, SimError, SwarmEnv, TargetRule};
+
+use crate::normalize::{RewardScaler, RunningMeanStd};
+
+/// One finished episode, as gymnasium's `RecordEpisodeStatistics` reports it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// Undiscounted return: swimmers absorbed in the episode.
+    pub ret: f32,
+    /// Steps in the episode.
+    pub length: u32,
+    /// Which parallel environment ran it.
+    pub env: usize,
+    /// Episodes finished before this one across all environments (0 for the first).
+    pub index: u64,
+}
+
+/// Outcome of one vector step for environment `i` (all slices `num_envs` long).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepOutcome {
+    /// Scaled, clipped reward.
+    pub reward: f32,
+    /// Terminated or truncated (the episode ended and the environment was reset).
+    pub done: bool,
+}
+
+/// The parallel environments and their wrappers' state.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VecEnv {
+    envs: Vec<SwarmEnv>,
+    obs_rms: Vec<RunningMeanStd>,
+    reward_scalers: Vec<RewardScaler>,
+    episode_return: Vec<f32>,
+    episode_length: Vec<u32>,
+    curriculum: Option<Curriculum>,
+    episodes_finished: u64,
+    obs_len: usize,
+    #[serde(skip)]
+    raw: Vec<f32>,
+}
+
+impl VecEnv {
+    /// `num_envs` environments of `config` with discount `gamma` for the reward scale and
+    /// an optional target curriculum (which needs a random target rule).
+    pub fn new(
+        config: EnvConfig,
+        num_envs: usize,
+        gamma: f64,
+        curriculum: Option<Curriculum>,
+    ) -> Result<Self, SimError> {
+        if let Some(c) = &curriculum {
+            c.validate()?;
+            if let TargetRule::Fixed(_) = config.target {
+                return Err(SimError::BadParameter {
+                    name: "curriculum",
+                    value: c.d_s,
+                    why: "a target curriculum needs a random target rule",
+                });
+            }
+        }
+        let env = SwarmEnv::new(config)?;
+        let obs_len = config.obs_len();
+        Ok(VecEnv {
+            envs: vec![env; num_envs],
+            obs_rms: vec![RunningMeanStd::new(obs_len); num_envs],
+            reward_scalers: vec![RewardScaler::new(gamma); num_envs],
+            episode_return: vec![0.0; num_envs],
+            episode_length: vec![0; num_envs],
+            curriculum,
+            episodes_finished: 0,
+            obs_len,
+            raw: vec![0.0; obs_len],
+        })
+    }
+
+    /// Number of parallel environments.
+    pub fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// Length of one observation.
+    pub fn obs_len(&self) -> usize {
+        self.obs_len
+    }
+
+    /// Episodes finished so far across all environments (the curriculum's `e`).
+    pub fn episodes_finished(&self) -> u64 {
+        self.episodes_finished
+    }
+
+    /// The environments.
+    pub fn envs(&self) -> &[SwarmEnv] {
+        &self.envs
+    }
+
+    /// Observation statistics of each environment.
+    pub fn obs_rms(&self) -> &[RunningMeanStd] {
+        &self.obs_rms
+    }
+
+    /// Reward scalers of each environment.
+    pub fn reward_scalers(&self) -> &[RewardScaler] {
+        &self.reward_scalers
+    }
+
+    /// The observation statistics of all environments merged into one (what a deployed
+    /// policy freezes).
+    pub fn merged_obs_rms(&self) -> RunningMeanStd {
+        let mut it = self.obs_rms.iter();
+        let first = it
+            .next()
+            .cloned()
+            .unwrap_or_else(|| RunningMeanStd::new(self.obs_len));
+        it.fold(first, |acc, r| acc.merged(r))
+    }
+
+    /// First reset, as `envs.reset(seed=seed)`: environment `i` is seeded with `seed + i`.
+    /// Writes the normalised observations (`obs_len x num_envs`, column per environment).
+    pub fn reset(&mut self, seed: u64, obs: &mut [f32]) -> Result<(), SimError> {
+        for i in 0..self.envs.len() {
+            self.reset_one(i, Some(seed.wrapping_add(i as u64)), obs)?;
+        }
+        Ok(())
+    }
+
+    fn reset_one(&mut self, i: usize, seed: Option<u64>, obs: &mut [f32]) -> Result<(), SimError> {
+        if let Some(c) = &self.curriculum {
+            self.envs[i].set_target_half_width(c.half_width(self.episodes_finished))?;
+        }
+        self.envs[i].reset(seed)?;
+        self.episode_return[i] = 0.0;
+        self.episode_length[i] = 0;
+        self.observe_normalized(i, obs)
+    }
+
+    fn observe_normalized(&mut self, i: usize, obs: &mut [f32]) -> Result<(), SimError> {
+        let n = self.obs_len;
+        self.raw.resize(n, 0.0);
+        self.envs[i].observe(&mut self.raw)?;
+        self.obs_rms[i].update_one(&self.raw);
+        self.obs_rms[i].normalize(&self.raw, &mut obs[i * n..(i + 1) * n]);
+        Ok(())
+    }
+
+    /// Steps every environment with its (unclipped) action. Writes the next normalised
+    /// observations into `obs` and each environment's scaled reward and done flag into
+    /// `out`; calls `on_episode` for every episode that ended, in environment order.
+    pub fn step(
+        &mut self,
+        actions: &[f32],
+        obs: &mut [f32],
+        out: &mut [StepOutcome],
+        mut on_episode: impl FnMut(EpisodeRecord),
+    ) -> Result<(), SimError> {
+        for i in 0..self.envs.len() {
+            let theta_m = actions[i].clamp(-PI, PI);
+            let r = self.envs[i].step(theta_m)?;
+            self.episode_return[i] += r.reward as f32;
+            self.episode_length[i] += 1;
+            self.observe_normalized(i, obs)?;
+            let reward = self.reward_scalers[i].scale(r.reward as f64, r.terminated);
+            let done = r.terminated || r.truncated;
+            out[i] = StepOutcome { reward, done };
+            if done {
+                on_episode(EpisodeRecord {
+                    ret: self.episode_return[i],
+                    length: self.episode_length[i],
+                    env: i,
+                    index: self.episodes_finished,
+                });
+                self.episodes_finished += 1;
+                self.reset_one(i, None, obs)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sim::Preset;
+
+    #[test]
+    fn first_reset_seeds_env_i_with_seed_plus_i() {
+        let cfg = EnvConfig::preset(Preset::Env0, 4);
+        let mut v = VecEnv::new(cfg, 3, 0.99, None).unwrap();
+        let mut obs = vec![0.0; 3 * v.obs_len()];
+        v.reset(10, &mut obs).unwrap();
+        for i in 0..3 {
+            let mut e = SwarmEnv::new(cfg).unwrap();
+            e.reset(Some(10 + i as u64)).unwrap();
+            assert_eq!(e.state(), v.envs()[i].state());
+        }
+        // One observation merged per environment so far.
+        assert!((v.obs_rms()[1].count - 1.0001).abs() < 1e-12);
+    }
+
+    #[test]
+    fn episodes_end_reset_and_are_recorded() {
+        let cfg = EnvConfig::preset(Preset::Env0, 4);
+        let mut v = VecEnv::new(cfg, 2, 0.99, None).unwrap();
+        let n = v.obs_len();
+        let mut obs = vec![0.0; 2 * n];
+        v.reset(1, &mut obs).unwrap();
+        let mut out = [StepOutcome {
+            reward: 0.0,
+            done: false,
+        }; 2];
+        let mut episodes = Vec::new();
+        let mut steps = 0u32;
+        // A constant action far from the target: the swarm drifts until 200 um or 500 steps.
+        while episodes.len() < 2 {
+            v.step(&[-10.0, -10.0], &mut obs, &mut out, |e| episodes.push(e))
+                .unwrap();
+            steps += 1;
+            assert!(obs.iter().all(|x| x.is_finite() && x.abs() <= 10.0));
+            assert!(steps <= 500);
+        }
+        assert_eq!(episodes[0].length, steps);
+        assert_eq!(episodes[0].index, 0);
+        assert_eq!(episodes[1].index, 1);
+        assert_eq!(v.episodes_finished(), 2);
+        // Both envs were reset: the next step is the first of a new episode.
+        assert_eq!(v.envs()[0].state().steps, 0);
+        // The statistics saw the reset observation and the final one of each step:
+        // 1 (reset) + steps + 1 (reset after the end).
+        assert!((v.obs_rms()[0].count - (steps as f64 + 2.0 + 1e-4)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn curriculum_sets_half_width_from_finished_episodes() {
+        let cfg = EnvConfig::preset(Preset::Env2Omc, 4);
+        let c = Curriculum {
+            d_s: 20.0,
+            d_f: 100.0,
+            t_d: 1.0,
+        };
+        let mut v = VecEnv::new(cfg, 1, 0.99, Some(c)).unwrap();
+        let mut obs = vec![0.0; v.obs_len()];
+        v.reset(3, &mut obs).unwrap();
+        let hw = |v: &VecEnv| match v.envs()[0].config().target {
+            TargetRule::Random { half_width, .. } => half_width,
+            TargetRule::Fixed(_) => unreachable!(),
+        };
+        assert_eq!(hw(&v), 20.0);
+        let mut out = [StepOutcome {
+            reward: 0.0,
+            done: false,
+        }];
+        while v.episodes_finished() < 1 {
+            v.step(&[0.5], &mut obs, &mut out, |_| {}).unwrap();
+        }
+        assert_eq!(hw(&v), c.half_width(1));
+        assert!(VecEnv::new(EnvConfig::preset(Preset::Env0, 4), 1, 0.99, Some(c)).is_err());
+    }
+}
