@@ -9,6 +9,11 @@
  * The caller guarantees that every non-null pointer points to as many
  * float-aligned values as documented below, valid during the call.
  *
+ * Checks run in this order, and the first failure is the status: the theta_m
+ * pointer, the state pointer, n (0, > SWARMNAV_MAX_SWIMMERS), the state's
+ * array pointers, then the policy (pointer, encoding, sizes), then the values
+ * (finiteness, radius, swarm size), then the network's output.
+ *
  * Kept in sync with controller/src/ffi.rs and controller/src/status.rs by the
  * test controller/tests/c_abi.rs.
  */

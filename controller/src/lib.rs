@@ -61,14 +61,14 @@
 //! - Flash: the weights are `OBS H + H^2 + 3H + 1 + 2 OBS` floats: 37.1 KiB for
 //!   `OBS = 79`, 30.2 KiB for `OBS = 52` (16 swimmers); with [`Bf16`] weight
 //!   matrices 19.3 KiB and 15.7 KiB. Code (forward pass, baseline fallback,
-//!   encoder, libm): about 4.8 KiB on a Cortex-M4F. Weights plus code for 25
-//!   swimmers: 41.9 KiB (f32), 24.0 KiB (bf16).
+//!   encoder, libm): about 5 KiB on a Cortex-M4F. Weights plus code for 25
+//!   swimmers: 42.1 KiB (f32), 24.2 KiB (bf16).
 //! - RAM: no static state. Stack: `OBS + 2H` floats of buffers in
-//!   [`Policy::act`]; measured peak 1.15 KiB for 25 swimmers on the M4F
+//!   [`Policy::act`]; measured peak 1.2 KiB for 25 swimmers on the M4F
 //!   ([`PolicyRef::act`] uses `MAX_OBS + 2 MAX_HIDDEN` floats, 1.3 KiB).
-//! - Time: about 82 000 instructions per call for 25 swimmers on the M4F
-//!   (qemu instruction count; roughly 0.5 ms at 168 MHz), about 3 us on the
-//!   host (criterion bench `forward`).
+//! - Time: about 68 000 instructions per call for 25 swimmers on the M4F
+//!   (qemu instruction count; roughly 0.4-0.5 ms at 168 MHz), under 3 us on
+//!   the host (criterion bench `forward`).
 //!
 //! # Example
 //!

@@ -573,11 +573,12 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 /// `out_i = tanh(acc_i + b_i)` with `acc_i = sum_j w[j * H + i] * input_j`
 /// (`H = out.len()`), `j` ascending from 0.
 ///
-/// `out` itself holds the sums while they advance, all units together, one
-/// input at a time: each unit's sum still runs in input order from 0, so the
-/// result has the bits of `H` sequential dot products, but the independent
-/// sums fill the FPU's pipeline (and SIMD lanes on the host) instead of waiting
-/// on one chain of additions. `None` if the sizes disagree.
+/// `out` itself holds the sums while they advance, all units together, four
+/// inputs at a time: each unit's sum still adds its terms in input order from 0,
+/// so the result has the bits of `H` sequential dot products, but the
+/// independent sums fill the FPU's pipeline (and SIMD lanes on the host), and
+/// each partial sum is loaded and stored once per four inputs, not per input.
+/// `None` if the sizes disagree.
 fn dense_tanh<W: Weight, const FAST: bool>(
     input: &[f32],
     w: &[W],
@@ -585,11 +586,32 @@ fn dense_tanh<W: Weight, const FAST: bool>(
     out: &mut [f32],
 ) -> Option<()> {
     let h = out.len();
+    let block = h.checked_mul(4)?;
     if h == 0 || b.len() != h || Some(w.len()) != h.checked_mul(input.len()) {
         return None;
     }
     out.fill(0.0);
-    for (column, &x) in w.chunks_exact(h).zip(input) {
+    let inputs = input.chunks_exact(4);
+    let weights = w.chunks_exact(block);
+    let (rest_inputs, rest_weights) = (inputs.remainder(), weights.remainder());
+    for (x, columns) in inputs.zip(weights) {
+        let (c0, more) = columns.split_at_checked(h)?;
+        let (c1, more) = more.split_at_checked(h)?;
+        let (c2, c3) = more.split_at_checked(h)?;
+        let (x0, x1, x2, x3) = match *x {
+            [x0, x1, x2, x3] => (x0, x1, x2, x3),
+            _ => return None,
+        };
+        for ((((acc, &w0), &w1), &w2), &w3) in out.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
+            let mut a = *acc;
+            a += w0.to_f32() * x0;
+            a += w1.to_f32() * x1;
+            a += w2.to_f32() * x2;
+            a += w3.to_f32() * x3;
+            *acc = a;
+        }
+    }
+    for (column, &x) in rest_weights.chunks_exact(h).zip(rest_inputs) {
         for (acc, &wi) in out.iter_mut().zip(column) {
             *acc += wi.to_f32() * x;
         }

@@ -33,7 +33,7 @@ fn finite_f64(s: &str) -> Result<f64, String> {
 /// Learn, evaluate and export swarm navigation policies (PPO and RPO as cleanRL).
 ///
 /// With no subcommand, trains the default run (env-0, 4 swimmers, PPO, seed 1, 1M steps)
-/// into runs/<name>/ and exports its controller file there.
+/// into `runs/<name>/` and exports its controller file there.
 #[derive(Debug, Parser)]
 #[command(
     name = "trainer",
@@ -59,6 +59,53 @@ pub enum Command {
     Eval(EvalArgs),
     /// Export a run's policy as a Rust source file for the controller crate.
     Export(ExportArgs),
+    /// Train and evaluate every cell of the paper's Table 1 and write results/.
+    Table(TableArgs),
+    /// Draw one evaluation episode of a run (trajectories, absorbed swimmers, theta_m).
+    Render(RenderArgs),
+}
+
+/// `trainer table`.
+#[derive(Debug, Clone, Args)]
+pub struct TableArgs {
+    /// Seeds per cell (seeds 1..=K).
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Runs trained at once, one per thread [default: the number of cores].
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Output folder: table1.md, runs.csv, curves/, figures; run directories in `<out>/runs/`.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Environment steps per run (the paper: 1M).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub steps: u64,
+    /// Deterministic evaluation episodes per run.
+    #[arg(long, default_value_t = 100)]
+    pub eval_episodes: u32,
+    /// Only the cells whose name contains this text, e.g. "env-2-omc" or "n16-rpo".
+    #[arg(long)]
+    pub only: Option<String>,
+    /// Extra `trainer train` options for every run, after `--`, e.g. `-- --reward-shaping 1`.
+    #[arg(last = true)]
+    pub extra: Vec<String>,
+}
+
+/// `trainer render`.
+#[derive(Debug, Clone, Args)]
+pub struct RenderArgs {
+    /// Run directory (holds checkpoint.bin).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Output picture: .png, or .svg.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Evaluation episode index k (its reset seed follows `eval`'s scheme).
+    #[arg(long, default_value_t = 0)]
+    pub episode: u32,
+    /// Evaluation seed [default: the run's seed].
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 /// The learning algorithm on the command line.
@@ -98,7 +145,7 @@ pub struct TrainArgs {
     /// Total environment steps (summed over the parallel environments).
     #[arg(long, default_value_t = 1_000_000)]
     pub steps: u64,
-    /// Run directory [default: runs/<preset>-n<swimmers>-<algo>-s<seed>].
+    /// Run directory (default: `runs/<preset>-n<swimmers>-<algo>-s<seed>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Continue the stopped run in this directory from its last checkpoint (its stored

@@ -155,7 +155,7 @@ multiversion! {
 }
 
 /// Columns of `c` that [`gemm64`] keeps in registers at once: 6 x 4 zmm accumulators.
-const GEMM_BLOCK: usize = 6;
+const GEMM_BLOCK: usize = 4;
 
 /// Columns `j..j + C` of [`gemm64`]'s product.
 #[inline(always)]

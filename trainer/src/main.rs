@@ -65,6 +65,24 @@ fn run() -> Result<()> {
             }
             emit(&text)
         }
+        Some(Command::Table(a)) => {
+            let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let opts = trainer::table::TableOptions {
+                seeds: a.seeds,
+                jobs,
+                out: a.out,
+                steps: a.steps,
+                eval_episodes: a.eval_episodes,
+                only: a.only,
+                extra: a.extra,
+            };
+            let md = trainer::table::table(&opts)?;
+            emit(&format!("wrote {}\n", md.display()))
+        }
+        Some(Command::Render(a)) => {
+            let text = trainer::render::render(&a.run, &a.out, a.episode, a.seed)?;
+            emit(&format!("{text}\n"))
+        }
     }
 }
 

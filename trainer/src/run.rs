@@ -166,7 +166,8 @@ impl Checkpoint {
         if ck.probe() != probe {
             bail!(
                 "{} was written by an incompatible trainer build: its policy no longer gives the actions \
-                 recorded at save time (the state layout changed); retrain, or use the trainer that wrote it",
+                 recorded at save time (the trainer's state layout or the controller's forward pass changed \
+                 since); retrain, or use the trainer that wrote it",
                 path.display()
             );
         }
@@ -605,6 +606,16 @@ pub fn train(args: &TrainArgs) -> Result<TrainOutcome> {
             }
             std::fs::create_dir_all(&dir)
                 .with_context(|| format!("cannot create run directory {}", dir.display()))?;
+            if args.force {
+                // Files of the replaced run that this one would only write at its end.
+                for f in [POLICY_FILE, crate::eval::EVAL_FILE] {
+                    let p = dir.join(f);
+                    if p.exists() {
+                        std::fs::remove_file(&p)
+                            .with_context(|| format!("cannot remove {}", p.display()))?;
+                    }
+                }
+            }
             let json =
                 serde_json::to_string_pretty(&config).context("cannot encode config.json")?;
             write_atomic(&dir.join(CONFIG_FILE), json.as_bytes())?;

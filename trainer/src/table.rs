@@ -335,11 +335,15 @@ fn write_outputs(opts: &TableOptions, cells: &[Cell], results: &BTreeMap<(usize,
     }
     let n_seeds = opts.seeds;
     let _ = writeln!(md, "\nSeeds per cell: {n_seeds}. Per-run figures: `runs.csv`; learning curves: `curves/`.");
-    let _ = writeln!(md, "\n![env-0](fig2_env0.png)\n\n![env-1](fig3_env1.png)\n\n![env-2](fig4_env2.png)\n\n![env-2 variants](fig5_env2_variants.png)");
-    let md_path = opts.out.join("table1.md");
-    write_atomic(&md_path, md.as_bytes())?;
-    write_atomic(&opts.out.join("runs.csv"), csv.as_bytes())?;
     write_curves_and_figures(opts, cells)?;
+    for file in FIGURES {
+        if opts.out.join(file).exists() {
+            let _ = writeln!(md, "\n![{}]({file})", file.trim_end_matches(".png"));
+        }
+    }
+    let md_path = opts.out.join("table1.md");
+    write_atomic(&opts.out.join("runs.csv"), csv.as_bytes())?;
+    write_atomic(&md_path, md.as_bytes())?;
     Ok(md_path)
 }
 
@@ -374,6 +378,9 @@ fn averaged_curve(seeds: &[Vec<(f64, f64, f64)>], col: usize, steps: u64) -> Vec
         })
         .collect()
 }
+
+/// The figures `trainer table` draws, in the paper's order.
+pub const FIGURES: [&str; 4] = ["fig2_env0.png", "fig3_env1.png", "fig4_env2.png", "fig5_env2_variants.png"];
 
 fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
     let curves_dir = opts.out.join("curves");
