@@ -143,10 +143,6 @@ multiversion! {
             gemm64_block::<GEMM_BLOCK>(a, k, b, rs, cs, j, c);
             j += GEMM_BLOCK;
         }
-        while j + 4 <= m {
-            gemm64_block::<4>(a, k, b, rs, cs, j, c);
-            j += 4;
-        }
         while j < m {
             gemm64_block::<1>(a, k, b, rs, cs, j, c);
             j += 1;
@@ -155,11 +151,19 @@ multiversion! {
 }
 
 /// Columns of `c` that [`gemm64`] keeps in registers at once: 6 x 4 zmm accumulators.
-const GEMM_BLOCK: usize = 4;
+const GEMM_BLOCK: usize = 5;
 
 /// Columns `j..j + C` of [`gemm64`]'s product.
 #[inline(always)]
-fn gemm64_block<const C: usize>(a: &[f32], k: usize, b: &[f32], rs: usize, cs: usize, j: usize, c: &mut [f32]) {
+fn gemm64_block<const C: usize>(
+    a: &[f32],
+    k: usize,
+    b: &[f32],
+    rs: usize,
+    cs: usize,
+    j: usize,
+    c: &mut [f32],
+) {
     const R: usize = MATVEC_ROWS;
     let mut acc = [[0.0f32; R]; C];
     if rs == 1 {
@@ -365,7 +369,7 @@ mod tests {
         let k = 7;
         let m = 6;
         let a: Vec<f32> = (0..64 * k).map(|i| ((i * 37) % 11) as f32 - 5.0).collect();
-        // b stored transposed: element (r, j) at j + r * m... as rows of a row-major matrix.
+        // b stored row by row: element (r, j) at r * m + j.
         let bt: Vec<f32> = (0..k * m).map(|i| ((i * 13) % 7) as f32 - 3.0).collect();
         let mut c = vec![0.0; 64 * m];
         gemm64(&a, k, &bt, m, 1, m, &mut c);
@@ -375,6 +379,11 @@ mod tests {
                 assert_eq!(c[j * 64 + i], want, "c[{i},{j}]");
             }
         }
+        // The same product with b stored column-major (the forward pass's layout).
+        let b: Vec<f32> = (0..k * m).map(|i| bt[(i % k) * m + i / k]).collect();
+        let mut c2 = vec![0.0; 64 * m];
+        gemm64(&a, k, &b, 1, k, m, &mut c2);
+        assert_eq!(c, c2);
     }
 
     #[test]
@@ -387,29 +396,5 @@ mod tests {
         assert!(all_finite(&m));
         assert!(!all_finite(&[1.0, f32::NAN]));
         assert!(!all_finite(&[f32::NEG_INFINITY]));
-    }
-}
-
-#[cfg(test)]
-mod speed_probe {
-    #[test]
-    #[ignore]
-    fn probe_gemm() {
-        for (k, m, rs, cs) in [(51usize, 64usize, 1usize, 51usize), (64, 51, 51, 1), (64, 64, 1, 64)] {
-            let a: Vec<f32> = (0..64 * k).map(|i| (i % 7) as f32 * 0.1).collect();
-            let b: Vec<f32> = (0..k * m).map(|i| (i % 5) as f32 * 0.1).collect();
-            let mut c = vec![0.0f32; 64 * m];
-            let reps = 5000;
-            let mut g = f64::MAX;
-            for _ in 0..20 {
-                let t = std::time::Instant::now();
-                for _ in 0..reps {
-                    super::gemm64(&a, k, &b, rs, cs, m, &mut c);
-                }
-                g = g.min(t.elapsed().as_secs_f64() / reps as f64);
-            }
-            let flops = 2.0 * 64.0 * k as f64 * m as f64;
-            eprintln!("k {k} m {m} rs {rs}: {:.2} us ({:.1} GFLOP/s)", g * 1e6, flops / g / 1e9);
-        }
     }
 }

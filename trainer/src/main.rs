@@ -66,7 +66,9 @@ fn run() -> Result<()> {
             emit(&text)
         }
         Some(Command::Table(a)) => {
-            let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let jobs = a
+                .jobs
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let opts = trainer::table::TableOptions {
                 seeds: a.seeds,
                 jobs,
