@@ -51,6 +51,7 @@ extern "C" {
 #define SWARMNAV_ENCODING_MEAN 2         /* 6 */
 #define SWARMNAV_ENCODING_MEAN_FREE 3    /* 6 */
 #define SWARMNAV_ENCODING_FULL_BEARING 4 /* 3N+4 */
+#define SWARMNAV_ENCODING_RELATIVE 5     /* 3N+1 */
 
 /* A swarm: n entries behind each pointer. */
 typedef struct swarmnav_state {

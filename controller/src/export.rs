@@ -119,6 +119,7 @@ fn encoding_path(e: sim::obs::Encoding) -> &'static str {
         Mean => "Mean",
         MeanFree => "MeanFree",
         FullBearing => "FullBearing",
+        Relative => "Relative",
     }
 }
 

@@ -58,8 +58,8 @@ pub const OBS_CLIP: f32 = 10.0;
 /// Largest hidden layer width a [`PolicyRef`] accepts (the paper uses 64).
 pub const MAX_HIDDEN: usize = 64;
 
-/// Largest observation: `full-bearing` for [`MAX_SWIMMERS`] swimmers.
-pub const MAX_OBS: usize = Encoding::FullBearing.len(MAX_SWIMMERS);
+/// Largest observation of any encoding for [`MAX_SWIMMERS`] swimmers (`full-bearing`).
+pub const MAX_OBS: usize = Encoding::max_len(MAX_SWIMMERS);
 
 /// Whether [`PolicyRef::act`] and friends use the fast rational `tanh`
 /// (feature `fast-math`) rather than `libm::tanhf`.

@@ -29,16 +29,21 @@ pub enum Encoding {
     /// [`Encoding::Full`], then the bearing `atan2(y_t - mean_y, x_t - mean_x)`:
     /// `3N + 4` values.
     FullBearing,
+    /// Target-relative: for each swimmer `x_i - x_t, y_i - y_t, absorbed_i` (1 or 0),
+    /// then `r_t`: `3N + 1` values. Not in the paper: a translation-invariant view
+    /// of the random-target task (one of the "best" settings of `trainer table`).
+    Relative,
 }
 
 impl Encoding {
     /// Every encoding, in the order of SPEC section 2.
-    pub const ALL: [Encoding; 5] = [
+    pub const ALL: [Encoding; 6] = [
         Encoding::Full,
         Encoding::Positions,
         Encoding::Mean,
         Encoding::MeanFree,
         Encoding::FullBearing,
+        Encoding::Relative,
     ];
 
     /// Length of the observation vector for `n` swimmers.
@@ -54,7 +59,26 @@ impl Encoding {
             Encoding::Positions => 2 * n + 3,
             Encoding::Mean | Encoding::MeanFree => 6,
             Encoding::FullBearing => 3 * n + 4,
+            Encoding::Relative => 3 * n + 1,
         }
+    }
+
+    /// The longest of all encodings for `n` swimmers (a buffer that fits any).
+    ///
+    /// ```
+    /// assert_eq!(sim::obs::Encoding::max_len(16), 52);
+    /// ```
+    pub const fn max_len(n: usize) -> usize {
+        let mut max = 0;
+        let mut k = 0;
+        while k < Encoding::ALL.len() {
+            let len = Encoding::ALL[k].len(n);
+            if len > max {
+                max = len;
+            }
+            k += 1;
+        }
+        max
     }
 
     /// The encoding's name as the CLI and exported files spell it.
@@ -65,6 +89,7 @@ impl Encoding {
             Encoding::Mean => "mean",
             Encoding::MeanFree => "mean-free",
             Encoding::FullBearing => "full-bearing",
+            Encoding::Relative => "relative",
         }
     }
 
@@ -214,6 +239,12 @@ pub fn encode(
             let bearing = crate::angle::wrap(libm::atan2f(view.target.y - my, view.target.x - mx));
             put(&mut xy.chain(phi).chain(target).chain([bearing]))
         }
+        Encoding::Relative => {
+            let (tx, ty) = (view.target.x, view.target.y);
+            let rows = view.x.iter().zip(view.y).zip(view.absorbed);
+            let rel = rows.flat_map(|((&x, &y), &a)| [x - tx, y - ty, if a { 1.0 } else { 0.0 }]);
+            put(&mut rel.chain([view.target.r]))
+        }
         Encoding::Mean | Encoding::MeanFree => {
             let all = |_: bool| true;
             let m = if encoding == Encoding::MeanFree {
@@ -350,6 +381,16 @@ mod tests {
         assert_eq!(encode(Encoding::MeanFree, &v, &mut out), Ok(6));
         assert_eq!(out[..2], [2.0, 3.0]);
         assert!((out[2] - core::f32::consts::FRAC_PI_4).abs() < 1e-6);
+    }
+
+    #[test]
+    fn relative_on_a_hand_built_state() {
+        let (x, y, phi) = ([11.0, 3.0], [20.5, 4.0], [0.0, 1.0]);
+        let v = view(&x, &y, &phi, &[true, false]);
+        let mut out = [f32::NAN; 8];
+        assert_eq!(encode(Encoding::Relative, &v, &mut out), Ok(7));
+        assert_eq!(out[..7], [1.0, 0.5, 1.0, -7.0, -16.0, 0.0, 5.0]);
+        assert_eq!(Encoding::Relative.len(16), 49);
     }
 
     #[test]

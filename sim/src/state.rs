@@ -145,7 +145,9 @@ impl State {
     /// assert_eq!(rho, [0.02, 0.02]);
     /// ```
     pub fn rho(&self, params: &Params, out: &mut [f32]) {
-        let n = self.len().min(out.len());
+        // min with y: a deserialized state (a checkpoint) can hold slices of
+        // different lengths, and this must not panic on it.
+        let n = self.len().min(self.y.len()).min(out.len());
         let (x, y, out) = (&self.x[..n], &self.y[..n], &mut out[..n]);
         out.fill(0.0);
         // Each pair once: for swimmer i the terms still arrive in ascending j
@@ -197,6 +199,15 @@ impl State {
         }
         params.validate()?;
         let n = self.len();
+        // Only a deserialized state (serde bypasses `new`) can get here with
+        // slices of different lengths: an error, not an out-of-bounds panic.
+        if self.y.len() != n || self.phi.len() != n || self.absorbed.len() != n {
+            return Err(SimError::LengthMismatch {
+                x: n,
+                y: self.y.len(),
+                phi: self.phi.len(),
+            });
+        }
         let mut rho = [0.0f32; MAX_SWIMMERS];
         self.rho(params, &mut rho);
 
@@ -548,6 +559,25 @@ mod tests {
                 truncated: false
             }
         );
+    }
+
+    /// serde bypasses `State::new`: a checkpoint can hold slices of different
+    /// lengths. Stepping it is an error, not an out-of-bounds panic.
+    #[cfg(feature = "serde")]
+    #[test]
+    fn a_deserialized_inconsistent_state_is_an_error() {
+        let s = State::new(&[0.0, 6.0], &[0.0, 0.0], &[0.0; 2], FAR).unwrap();
+        let mut v = serde_json::to_value(&s).unwrap();
+        v["y"] = serde_json::json!([0.0]);
+        let mut bad: State = serde_json::from_value(v).unwrap();
+        let before = bad.clone();
+        let mut rho = [0.0; 2];
+        bad.rho(&Params::default(), &mut rho);
+        assert_eq!(
+            bad.step(&Params::default(), 0.0),
+            Err(SimError::LengthMismatch { x: 2, y: 1, phi: 2 })
+        );
+        assert_eq!(bad, before);
     }
 
     #[test]

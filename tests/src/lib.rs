@@ -199,6 +199,7 @@ pub fn parse_exported(src: &str) -> Result<ParsedPolicy, String> {
         "Mean" => Encoding::Mean,
         "MeanFree" => Encoding::MeanFree,
         "FullBearing" => Encoding::FullBearing,
+        "Relative" => Encoding::Relative,
         other => return Err(format!("unknown encoding `{other}`")),
     };
     let unquote = |s: &str| s.trim().trim_matches('"').to_string();

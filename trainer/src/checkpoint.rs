@@ -33,7 +33,7 @@ pub const MAGIC: [u8; 8] = *b"SWNVCKPT";
 
 /// Version of the checkpoint layout this trainer writes and reads. Bump it whenever
 /// a serialized type changes shape.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 const HEADER: usize = 24;
 

@@ -136,6 +136,10 @@ pub struct TrainArgs {
     /// Number of swimmers (1..=64).
     #[arg(long, default_value_t = 4)]
     pub swimmers: usize,
+    /// Observation encoding instead of the preset's: full, positions, mean, mean-free,
+    /// full-bearing, or relative (target-relative positions and absorbed flags; ours).
+    #[arg(long)]
+    pub encoding: Option<String>,
     /// Learning algorithm.
     #[arg(long, value_enum, default_value_t = AlgoArg::Ppo)]
     pub algo: AlgoArg,
@@ -241,6 +245,11 @@ pub struct HyperArgs {
     /// RPO: half-width of the uniform perturbation of the action mean (--algo rpo only).
     #[arg(long, value_parser = finite_f32, default_value_t = RpoConfig::default().rpo_alpha)]
     pub rpo_alpha: f32,
+    /// Distance-based reward shaping coefficient c (0 = the paper's reward): the learner
+    /// also gets c * (gamma * Phi(s') - Phi(s)), Phi = minus the mean distance (um) of the
+    /// free swimmers to the target disc. Episodic returns stay swimmers absorbed.
+    #[arg(long, value_parser = finite_f32, default_value_t = 0.0)]
+    pub shaping: f32,
 }
 
 /// The physical constants of `sim::Params`; the defaults are the paper's.

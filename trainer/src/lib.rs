@@ -14,12 +14,12 @@ pub mod ppo;
 pub mod vecenv;
 
 // The command-line edge: scenarios, run directories and checkpoints, evaluation, export.
-pub mod simulate;
 pub mod checkpoint;
 pub mod cli;
 pub mod eval;
 pub mod export;
 pub mod run;
+pub mod simulate;
 
 // Results: the Table 1 sweep, figures and episode pictures.
 pub mod plots;

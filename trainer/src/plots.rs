@@ -66,7 +66,9 @@ pub fn thin(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
         return points.to_vec();
     }
     let step = (points.len() - 1) as f64 / (max - 1) as f64;
-    (0..max).map(|k| points[(k as f64 * step).round() as usize]).collect()
+    (0..max)
+        .map(|k| points[(k as f64 * step).round() as usize])
+        .collect()
 }
 
 fn temp_path(path: &Path) -> Result<PathBuf> {
@@ -75,13 +77,19 @@ fn temp_path(path: &Path) -> Result<PathBuf> {
         .and_then(|n| n.to_str())
         .ok_or_else(|| anyhow!("{} has no file name", path.display()))?;
     // Keep the extension last: plotters picks the image format from it.
-    Ok(path.with_file_name(format!(".{name}.tmp.{}", std::process::id()))
+    Ok(path
+        .with_file_name(format!(".{name}.tmp.{}", std::process::id()))
         .with_extension(path.extension().and_then(|e| e.to_str()).unwrap_or("png")))
 }
 
 /// Draws with `draw` into `path` (PNG, or SVG for a `.svg` path) of `size`
 /// pixels, atomically.
-fn draw_file(path: &Path, size: (u32, u32), draw: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>, draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<()>) -> Result<()> {
+fn draw_file(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>,
+    draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<()>,
+) -> Result<()> {
     register_font();
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -96,7 +104,9 @@ fn draw_file(path: &Path, size: (u32, u32), draw: impl Fn(&DrawingArea<BitMapBac
         draw(&root).and_then(|_| root.present().map_err(|e| anyhow!("{e}")))
     };
     match result {
-        Ok(()) => std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display())),
+        Ok(()) => {
+            std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
+        }
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);
             Err(e.context(format!("cannot draw {}", path.display())))
@@ -147,16 +157,27 @@ where
         .x_desc(&panel.x_label)
         .y_desc(&panel.y_label)
         .label_style((FONT, 13))
-        .x_label_formatter(&|v| if v.abs() >= 1e5 { format!("{:.1}M", v / 1e6) } else { format!("{v:.0}") })
+        .x_label_formatter(&|v| {
+            if v.abs() >= 1e5 {
+                format!("{:.1}M", v / 1e6)
+            } else {
+                format!("{v:.0}")
+            }
+        })
         .draw()
         .map_err(|e| anyhow!("{e}"))?;
     for (k, s) in panel.series.iter().enumerate() {
         let colour = COLOURS[k % COLOURS.len()];
         chart
-            .draw_series(LineSeries::new(s.points.iter().copied(), colour.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                s.points.iter().copied(),
+                colour.stroke_width(2),
+            ))
             .map_err(|e| anyhow!("{e}"))?
             .label(&s.label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+            });
     }
     if panel.series.iter().any(|s| !s.label.is_empty()) {
         chart
@@ -171,7 +192,12 @@ where
     Ok(())
 }
 
-fn draw_panels<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, title: &str, panels: &[Panel], cols: usize) -> Result<()>
+fn draw_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    panels: &[Panel],
+    cols: usize,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -190,7 +216,12 @@ pub fn figure(path: &Path, title: &str, panels: &[Panel], cols: usize) -> Result
     let cols = cols.clamp(1, panels.len().max(1));
     let rows = panels.len().div_ceil(cols).max(1) as u32;
     let size = (520 * cols as u32, 380 * rows + 40);
-    draw_file(path, size, |r| draw_panels(r, title, panels, cols), |r| draw_panels(r, title, panels, cols))
+    draw_file(
+        path,
+        size,
+        |r| draw_panels(r, title, panels, cols),
+        |r| draw_panels(r, title, panels, cols),
+    )
 }
 
 /// The recorded states of one episode, for [`episode`].
@@ -206,7 +237,11 @@ pub struct Trajectory {
     pub theta_m: Vec<f32>,
 }
 
-fn draw_episode<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, title: &str, t: &Trajectory) -> Result<()>
+fn draw_episode<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    t: &Trajectory,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -234,7 +269,13 @@ where
         .y_label_area_size(48)
         .build_cartesian_2d((cx - half)..(cx + half), (cy - half)..(cy + half))
         .map_err(|e| anyhow!("{e}"))?;
-    chart.configure_mesh().label_style((FONT, 13)).x_desc("x (um)").y_desc("y (um)").draw().map_err(|e| anyhow!("{e}"))?;
+    chart
+        .configure_mesh()
+        .label_style((FONT, 13))
+        .x_desc("x (um)")
+        .y_desc("y (um)")
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
     // The target: a filled disc drawn as a polygon in data coordinates.
     let disc: Vec<(f64, f64)> = (0..=96)
         .map(|k| {
@@ -243,27 +284,58 @@ where
         })
         .collect();
     chart
-        .draw_series(std::iter::once(Polygon::new(disc.clone(), RGBColor(173, 216, 230).mix(0.6).filled())))
+        .draw_series(std::iter::once(Polygon::new(
+            disc.clone(),
+            RGBColor(173, 216, 230).mix(0.6).filled(),
+        )))
         .map_err(|e| anyhow!("{e}"))?;
-    chart.draw_series(std::iter::once(PathElement::new(disc, RGBColor(70, 130, 180).stroke_width(2)))).map_err(|e| anyhow!("{e}"))?;
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            disc,
+            RGBColor(70, 130, 180).stroke_width(2),
+        )))
+        .map_err(|e| anyhow!("{e}"))?;
     let last = t.absorbed.last();
     for i in 0..n {
         let colour = COLOURS[i % COLOURS.len()];
-        let path: Vec<(f64, f64)> = t.positions.iter().filter_map(|f| f.get(i)).map(|&(x, y)| (x as f64, y as f64)).collect();
-        chart.draw_series(std::iter::once(PathElement::new(path.clone(), colour.mix(0.8).stroke_width(1)))).map_err(|e| anyhow!("{e}"))?;
+        let path: Vec<(f64, f64)> = t
+            .positions
+            .iter()
+            .filter_map(|f| f.get(i))
+            .map(|&(x, y)| (x as f64, y as f64))
+            .collect();
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                path.clone(),
+                colour.mix(0.8).stroke_width(1),
+            )))
+            .map_err(|e| anyhow!("{e}"))?;
         if let Some(&start) = path.first() {
-            chart.draw_series(std::iter::once(Circle::new(start, 3, colour.filled()))).map_err(|e| anyhow!("{e}"))?;
+            chart
+                .draw_series(std::iter::once(Circle::new(start, 3, colour.filled())))
+                .map_err(|e| anyhow!("{e}"))?;
         }
         if let Some(&end) = path.last() {
             let absorbed = last.and_then(|a| a.get(i)).copied().unwrap_or(false);
-            let marker = if absorbed { BLACK.filled() } else { RED.stroke_width(2) };
-            chart.draw_series(std::iter::once(Cross::new(end, 4, marker))).map_err(|e| anyhow!("{e}"))?;
+            let marker = if absorbed {
+                BLACK.filled()
+            } else {
+                RED.stroke_width(2)
+            };
+            chart
+                .draw_series(std::iter::once(Cross::new(end, 4, marker)))
+                .map_err(|e| anyhow!("{e}"))?;
         }
     }
 
     let (top, bottom) = right.split_vertically((50).percent_height());
     let steps = t.absorbed.len().saturating_sub(1).max(1) as f64;
-    let counts: Vec<(f64, f64)> = t.absorbed.iter().enumerate().map(|(k, a)| (k as f64, a.iter().filter(|&&b| b).count() as f64)).collect();
+    let counts: Vec<(f64, f64)> = t
+        .absorbed
+        .iter()
+        .enumerate()
+        .map(|(k, a)| (k as f64, a.iter().filter(|&&b| b).count() as f64))
+        .collect();
     let mut c2 = ChartBuilder::on(&top)
         .caption("absorbed swimmers", (FONT, 18))
         .margin(10)
@@ -271,9 +343,19 @@ where
         .y_label_area_size(40)
         .build_cartesian_2d(0.0..steps, 0.0..(n as f64 + 0.5))
         .map_err(|e| anyhow!("{e}"))?;
-    c2.configure_mesh().label_style((FONT, 13)).x_desc("step").draw().map_err(|e| anyhow!("{e}"))?;
-    c2.draw_series(LineSeries::new(counts, COLOURS[2].stroke_width(2))).map_err(|e| anyhow!("{e}"))?;
-    let theta: Vec<(f64, f64)> = t.theta_m.iter().enumerate().map(|(k, &a)| (k as f64, a as f64)).collect();
+    c2.configure_mesh()
+        .label_style((FONT, 13))
+        .x_desc("step")
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    c2.draw_series(LineSeries::new(counts, COLOURS[2].stroke_width(2)))
+        .map_err(|e| anyhow!("{e}"))?;
+    let theta: Vec<(f64, f64)> = t
+        .theta_m
+        .iter()
+        .enumerate()
+        .map(|(k, &a)| (k as f64, a as f64))
+        .collect();
     let mut c3 = ChartBuilder::on(&bottom)
         .caption("field angle theta_m (rad)", (FONT, 18))
         .margin(10)
@@ -281,8 +363,13 @@ where
         .y_label_area_size(40)
         .build_cartesian_2d(0.0..steps, -3.3..3.3)
         .map_err(|e| anyhow!("{e}"))?;
-    c3.configure_mesh().label_style((FONT, 13)).x_desc("step").draw().map_err(|e| anyhow!("{e}"))?;
-    c3.draw_series(LineSeries::new(theta, COLOURS[0].stroke_width(1))).map_err(|e| anyhow!("{e}"))?;
+    c3.configure_mesh()
+        .label_style((FONT, 13))
+        .x_desc("step")
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    c3.draw_series(LineSeries::new(theta, COLOURS[0].stroke_width(1)))
+        .map_err(|e| anyhow!("{e}"))?;
     Ok(())
 }
 
@@ -292,7 +379,12 @@ pub fn episode(path: &Path, title: &str, trajectory: &Trajectory) -> Result<()> 
     if trajectory.positions.is_empty() {
         return Err(anyhow!("the episode has no recorded step"));
     }
-    draw_file(path, (1200, 720), |r| draw_episode(r, title, trajectory), |r| draw_episode(r, title, trajectory))
+    draw_file(
+        path,
+        (1200, 720),
+        |r| draw_episode(r, title, trajectory),
+        |r| draw_episode(r, title, trajectory),
+    )
 }
 
 #[cfg(test)]
@@ -302,7 +394,10 @@ mod tests {
     #[test]
     fn rolling_mean_by_hand() {
         let p = [(0.0, 1.0), (1.0, 3.0), (2.0, 5.0), (3.0, 7.0)];
-        assert_eq!(rolling_mean(&p, 2), vec![(0.0, 1.0), (1.0, 2.0), (2.0, 4.0), (3.0, 6.0)]);
+        assert_eq!(
+            rolling_mean(&p, 2),
+            vec![(0.0, 1.0), (1.0, 2.0), (2.0, 4.0), (3.0, 6.0)]
+        );
         assert_eq!(thin(&p, 2), vec![(0.0, 1.0), (3.0, 7.0)]);
     }
 
@@ -313,7 +408,10 @@ mod tests {
             title: "(a) return".into(),
             x_label: "steps".into(),
             y_label: "return".into(),
-            series: vec![Series { label: "4 swimmers".into(), points: vec![(0.0, 0.0), (1e6, 4.0)] }],
+            series: vec![Series {
+                label: "4 swimmers".into(),
+                points: vec![(0.0, 0.0), (1e6, 4.0)],
+            }],
         };
         for name in ["f.png", "f.svg"] {
             let path = dir.path().join(name);
@@ -323,7 +421,16 @@ mod tests {
         }
         let png = std::fs::read(dir.path().join("f.png")).unwrap();
         assert_eq!(&png[1..4], b"PNG");
-        let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains("tmp")).collect();
+        let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .filter(|e| {
+                e.as_ref()
+                    .unwrap()
+                    .file_name()
+                    .to_string_lossy()
+                    .contains("tmp")
+            })
+            .collect();
         assert!(leftovers.is_empty());
         let t = Trajectory {
             positions: vec![vec![(0.0, 0.0), (6.0, 0.0)], vec![(1.0, 0.0), (7.0, 0.0)]],

@@ -293,6 +293,9 @@ pub struct TrainConfig {
     pub env: EnvConfig,
     /// Target curriculum (`env-2-omc`), applied before each reset.
     pub curriculum: Option<Curriculum>,
+    /// Coefficient of the distance-based reward shaping (0 = the paper's reward only);
+    /// see [`crate::vecenv::VecEnv::with_shaping`].
+    pub shaping: f32,
 }
 
 impl TrainConfig {
@@ -303,6 +306,7 @@ impl TrainConfig {
             algo: AlgoConfig::defaults(algo, preset),
             env: EnvConfig::preset(preset, swimmers),
             curriculum: preset.curriculum(),
+            shaping: 0.0,
         }
     }
 }
@@ -349,7 +353,7 @@ pub enum TrainError {
 
 /// What one iteration did, for logging (cleanRL's scalars; the losses are those of the
 /// last minibatch, the clip fraction the mean over all minibatches).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct IterationStats {
     /// The iteration just done (from 1).
     pub iteration: u64,
@@ -488,7 +492,8 @@ impl Trainer {
                 });
             }
         }
-        let mut envs = VecEnv::new(config.env, ppo.num_envs, ppo.gamma, config.curriculum)?;
+        let mut envs = VecEnv::new(config.env, ppo.num_envs, ppo.gamma, config.curriculum)?
+            .with_shaping(config.shaping)?;
         let obs_len = envs.obs_len();
         let mut rng = Pcg64::seed_from_u64(ppo.seed);
         // cleanRL builds the critic before the actor.

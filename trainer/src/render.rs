@@ -15,7 +15,11 @@ use crate::run::Checkpoint;
 
 /// Runs the episode of reset seed `episode_seed` with `controller` in the
 /// evaluation environment of `ck` and records every state.
-pub fn record(controller: &dyn Controller, ck: &Checkpoint, episode_seed: u64) -> Result<Trajectory> {
+pub fn record(
+    controller: &dyn Controller,
+    ck: &Checkpoint,
+    episode_seed: u64,
+) -> Result<Trajectory> {
     let (env_cfg, half_width) = eval::eval_env(&ck.config)?;
     let mut env = SwarmEnv::new(env_cfg).context("cannot build the environment")?;
     if let Some(w) = half_width {
@@ -24,10 +28,20 @@ pub fn record(controller: &dyn Controller, ck: &Checkpoint, episode_seed: u64) -
     env.reset(Some(episode_seed))?;
     let frame = |env: &SwarmEnv| {
         let s = env.state();
-        (s.x().iter().zip(s.y()).map(|(&x, &y)| (x, y)).collect::<Vec<_>>(), s.absorbed().to_vec())
+        (
+            s.x()
+                .iter()
+                .zip(s.y())
+                .map(|(&x, &y)| (x, y))
+                .collect::<Vec<_>>(),
+            s.absorbed().to_vec(),
+        )
     };
     let t = env.state().target;
-    let mut traj = Trajectory { target: (t.x, t.y, t.r), ..Trajectory::default() };
+    let mut traj = Trajectory {
+        target: (t.x, t.y, t.r),
+        ..Trajectory::default()
+    };
     let (p, a) = frame(&env);
     traj.positions.push(p);
     traj.absorbed.push(a);
@@ -54,7 +68,10 @@ pub fn render(run: &Path, out: &Path, episode: u32, seed: Option<u64>) -> Result
     let s = eval::episode_seed(seed.unwrap_or(ck.config.seed()), episode);
     let traj = record(&policy, &ck, s).with_context(|| format!("episode with reset seed {s}"))?;
     let n = traj.positions[0].len();
-    let absorbed = traj.absorbed.last().map_or(0, |a| a.iter().filter(|&&b| b).count());
+    let absorbed = traj
+        .absorbed
+        .last()
+        .map_or(0, |a| a.iter().filter(|&&b| b).count());
     let steps = traj.theta_m.len();
     let title = format!(
         "{}: {absorbed} of {n} swimmers absorbed in {steps} steps ({:.1} s), reset seed {s}",

@@ -205,7 +205,7 @@ impl Checkpoint {
     /// The policy's input and the configuration agree (preset encoding, swimmers).
     pub fn check_shapes(&self) -> Result<()> {
         let cfg = &self.config;
-        let preset = cfg.preset()?;
+        cfg.preset()?;
         let env = &cfg.train.env;
         if env.swimmers != cfg.swimmers {
             bail!(
@@ -214,15 +214,8 @@ impl Checkpoint {
                 env.swimmers
             );
         }
-        if env.encoding != preset.encoding() {
-            bail!(
-                "preset {} uses `{}` observations but the run's environment uses `{}`",
-                cfg.preset,
-                preset.encoding().name(),
-                env.encoding.name()
-            );
-        }
-        let obs = preset.encoding().len(cfg.swimmers);
+        // The run's own encoding: the preset's, or the one given with --encoding.
+        let obs = env.encoding.len(cfg.swimmers);
         let actor = self.trainer.actor();
         if actor.input_len() != obs || actor.output_len() != 1 {
             bail!(
@@ -308,6 +301,18 @@ pub fn build_config(args: &TrainArgs) -> Result<RunConfig> {
                 bail!("--rpo-alpha applies to --algo rpo only");
             }
         }
+    }
+    if !(h.shaping >= 0.0) {
+        bail!("--shaping must be non-negative, got {}", h.shaping);
+    }
+    train.shaping = h.shaping;
+    if let Some(name) = &args.encoding {
+        train.env.encoding = sim::obs::Encoding::from_name(name).ok_or_else(|| {
+            anyhow::anyhow!(
+                "unknown encoding `{name}`: use one of {}",
+                sim::obs::Encoding::ALL.map(|e| e.name()).join(", ")
+            )
+        })?;
     }
     let ph = &args.physics;
     let params = &mut train.env.params;

@@ -47,12 +47,22 @@ impl Cell {
 
     /// Label used in tables and curve files.
     pub fn label(&self) -> String {
-        format!("{} n={} {}", self.preset, self.swimmers, self.algo.to_uppercase())
+        format!(
+            "{} n={} {}",
+            self.preset,
+            self.swimmers,
+            self.algo.to_uppercase()
+        )
     }
 }
 
 const fn cell(preset: &'static str, swimmers: usize, algo: &'static str, paper: f64) -> Cell {
-    Cell { preset, swimmers, algo, paper }
+    Cell {
+        preset,
+        swimmers,
+        algo,
+        paper,
+    }
 }
 
 /// The 33 cells of the paper's Table 1, with the values the paper reports.
@@ -134,7 +144,13 @@ pub struct RunResult {
     pub train_seconds: f64,
 }
 
-fn train_args(cell: &Cell, seed: u64, dir: &Path, opts: &TableOptions, resume: bool) -> Result<TrainArgs> {
+fn train_args(
+    cell: &Cell,
+    seed: u64,
+    dir: &Path,
+    opts: &TableOptions,
+    resume: bool,
+) -> Result<TrainArgs> {
     let mut argv: Vec<String> = vec!["trainer".into(), "train".into()];
     if resume {
         argv.extend(["--resume".into(), dir.display().to_string()]);
@@ -160,8 +176,13 @@ fn train_args(cell: &Cell, seed: u64, dir: &Path, opts: &TableOptions, resume: b
         }
         argv.extend(opts.extra.iter().cloned());
     }
-    argv.extend(["--no-progress".into(), "--eval-episodes".into(), opts.eval_episodes.to_string()]);
-    let cli = <Cli as clap::Parser>::try_parse_from(&argv).map_err(|e| anyhow!("bad run options {argv:?}: {e}"))?;
+    argv.extend([
+        "--no-progress".into(),
+        "--eval-episodes".into(),
+        opts.eval_episodes.to_string(),
+    ]);
+    let cli = <Cli as clap::Parser>::try_parse_from(&argv)
+        .map_err(|e| anyhow!("bad run options {argv:?}: {e}"))?;
     match cli.command {
         Some(Command::Train(a)) => Ok(*a),
         _ => bail!("internal: table run options did not parse as `train`"),
@@ -219,20 +240,36 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
         .with_context(|| format!("cannot create the output folder {}", opts.out.display()))?;
     let cells: Vec<Cell> = CELLS
         .iter()
-        .filter(|c| opts.only.as_ref().is_none_or(|o| c.label().contains(o.as_str()) || c.run_name(0).contains(o.as_str())))
+        .filter(|c| {
+            opts.only.as_ref().is_none_or(|o| {
+                c.label().contains(o.as_str()) || c.run_name(0).contains(o.as_str())
+            })
+        })
         .copied()
         .collect();
     if cells.is_empty() {
         bail!("--only {:?} matches no cell", opts.only);
     }
-    let jobs: Vec<(usize, u64)> = (0..cells.len()).flat_map(|c| (1..=opts.seeds).map(move |s| (c, s))).collect();
+    let jobs: Vec<(usize, u64)> = (0..cells.len())
+        .flat_map(|c| (1..=opts.seeds).map(move |s| (c, s)))
+        .collect();
     let start = Instant::now();
     let bar = ProgressBar::new(jobs.len() as u64);
     bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} runs, ETA {eta} {msg}")
-            .map_err(|e| anyhow!("{e}"))?
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} runs, ETA {eta} {msg}",
+        )
+        .map_err(|e| anyhow!("{e}"))?
+        .progress_chars("=> "),
     );
+    // Without a terminal the bar is hidden and its println is dropped: log to stderr.
+    let say = |line: String| {
+        if bar.is_hidden() {
+            eprintln!("{line}")
+        } else {
+            bar.println(line)
+        }
+    };
     let next = AtomicUsize::new(0);
     let results: Mutex<BTreeMap<(usize, u64), RunResult>> = Mutex::new(BTreeMap::new());
     let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
@@ -245,7 +282,7 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
                 bar.set_message(cell.run_name(seed));
                 match run_one(cell, seed, opts) {
                     Ok(r) => {
-                        bar.println(format!(
+                        say(format!(
                             "{:<28} return {:5.2}  eval {:5.2} ({:3.0}% all)  {:.0} s",
                             r.run,
                             r.return_last100,
@@ -256,8 +293,11 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
                         results.lock().map(|mut m| m.insert((c, seed), r)).ok();
                     }
                     Err(e) => {
-                        bar.println(format!("{}: FAILED: {e:#}", cell.run_name(seed)));
-                        errors.lock().map(|mut v| v.push(format!("{}: {e:#}", cell.run_name(seed)))).ok();
+                        say(format!("{}: FAILED: {e:#}", cell.run_name(seed)));
+                        errors
+                            .lock()
+                            .map(|mut v| v.push(format!("{}: {e:#}", cell.run_name(seed))))
+                            .ok();
                     }
                 }
                 bar.inc(1);
@@ -266,17 +306,30 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
     });
     bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
-    let results = results.into_inner().map_err(|_| anyhow!("a run thread panicked"))?;
-    let errors = errors.into_inner().map_err(|_| anyhow!("a run thread panicked"))?;
+    let results = results
+        .into_inner()
+        .map_err(|_| anyhow!("a run thread panicked"))?;
+    let errors = errors
+        .into_inner()
+        .map_err(|_| anyhow!("a run thread panicked"))?;
 
     let md = write_outputs(opts, &cells, &results, wall)?;
     if !errors.is_empty() {
-        bail!("{} run(s) failed (the table shows the rest):\n{}", errors.len(), errors.join("\n"));
+        bail!(
+            "{} run(s) failed (the table shows the rest):\n{}",
+            errors.len(),
+            errors.join("\n")
+        );
     }
     Ok(md)
 }
 
-fn write_outputs(opts: &TableOptions, cells: &[Cell], results: &BTreeMap<(usize, u64), RunResult>, wall: f64) -> Result<PathBuf> {
+fn write_outputs(
+    opts: &TableOptions,
+    cells: &[Cell],
+    results: &BTreeMap<(usize, u64), RunResult>,
+    wall: f64,
+) -> Result<PathBuf> {
     let mut md = String::new();
     let _ = writeln!(md, "# Table 1, reproduced\n");
     let _ = writeln!(
@@ -297,7 +350,10 @@ fn write_outputs(opts: &TableOptions, cells: &[Cell], results: &BTreeMap<(usize,
         opts.eval_episodes,
     );
     let _ = writeln!(md, "| preset | N | algo | paper | return (ours) | eval absorbed | eval all-in | baseline absorbed | baseline all-in | steps | train time per run |");
-    let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    let _ = writeln!(
+        md,
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    );
     let mut csv = String::from("preset,swimmers,algo,seed,paper,return_last100,eval_absorbed,eval_success,baseline_absorbed,baseline_success,steps,train_seconds\n");
     for (c, cell) in cells.iter().enumerate() {
         let runs: Vec<&RunResult> = results.range((c, 0)..(c + 1, 0)).map(|(_, r)| r).collect();
@@ -305,15 +361,34 @@ fn write_outputs(opts: &TableOptions, cells: &[Cell], results: &BTreeMap<(usize,
             let _ = writeln!(
                 csv,
                 "{},{},{},{},{},{},{},{},{},{},{},{:.1}",
-                cell.preset, cell.swimmers, cell.algo, r.seed, cell.paper, r.return_last100, r.eval_absorbed,
-                r.eval_success, r.baseline_absorbed, r.baseline_success, r.steps, r.train_seconds
+                cell.preset,
+                cell.swimmers,
+                cell.algo,
+                r.seed,
+                cell.paper,
+                r.return_last100,
+                r.eval_absorbed,
+                r.eval_success,
+                r.baseline_absorbed,
+                r.baseline_success,
+                r.steps,
+                r.train_seconds
             );
         }
         if runs.is_empty() {
-            let _ = writeln!(md, "| {} | {} | {} | {} | (no finished run) | | | | | | |", cell.preset, cell.swimmers, cell.algo.to_uppercase(), cell.paper);
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | (no finished run) | | | | | | |",
+                cell.preset,
+                cell.swimmers,
+                cell.algo.to_uppercase(),
+                cell.paper
+            );
             continue;
         }
-        let col = |f: &dyn Fn(&RunResult) -> f64| mean_std(&runs.iter().map(|r| f(r)).collect::<Vec<_>>());
+        let col = |f: &dyn Fn(&RunResult) -> f64| {
+            mean_std(&runs.iter().map(|r| f(r)).collect::<Vec<_>>())
+        };
         let (ret, ret_sd) = col(&|r| r.return_last100);
         let (ev, ev_sd) = col(&|r| r.eval_absorbed);
         let (evs, _) = col(&|r| r.eval_success);
@@ -334,7 +409,10 @@ fn write_outputs(opts: &TableOptions, cells: &[Cell], results: &BTreeMap<(usize,
         );
     }
     let n_seeds = opts.seeds;
-    let _ = writeln!(md, "\nSeeds per cell: {n_seeds}. Per-run figures: `runs.csv`; learning curves: `curves/`.");
+    let _ = writeln!(
+        md,
+        "\nSeeds per cell: {n_seeds}. Per-run figures: `runs.csv`; learning curves: `curves/`."
+    );
     write_curves_and_figures(opts, cells)?;
     for file in FIGURES {
         if opts.out.join(file).exists() {
@@ -352,7 +430,12 @@ fn write_outputs(opts: &TableOptions, cells: &[Cell], results: &BTreeMap<(usize,
 fn cell_episodes(opts: &TableOptions, cell: &Cell) -> Vec<Vec<(f64, f64, f64)>> {
     (1..=opts.seeds)
         .filter_map(|s| Checkpoint::load(&opts.out.join("runs").join(cell.run_name(s))).ok())
-        .map(|ck| ck.episodes.iter().map(|e| (e.global_step as f64, e.ret as f64, e.length as f64)).collect())
+        .map(|ck| {
+            ck.episodes
+                .iter()
+                .map(|e| (e.global_step as f64, e.ret as f64, e.length as f64))
+                .collect()
+        })
         .collect()
 }
 
@@ -363,7 +446,10 @@ fn averaged_curve(seeds: &[Vec<(f64, f64, f64)>], col: usize, steps: u64) -> Vec
     let per_seed: Vec<Vec<(f64, f64)>> = seeds
         .iter()
         .map(|eps| {
-            let pts: Vec<(f64, f64)> = eps.iter().map(|e| (e.0, if col == 1 { e.1 } else { e.2 })).collect();
+            let pts: Vec<(f64, f64)> = eps
+                .iter()
+                .map(|e| (e.0, if col == 1 { e.1 } else { e.2 }))
+                .collect();
             plots::rolling_mean(&pts, 100)
         })
         .filter(|c| !c.is_empty())
@@ -380,11 +466,17 @@ fn averaged_curve(seeds: &[Vec<(f64, f64, f64)>], col: usize, steps: u64) -> Vec
 }
 
 /// The figures `trainer table` draws, in the paper's order.
-pub const FIGURES: [&str; 4] = ["fig2_env0.png", "fig3_env1.png", "fig4_env2.png", "fig5_env2_variants.png"];
+pub const FIGURES: [&str; 4] = [
+    "fig2_env0.png",
+    "fig3_env1.png",
+    "fig4_env2.png",
+    "fig5_env2_variants.png",
+];
 
 fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
     let curves_dir = opts.out.join("curves");
-    std::fs::create_dir_all(&curves_dir).with_context(|| format!("cannot create {}", curves_dir.display()))?;
+    std::fs::create_dir_all(&curves_dir)
+        .with_context(|| format!("cannot create {}", curves_dir.display()))?;
     let mut by_cell: BTreeMap<String, (Vec<(f64, f64)>, Vec<(f64, f64)>)> = BTreeMap::new();
     for cell in cells {
         let seeds = cell_episodes(opts, cell);
@@ -397,35 +489,63 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
                 let _ = writeln!(csv, "{},{},{},{}", k + 1, e.0, e.1, e.2);
             }
         }
-        write_atomic(&curves_dir.join(format!("{}.csv", cell.run_name(0).trim_end_matches("-s0"))), csv.as_bytes())?;
+        write_atomic(
+            &curves_dir.join(format!("{}.csv", cell.run_name(0).trim_end_matches("-s0"))),
+            csv.as_bytes(),
+        )?;
         by_cell.insert(
             cell.run_name(0),
-            (averaged_curve(&seeds, 1, opts.steps), averaged_curve(&seeds, 2, opts.steps)),
+            (
+                averaged_curve(&seeds, 1, opts.steps),
+                averaged_curve(&seeds, 2, opts.steps),
+            ),
         );
     }
-    let series = |preset: &str, algo: &str, col: usize, label: &dyn Fn(usize) -> String| -> Vec<Series> {
-        cells
-            .iter()
-            .filter(|c| c.preset == preset && c.algo == algo)
-            .filter_map(|c| {
-                by_cell.get(&c.run_name(0)).map(|(ret, len)| Series {
-                    label: label(c.swimmers),
-                    points: if col == 1 { ret.clone() } else { len.clone() },
+    let series =
+        |preset: &str, algo: &str, col: usize, label: &dyn Fn(usize) -> String| -> Vec<Series> {
+            cells
+                .iter()
+                .filter(|c| c.preset == preset && c.algo == algo)
+                .filter_map(|c| {
+                    by_cell.get(&c.run_name(0)).map(|(ret, len)| Series {
+                        label: label(c.swimmers),
+                        points: if col == 1 { ret.clone() } else { len.clone() },
+                    })
                 })
-            })
-            .collect()
-    };
+                .collect()
+        };
     let swimmers = |n: usize| format!("{n} swimmers");
-    let panel = |title: &str, y: &str, s: Vec<Series>| Panel { title: title.into(), x_label: "environment steps".into(), y_label: y.into(), series: s };
+    let panel = |title: &str, y: &str, s: Vec<Series>| Panel {
+        title: title.into(),
+        x_label: "environment steps".into(),
+        y_label: y.into(),
+        series: s,
+    };
     let figs: [(&str, &str, Vec<Panel>, usize); 3] = [
         (
             "fig2_env0.png",
             "env-0: fixed target, full state",
             vec![
-                panel("(a) episodic length, PPO", "steps", series("env-0", "ppo", 2, &swimmers)),
-                panel("(b) episodic return, PPO", "absorbed", series("env-0", "ppo", 1, &swimmers)),
-                panel("(c) episodic length, RPO", "steps", series("env-0", "rpo", 2, &swimmers)),
-                panel("(d) episodic return, RPO", "absorbed", series("env-0", "rpo", 1, &swimmers)),
+                panel(
+                    "(a) episodic length, PPO",
+                    "steps",
+                    series("env-0", "ppo", 2, &swimmers),
+                ),
+                panel(
+                    "(b) episodic return, PPO",
+                    "absorbed",
+                    series("env-0", "ppo", 1, &swimmers),
+                ),
+                panel(
+                    "(c) episodic length, RPO",
+                    "steps",
+                    series("env-0", "rpo", 2, &swimmers),
+                ),
+                panel(
+                    "(d) episodic return, RPO",
+                    "absorbed",
+                    series("env-0", "rpo", 1, &swimmers),
+                ),
             ],
             2,
         ),
@@ -433,12 +553,36 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
             "fig3_env1.png",
             "state modification: episodic return",
             vec![
-                panel("(a) PPO, env-1a", "absorbed", series("env-1a", "ppo", 1, &swimmers)),
-                panel("(b) PPO, env-1b", "absorbed", series("env-1b", "ppo", 1, &swimmers)),
-                panel("(c) PPO, env-1c", "absorbed", series("env-1c", "ppo", 1, &swimmers)),
-                panel("(d) RPO, env-1a", "absorbed", series("env-1a", "rpo", 1, &swimmers)),
-                panel("(e) RPO, env-1b", "absorbed", series("env-1b", "rpo", 1, &swimmers)),
-                panel("(f) RPO, env-1c", "absorbed", series("env-1c", "rpo", 1, &swimmers)),
+                panel(
+                    "(a) PPO, env-1a",
+                    "absorbed",
+                    series("env-1a", "ppo", 1, &swimmers),
+                ),
+                panel(
+                    "(b) PPO, env-1b",
+                    "absorbed",
+                    series("env-1b", "ppo", 1, &swimmers),
+                ),
+                panel(
+                    "(c) PPO, env-1c",
+                    "absorbed",
+                    series("env-1c", "ppo", 1, &swimmers),
+                ),
+                panel(
+                    "(d) RPO, env-1a",
+                    "absorbed",
+                    series("env-1a", "rpo", 1, &swimmers),
+                ),
+                panel(
+                    "(e) RPO, env-1b",
+                    "absorbed",
+                    series("env-1b", "rpo", 1, &swimmers),
+                ),
+                panel(
+                    "(f) RPO, env-1c",
+                    "absorbed",
+                    series("env-1c", "rpo", 1, &swimmers),
+                ),
             ],
             3,
         ),
@@ -457,13 +601,23 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
             plots::figure(&opts.out.join(file), title, &panels, cols)?;
         }
     }
-    let variants: Vec<Series> = [("env-2", 16, "rpo_16"), ("env-2-om", 16, "rpo_16_om"), ("env-2-omc", 16, "rpo_16_omc"), ("env-2-omc", 25, "rpo_25_omc")]
-        .iter()
-        .filter_map(|&(p, n, label)| {
-            let c = cells.iter().find(|c| c.preset == p && c.swimmers == n && c.algo == "rpo")?;
-            by_cell.get(&c.run_name(0)).map(|(ret, _)| Series { label: label.into(), points: ret.clone() })
+    let variants: Vec<Series> = [
+        ("env-2", 16, "rpo_16"),
+        ("env-2-om", 16, "rpo_16_om"),
+        ("env-2-omc", 16, "rpo_16_omc"),
+        ("env-2-omc", 25, "rpo_25_omc"),
+    ]
+    .iter()
+    .filter_map(|&(p, n, label)| {
+        let c = cells
+            .iter()
+            .find(|c| c.preset == p && c.swimmers == n && c.algo == "rpo")?;
+        by_cell.get(&c.run_name(0)).map(|(ret, _)| Series {
+            label: label.into(),
+            points: ret.clone(),
         })
-        .collect();
+    })
+    .collect();
     if !variants.is_empty() {
         plots::figure(
             &opts.out.join("fig5_env2_variants.png"),

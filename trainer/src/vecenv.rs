@@ -56,8 +56,27 @@ pub struct VecEnv {
     curriculum: Option<Curriculum>,
     episodes_finished: u64,
     obs_len: usize,
+    /// Coefficient of the distance-based shaping term (0: none).
+    shaping: f32,
+    /// Shaping potential of each environment's current state.
+    potential: Vec<f32>,
     #[serde(skip)]
     raw: Vec<f32>,
+}
+
+/// The shaping potential of a state: minus the mean distance (um) of the swimmers
+/// to the target disc, absorbed swimmers counting 0. It rises as the swarm closes
+/// in and is continuous when a swimmer is absorbed.
+pub fn potential(state: &sim::State) -> f32 {
+    let t = state.target;
+    let mut sum = 0.0f32;
+    for ((&x, &y), &absorbed) in state.x().iter().zip(state.y()).zip(state.absorbed()) {
+        if !absorbed {
+            let d = libm::hypotf(x - t.x, y - t.y) - t.r;
+            sum += if d > 0.0 { d } else { 0.0 };
+        }
+    }
+    -sum / state.len().max(1) as f32
 }
 
 impl VecEnv {
@@ -90,8 +109,30 @@ impl VecEnv {
             curriculum,
             episodes_finished: 0,
             obs_len,
+            shaping: 0.0,
+            potential: vec![0.0; num_envs],
             raw: vec![0.0; obs_len],
         })
+    }
+
+    /// Adds distance progress to the reward the learner sees (not to the recorded
+    /// episodic return): `c * (Phi(s') - Phi(s))` with [`potential`] `Phi`, so an
+    /// episode's shaping sums to `c * (Phi(end) - Phi(start))`. This is the
+    /// distance-based reward the paper proposes as future work; `c = 0` is the
+    /// paper's reward. Why not the discounted form `gamma Phi(s') - Phi(s)` with
+    /// `Phi(end) = 0`: it pays `c * d` in the step the swarm runs out of range and
+    /// `c (1 - gamma) d` per step for staying far, and in practice taught the
+    /// swarm to flee (env-0, 9 swimmers, PPO seed 1: return 0).
+    pub fn with_shaping(mut self, c: f32) -> Result<Self, SimError> {
+        if !(c.is_finite() && c >= 0.0) {
+            return Err(SimError::BadParameter {
+                name: "shaping",
+                value: c,
+                why: "must be finite and non-negative",
+            });
+        }
+        self.shaping = c;
+        Ok(self)
     }
 
     /// Number of parallel environments.
@@ -149,6 +190,9 @@ impl VecEnv {
             self.envs[i].set_target_half_width(c.half_width(self.episodes_finished))?;
         }
         self.envs[i].reset(seed)?;
+        if self.shaping > 0.0 {
+            self.potential[i] = potential(self.envs[i].state());
+        }
         self.episode_return[i] = 0.0;
         self.episode_length[i] = 0;
         self.observe_normalized(i, obs)
@@ -176,10 +220,16 @@ impl VecEnv {
         for i in 0..self.envs.len() {
             let theta_m = actions[i].clamp(-PI, PI);
             let r = self.envs[i].step(theta_m)?;
+            let mut learner_reward = r.reward as f64;
+            if self.shaping > 0.0 {
+                let next = potential(self.envs[i].state());
+                learner_reward += (self.shaping * (next - self.potential[i])) as f64;
+                self.potential[i] = next;
+            }
             self.episode_return[i] += r.reward as f32;
             self.episode_length[i] += 1;
             self.observe_normalized(i, obs)?;
-            let reward = self.reward_scalers[i].scale(r.reward as f64, r.terminated);
+            let reward = self.reward_scalers[i].scale(learner_reward, r.terminated);
             let done = r.terminated || r.truncated;
             out[i] = StepOutcome { reward, done };
             if done {

@@ -250,14 +250,15 @@ fn resume_ends_bit_for_bit_where_a_straight_run_ends() {
 fn a_killed_run_resumes_to_the_same_bits() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
+    // Long enough (100+ checkpoints) that the kill lands mid-run on a loaded machine.
     ok(&train_tiny(
         d,
         "straight",
-        20480,
+        204800,
         2,
         &["--eval-episodes", "1"],
     ));
-    let steps = "20480";
+    let steps = "204800";
     let mut args = vec!["train", "--out", "killed", "--steps", steps];
     args.extend_from_slice(&TINY);
     args.extend_from_slice(&["2", "--eval-episodes", "1"]);
@@ -561,11 +562,11 @@ fn damaged_or_foreign_checkpoints_are_clear_errors() {
     trainer::run::save_checkpoint(&run, &ck).unwrap();
     fails_with(&trainer(&["eval", "--run", "misfit"], d), "does not fit");
     let mut ck = Checkpoint::load(&d.join("r")).unwrap();
-    ck.config.preset = "env-1b".into();
+    ck.config.train.env.encoding = sim::obs::Encoding::Mean;
     trainer::run::save_checkpoint(&run, &ck).unwrap();
     fails_with(
         &trainer(&["export", "--run", "misfit", "--out", "p.rs"], d),
-        "observations",
+        "inputs",
     );
     // A checkpoint whose policy no longer acts as recorded at save time (a trainer build
     // whose state layout changed decodes other weights).

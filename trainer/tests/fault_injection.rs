@@ -58,7 +58,11 @@ fn start(dir: &Path) -> Child {
     if dir.join(CHECKPOINT_FILE).exists() {
         c.args(["train", "--resume"]).arg(dir).arg("--no-progress");
     } else {
-        c.arg("train").args(RUN).arg("--out").arg(dir).arg("--force");
+        c.arg("train")
+            .args(RUN)
+            .arg("--out")
+            .arg(dir)
+            .arg("--force");
     }
     c.spawn().expect("the trainer binary starts")
 }
@@ -106,17 +110,26 @@ fn check_files_whole(dir: &Path, kill: usize) -> u64 {
     if !ck_path.exists() {
         // Killed before the first checkpoint: nothing was trained yet. Then
         // there is no metrics file either.
-        assert!(!dir.join(METRICS_FILE).exists(), "kill {kill}: metrics without a checkpoint");
+        assert!(
+            !dir.join(METRICS_FILE).exists(),
+            "kill {kill}: metrics without a checkpoint"
+        );
         if let Ok(text) = std::fs::read_to_string(dir.join(CONFIG_FILE)) {
             serde_json::from_str::<RunConfig>(&text)
                 .unwrap_or_else(|e| panic!("kill {kill}: config.json is not whole: {e}"));
         }
         return 0;
     }
-    let ck = Checkpoint::load(dir).unwrap_or_else(|e| panic!("kill {kill}: checkpoint does not load: {e:#}"));
-    let text = std::fs::read_to_string(dir.join(CONFIG_FILE)).expect("config.json exists beside a checkpoint");
-    let config: RunConfig = serde_json::from_str(&text).unwrap_or_else(|e| panic!("kill {kill}: config.json: {e}"));
-    assert_eq!(config, ck.config, "kill {kill}: config.json and the checkpoint disagree");
+    let ck = Checkpoint::load(dir)
+        .unwrap_or_else(|e| panic!("kill {kill}: checkpoint does not load: {e:#}"));
+    let text = std::fs::read_to_string(dir.join(CONFIG_FILE))
+        .expect("config.json exists beside a checkpoint");
+    let config: RunConfig =
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("kill {kill}: config.json: {e}"));
+    assert_eq!(
+        config, ck.config,
+        "kill {kill}: config.json and the checkpoint disagree"
+    );
 
     // The metrics files are rewritten from the checkpoint right after it: they
     // hold the checkpoint's rows, or (killed between the two writes) the rows
@@ -128,7 +141,11 @@ fn check_files_whole(dir: &Path, kill: usize) -> u64 {
         let lines: Vec<String> = text.lines().map(str::to_owned).collect();
         let fields = lines[0].split(',').count();
         for (i, l) in lines.iter().enumerate() {
-            assert_eq!(l.split(',').count(), fields, "kill {kill}: {name} line {i} is cut: {l:?}");
+            assert_eq!(
+                l.split(',').count(),
+                fields,
+                "kill {kill}: {name} line {i} is cut: {l:?}"
+            );
         }
         lines
     };
@@ -141,9 +158,16 @@ fn check_files_whole(dir: &Path, kill: usize) -> u64 {
         rows == done || rows + 1 == done,
         "kill {kill}: metrics.csv has {rows} rows, the checkpoint {done}"
     );
-    assert_eq!(metrics[..], expected[..metrics.len()], "kill {kill}: metrics.csv disagrees with the checkpoint");
+    assert_eq!(
+        metrics[..],
+        expected[..metrics.len()],
+        "kill {kill}: metrics.csv disagrees with the checkpoint"
+    );
     let episodes = whole_csv(EPISODES_FILE);
-    assert!(episodes.len() - 1 <= ck.episodes.len(), "kill {kill}: episodes.csv is ahead of the checkpoint");
+    assert!(
+        episodes.len() - 1 <= ck.episodes.len(),
+        "kill {kill}: episodes.csv is ahead of the checkpoint"
+    );
     assert_eq!(ck.iterations.len() as u64, ck.trainer.iteration());
     ck.trainer.iteration()
 }
@@ -183,7 +207,10 @@ fn sigkill_at_random_moments_then_resume_gives_the_same_bits() {
                 // killed KILLS times.
                 assert!(status.success(), "an attempt failed on its own");
                 finished_early += 1;
-                assert!(finished_early < 5, "the run keeps finishing before the kill: window {window:?}");
+                assert!(
+                    finished_early < 5,
+                    "the run keeps finishing before the kill: window {window:?}"
+                );
                 check_files_whole(&killed, kills);
                 std::fs::remove_dir_all(&killed).unwrap();
                 last_iteration = 0;
@@ -193,23 +220,34 @@ fn sigkill_at_random_moments_then_resume_gives_the_same_bits() {
             }
         }
         let it = check_files_whole(&killed, kills);
-        assert!(it >= last_iteration, "kill {kills}: the checkpoint went back from iteration {last_iteration} to {it}");
+        assert!(
+            it >= last_iteration,
+            "kill {kills}: the checkpoint went back from iteration {last_iteration} to {it}"
+        );
         last_iteration = it;
         progress.push(it);
     }
     // Run to the end.
     finish(start(&killed), "the final resume");
-    eprintln!("{KILLS} kills, checkpointed iteration after each: {progress:?} (whole run {full:?})");
+    eprintln!(
+        "{KILLS} kills, checkpointed iteration after each: {progress:?} (whole run {full:?})"
+    );
 
     let a = Checkpoint::load(&straight).unwrap();
     let b = Checkpoint::load(&killed).unwrap();
     assert!(a.trainer.done() && b.trainer.done());
     let bits = |ck: &Checkpoint| trainer::checkpoint::encode(&ck.trainer).unwrap();
-    assert!(bits(&a) == bits(&b), "the trainer state differs from the uninterrupted run's");
+    assert!(
+        bits(&a) == bits(&b),
+        "the trainer state differs from the uninterrupted run's"
+    );
     assert_eq!(a.episodes, b.episodes);
     assert_eq!(rows_without_timing(&a), rows_without_timing(&b));
     let policy = |dir: &Path| std::fs::read(dir.join(POLICY_FILE)).unwrap();
-    assert!(policy(&straight) == policy(&killed), "the exported controllers differ");
+    assert!(
+        policy(&straight) == policy(&killed),
+        "the exported controllers differ"
+    );
     assert_eq!(
         std::fs::read(straight.join(EPISODES_FILE)).unwrap(),
         std::fs::read(killed.join(EPISODES_FILE)).unwrap()
@@ -219,7 +257,68 @@ fn sigkill_at_random_moments_then_resume_gives_the_same_bits() {
     // read, and named per process); say how many.
     let leftovers = std::fs::read_dir(&killed)
         .unwrap()
-        .filter(|e| e.as_ref().is_ok_and(|e| e.file_name().to_string_lossy().ends_with(".tmp")))
+        .filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        })
         .count();
     eprintln!("temporary files left by kills inside a write: {leftovers}");
+}
+
+/// The checks above can fail: a half-written checkpoint or metrics file, or a
+/// metrics file that disagrees with the checkpoint, is caught.
+#[test]
+fn the_file_checks_catch_half_written_files() {
+    // The checks below panic on purpose: keep their messages out of the log.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if std::thread::current().name() != Some("the_file_checks_catch_half_written_files") {
+            default_hook(info);
+        }
+    }));
+    let root = tempfile::tempdir().unwrap();
+    let dir = root.path().join("run");
+    finish(start(&dir), "a run");
+    assert_eq!(check_files_whole(&dir, 0), 60);
+    let caught = |damage: &dyn Fn(&Path)| {
+        let copy = root.path().join("copy");
+        let _ = std::fs::remove_dir_all(&copy);
+        std::fs::create_dir(&copy).unwrap();
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), copy.join(e.file_name())).unwrap();
+        }
+        damage(&copy);
+        std::panic::catch_unwind(|| check_files_whole(&copy, 0)).is_err()
+    };
+    let cut = |name: &'static str, keep: f64| {
+        move |d: &Path| {
+            let bytes = std::fs::read(d.join(name)).unwrap();
+            std::fs::write(d.join(name), &bytes[..(bytes.len() as f64 * keep) as usize]).unwrap();
+        }
+    };
+    assert!(!caught(&|_: &Path| {}), "an intact copy passes");
+    assert!(caught(&cut(CHECKPOINT_FILE, 0.5)), "half a checkpoint");
+    assert!(
+        caught(&cut(METRICS_FILE, 0.7)),
+        "a metrics file cut mid-row"
+    );
+    assert!(
+        caught(&cut(EPISODES_FILE, 0.5)),
+        "an episodes file cut mid-row"
+    );
+    assert!(caught(&cut(CONFIG_FILE, 0.5)), "half a config.json");
+    assert!(
+        caught(&|d: &Path| {
+            let text = std::fs::read_to_string(d.join(METRICS_FILE)).unwrap();
+            let mut lines: Vec<&str> = text.lines().collect();
+            lines.truncate(lines.len() - 3);
+            std::fs::write(d.join(METRICS_FILE), lines.join("\n") + "\n").unwrap();
+        }),
+        "a metrics file three checkpoints behind"
+    );
+    assert!(
+        caught(&|d: &Path| std::fs::remove_file(d.join(METRICS_FILE)).unwrap()),
+        "a lost metrics file"
+    );
 }
