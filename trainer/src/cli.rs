@@ -86,7 +86,10 @@ pub struct TableArgs {
     /// Only the cells whose name contains this text, e.g. "env-2-omc" or "n16-rpo".
     #[arg(long)]
     pub only: Option<String>,
-    /// Extra `trainer train` options for every run, after `--`, e.g. `-- --reward-shaping 1`.
+    /// A second sweep's output folder (our own settings) whose results fill the "best" columns.
+    #[arg(long, value_name = "DIR")]
+    pub best_from: Option<PathBuf>,
+    /// Extra `trainer train` options for every run, after `--`, e.g. `-- --shaping 0.1`.
     #[arg(last = true)]
     pub extra: Vec<String>,
 }

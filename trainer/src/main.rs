@@ -77,6 +77,7 @@ fn run() -> Result<()> {
                 eval_episodes: a.eval_episodes,
                 only: a.only,
                 extra: a.extra,
+                best_from: a.best_from,
             };
             let md = trainer::table::table(&opts)?;
             emit(&format!("wrote {}\n", md.display()))

@@ -119,6 +119,41 @@ pub struct TableOptions {
     pub only: Option<String>,
     /// Extra `trainer train` options given to every run (the "best" settings).
     pub extra: Vec<String>,
+    /// A second sweep's output folder (run with our own settings) whose results
+    /// fill the table's "best" columns.
+    pub best_from: Option<PathBuf>,
+}
+
+/// What a sweep was run with, stored as `<out>/settings.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SweepSettings {
+    /// Seeds per cell.
+    pub seeds: u64,
+    /// Environment steps per run.
+    pub steps: u64,
+    /// Extra `trainer train` options of every run.
+    pub extra: Vec<String>,
+}
+
+/// The finished runs of `cell` in the sweep folder `out`.
+fn finished_runs(out: &Path, cell: &Cell) -> Vec<RunResult> {
+    let Ok(entries) = std::fs::read_dir(out.join("runs")) else {
+        return Vec::new();
+    };
+    let prefix = format!("{}-s", cell.run_name(0).trim_end_matches("-s0"));
+    let mut runs: Vec<RunResult> = entries
+        .filter_map(|e| e.ok())
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .strip_prefix(&prefix)
+                .is_some_and(|s| s.parse::<u64>().is_ok())
+        })
+        .filter_map(|e| std::fs::read_to_string(e.path().join("table-result.json")).ok())
+        .filter_map(|t| serde_json::from_str(&t).ok())
+        .collect();
+    runs.sort_by_key(|r| r.seed);
+    runs
 }
 
 /// The figures of one finished run.
@@ -238,6 +273,23 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
     }
     std::fs::create_dir_all(opts.out.join("runs"))
         .with_context(|| format!("cannot create the output folder {}", opts.out.display()))?;
+    let settings = SweepSettings {
+        seeds: opts.seeds,
+        steps: opts.steps,
+        extra: opts.extra.clone(),
+    };
+    write_atomic(
+        &opts.out.join("settings.json"),
+        serde_json::to_string_pretty(&settings)?.as_bytes(),
+    )?;
+    if let Some(b) = &opts.best_from {
+        if !b.join("settings.json").exists() {
+            bail!(
+                "--best-from {}: not a `trainer table` output folder (no settings.json)",
+                b.display()
+            );
+        }
+    }
     let cells: Vec<Cell> = CELLS
         .iter()
         .filter(|c| {
@@ -349,10 +401,41 @@ fn write_outputs(
         opts.jobs,
         opts.eval_episodes,
     );
-    let _ = writeln!(md, "| preset | N | algo | paper | return (ours) | eval absorbed | eval all-in | baseline absorbed | baseline all-in | steps | train time per run |");
+    let best = match &opts.best_from {
+        Some(dir) => {
+            let path = dir.join("settings.json");
+            let s: SweepSettings = serde_json::from_str(
+                &std::fs::read_to_string(&path)
+                    .with_context(|| format!("cannot read {}", path.display()))?,
+            )
+            .with_context(|| format!("cannot parse {}", path.display()))?;
+            let _ = writeln!(
+                md,
+                "Best: the same cells trained with our own settings `{extra}`, {} steps, {} seed(s) per cell \
+                 (`trainer table --out {} --seeds {} --steps {} -- {extra}`); return and deterministic eval as above.\n",
+                s.steps,
+                s.seeds,
+                dir.display(),
+                s.seeds,
+                s.steps,
+                extra = s.extra.join(" "),
+            );
+            Some(dir.clone())
+        }
+        None => None,
+    };
+    let (best_head, best_rule) = if best.is_some() {
+        (
+            " best: return | best: eval absorbed (all-in) |",
+            " --- | --- |",
+        )
+    } else {
+        ("", "")
+    };
+    let _ = writeln!(md, "| preset | N | algo | paper | return (ours) | eval absorbed | eval all-in | baseline absorbed | baseline all-in | steps | train time per run |{best_head}");
     let _ = writeln!(
         md,
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |{best_rule}"
     );
     let mut csv = String::from("preset,swimmers,algo,seed,paper,return_last100,eval_absorbed,eval_success,baseline_absorbed,baseline_success,steps,train_seconds\n");
     for (c, cell) in cells.iter().enumerate() {
@@ -396,9 +479,27 @@ fn write_outputs(
         let (bas, _) = col(&|r| r.baseline_success);
         let (secs, _) = col(&|r| r.train_seconds);
         let short = if ret + 1e-9 < cell.paper { " <" } else { "" };
+        let best_cols = match &best {
+            None => String::new(),
+            Some(dir) => {
+                let b = finished_runs(dir, cell);
+                if b.is_empty() {
+                    " | |".to_string()
+                } else {
+                    let col =
+                        |f: fn(&RunResult) -> f64| mean_std(&b.iter().map(f).collect::<Vec<_>>());
+                    let ((r, rsd), (e, _), (es, _)) = (
+                        col(|r| r.return_last100),
+                        col(|r| r.eval_absorbed),
+                        col(|r| r.eval_success),
+                    );
+                    format!(" {r:.2} +- {rsd:.2} | {e:.2} ({:.0}%) |", 100.0 * es)
+                }
+            }
+        };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {ret:.2} +- {ret_sd:.2}{short} | {ev:.2} +- {ev_sd:.2} | {:.0}% | {ba:.2} | {:.0}% | {} | {secs:.0} s |",
+            "| {} | {} | {} | {} | {ret:.2} +- {ret_sd:.2}{short} | {ev:.2} +- {ev_sd:.2} | {:.0}% | {ba:.2} | {:.0}% | {} | {secs:.0} s |{best_cols}",
             cell.preset,
             cell.swimmers,
             cell.algo.to_uppercase(),
