@@ -529,13 +529,37 @@ fn write_outputs(
 /// Learning curves of one cell: for each seed, (global step, episodic return,
 /// length) of every training episode.
 fn cell_episodes(opts: &TableOptions, cell: &Cell) -> Vec<Vec<(f64, f64, f64)>> {
+    // From episodes.csv rather than the checkpoint, so that figures can be drawn
+    // again by a later trainer build whose checkpoint format differs.
     (1..=opts.seeds)
-        .filter_map(|s| Checkpoint::load(&opts.out.join("runs").join(cell.run_name(s))).ok())
-        .map(|ck| {
-            ck.episodes
-                .iter()
-                .map(|e| (e.global_step as f64, e.ret as f64, e.length as f64))
-                .collect()
+        .filter_map(|s| {
+            std::fs::read_to_string(
+                opts.out
+                    .join("runs")
+                    .join(cell.run_name(s))
+                    .join("episodes.csv"),
+            )
+            .ok()
+        })
+        .map(|text| parse_episodes_csv(&text))
+        .filter(|eps| !eps.is_empty())
+        .collect()
+}
+
+/// `(global_step, return, length)` of every row of an `episodes.csv`
+/// (columns `episode,global_step,iteration,env,return,length`); rows that do
+/// not parse are skipped.
+fn parse_episodes_csv(text: &str) -> Vec<(f64, f64, f64)> {
+    text.lines()
+        .skip(1)
+        .filter_map(|line| {
+            let f: Vec<&str> = line.split(',').collect();
+            match (f.get(1), f.get(4), f.get(5)) {
+                (Some(g), Some(r), Some(l)) => {
+                    Some((g.parse().ok()?, r.parse().ok()?, l.parse().ok()?))
+                }
+                _ => None,
+            }
         })
         .collect()
 }
@@ -743,6 +767,15 @@ mod tests {
             assert!(c.paper <= c.swimmers as f64);
         }
         assert_eq!(CELLS.iter().filter(|c| c.preset == "env-2-omc").count(), 2);
+    }
+
+    #[test]
+    fn episodes_csv_rows_parse() {
+        let text = "episode,global_step,iteration,env,return,length\n0,348,1,0,0,348\n1,668,1,0,3,320\nbroken\n";
+        assert_eq!(
+            parse_episodes_csv(text),
+            vec![(348.0, 0.0, 348.0), (668.0, 3.0, 320.0)]
+        );
     }
 
     #[test]
