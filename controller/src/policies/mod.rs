@@ -189,6 +189,10 @@ const fn panic_on(e: PolicyError) -> ExportedPolicy {
 }
 
 // BEGIN EXPORTED MODULES (edited by controller::export::register_policy)
+/// `rpo` on `env-2-omc`, 16 swimmers, seed 1, 999424 steps (training return 9.30, eval mean absorbed 7.74 over 100 episodes).
+#[rustfmt::skip]
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+pub mod env_2_omc_n16_rpo_s1;
 // END EXPORTED MODULES
 
 /// Every exported policy, in the order they were registered.
@@ -200,6 +204,7 @@ const fn panic_on(e: PolicyError) -> ExportedPolicy {
 /// ```
 pub static ALL: &[ExportedPolicy] = &[
     // BEGIN EXPORTED ENTRIES
+    exported!(env_2_omc_n16_rpo_s1),
     // END EXPORTED ENTRIES
 ];
 
