@@ -86,6 +86,9 @@ pub struct TableArgs {
     /// Only the cells whose name contains this text, e.g. "env-2-omc" or "n16-rpo".
     #[arg(long)]
     pub only: Option<String>,
+    /// Train nothing: redraw table1.md, the curves and figures from the runs already finished.
+    #[arg(long)]
+    pub report_only: bool,
     /// A second sweep's output folder (our own settings) whose results fill the "best" columns.
     #[arg(long, value_name = "DIR")]
     pub best_from: Option<PathBuf>,

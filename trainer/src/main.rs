@@ -78,6 +78,7 @@ fn run() -> Result<()> {
                 only: a.only,
                 extra: a.extra,
                 best_from: a.best_from,
+                report_only: a.report_only,
             };
             let md = trainer::table::table(&opts)?;
             emit(&format!("wrote {}\n", md.display()))

@@ -122,6 +122,8 @@ pub struct TableOptions {
     /// A second sweep's output folder (run with our own settings) whose results
     /// fill the table's "best" columns.
     pub best_from: Option<PathBuf>,
+    /// Train nothing: redraw the outputs from the runs already finished.
+    pub report_only: bool,
 }
 
 /// What a sweep was run with, stored as `<out>/settings.json`.
@@ -133,6 +135,9 @@ pub struct SweepSettings {
     pub steps: u64,
     /// Extra `trainer train` options of every run.
     pub extra: Vec<String>,
+    /// Wall time of every invocation that trained, added up (s).
+    #[serde(default)]
+    pub wall_seconds: f64,
 }
 
 /// The finished runs of `cell` in the sweep folder `out`.
@@ -233,6 +238,9 @@ fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<RunResult> {
             return Ok(r);
         }
     }
+    if opts.report_only {
+        bail!("not finished (--report-only trains nothing)");
+    }
     let resumable = Checkpoint::load(&dir).is_ok();
     let args = train_args(cell, seed, &dir, opts, resumable)?;
     let outcome = run::train(&args).with_context(|| format!("training {}", cell.run_name(seed)))?;
@@ -273,13 +281,28 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
     }
     std::fs::create_dir_all(opts.out.join("runs"))
         .with_context(|| format!("cannot create the output folder {}", opts.out.display()))?;
-    let settings = SweepSettings {
+    let settings_path = opts.out.join("settings.json");
+    let previous: Option<SweepSettings> = std::fs::read_to_string(&settings_path)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let mut settings = SweepSettings {
         seeds: opts.seeds,
         steps: opts.steps,
         extra: opts.extra.clone(),
+        wall_seconds: previous.as_ref().map_or(0.0, |p| p.wall_seconds),
     };
+    if let Some(p) = &previous {
+        if p.steps != opts.steps || p.extra != opts.extra {
+            bail!(
+                "{} holds a sweep with other settings ({} steps, options {:?}): use another --out",
+                opts.out.display(),
+                p.steps,
+                p.extra
+            );
+        }
+    }
     write_atomic(
-        &opts.out.join("settings.json"),
+        &settings_path,
         serde_json::to_string_pretty(&settings)?.as_bytes(),
     )?;
     if let Some(b) = &opts.best_from {
@@ -344,6 +367,9 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
                         ));
                         results.lock().map(|mut m| m.insert((c, seed), r)).ok();
                     }
+                    Err(e) if opts.report_only => {
+                        say(format!("{}: {e:#}", cell.run_name(seed)));
+                    }
                     Err(e) => {
                         say(format!("{}: FAILED: {e:#}", cell.run_name(seed)));
                         errors
@@ -357,7 +383,14 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
         }
     });
     bar.finish_and_clear();
-    let wall = start.elapsed().as_secs_f64();
+    if !opts.report_only {
+        settings.wall_seconds += start.elapsed().as_secs_f64();
+        write_atomic(
+            &settings_path,
+            serde_json::to_string_pretty(&settings)?.as_bytes(),
+        )?;
+    }
+    let wall = settings.wall_seconds;
     let results = results
         .into_inner()
         .map_err(|_| anyhow!("a run thread panicked"))?;
@@ -366,7 +399,7 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
         .map_err(|_| anyhow!("a run thread panicked"))?;
 
     let md = write_outputs(opts, &cells, &results, wall)?;
-    if !errors.is_empty() {
+    if !errors.is_empty() && !opts.report_only {
         bail!(
             "{} run(s) failed (the table shows the rest):\n{}",
             errors.len(),
@@ -386,19 +419,25 @@ fn write_outputs(
     let _ = writeln!(md, "# Table 1, reproduced\n");
     let _ = writeln!(
         md,
-        "Produced by `trainer table --seeds {} --jobs {} --steps {}{}{}` in {:.1} min of wall time on this machine \
-         ({} threads). Return: mean +- std over seeds of the mean undiscounted return (swimmers absorbed) \
-         of the last 100 training episodes. Eval: the policy's mean action over {} episodes on seeds disjoint \
-         from training (mean absorbed, and the share of episodes with every swimmer absorbed); the classical \
-         baseline controller on the same episodes beside it. A cell is marked `<` where our mean return falls \
-         short of the paper's value.\n",
+        "Produced by `trainer table --seeds {} --jobs {} --steps {}{}{}`. {}Return: mean +- std over seeds of the \
+         mean undiscounted return (swimmers absorbed) of the last 100 training episodes. Eval: the policy's mean \
+         action over {} episodes on seeds disjoint from training (mean absorbed, and the share of episodes with \
+         every swimmer absorbed); the classical baseline controller on the same episodes beside it. A cell is \
+         marked `<` where our mean return falls short of the paper's value.\n",
         opts.seeds,
         opts.jobs,
         opts.steps,
         opts.only.as_ref().map(|o| format!(" --only {o}")).unwrap_or_default(),
         if opts.extra.is_empty() { String::new() } else { format!(" -- {}", opts.extra.join(" ")) },
-        wall / 60.0,
-        opts.jobs,
+        {
+            let train: f64 = results.values().map(|r| r.train_seconds).sum();
+            let wall_text = if wall > 0.0 { format!(", {:.1} min of wall time", wall / 60.0) } else { String::new() };
+            format!(
+                "Training time summed over the {} runs: {:.1} min{wall_text} (2 cores shared with other work). ",
+                results.len(),
+                train / 60.0
+            )
+        },
         opts.eval_episodes,
     );
     let best = match &opts.best_from {

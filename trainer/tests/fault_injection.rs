@@ -133,7 +133,15 @@ fn check_files_whole(dir: &Path, kill: usize) -> u64 {
 
     // The metrics files are rewritten from the checkpoint right after it: they
     // hold the checkpoint's rows, or (killed between the two writes) the rows
-    // of the checkpoint before it, which a resume rewrites first.
+    // of the checkpoint before it, which a resume rewrites first. Killed right
+    // after the run's very first checkpoint (no iteration yet) they may not
+    // exist at all: no row is lost then.
+    if ck.iterations.is_empty()
+        && !dir.join(METRICS_FILE).exists()
+        && !dir.join(EPISODES_FILE).exists()
+    {
+        return 0;
+    }
     let whole_csv = |name: &str| -> Vec<String> {
         let text = std::fs::read_to_string(dir.join(name))
             .unwrap_or_else(|e| panic!("kill {kill}: {name} is missing next to a checkpoint: {e}"));
