@@ -41,6 +41,23 @@ struct LayerSlot {
 }
 
 impl Mlp {
+    /// True when the parameter vector has the length `input -> 64 -> 64 -> output`
+    /// needs (a decoded checkpoint may claim any sizes).
+    pub fn is_consistent(&self) -> bool {
+        let h = HIDDEN;
+        self.input >= 1
+            && self.output >= 1
+            && self
+                .input
+                .checked_mul(h)
+                .and_then(|a| a.checked_add(h + h * h + h))
+                .and_then(|a| {
+                    a.checked_add(self.output.checked_mul(h)?)?
+                        .checked_add(self.output)
+                })
+                == Some(self.params.len())
+    }
+
     /// A network with every parameter 0.
     pub fn zeros(input: usize, output: usize) -> Self {
         let len = Self::param_count(input, output);

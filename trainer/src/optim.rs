@@ -34,6 +34,11 @@ impl Adam {
         }
     }
 
+    /// True when both moments cover `len` parameters.
+    pub fn covers(&self, len: usize) -> bool {
+        self.m.len() == len && self.v.len() == len
+    }
+
     /// Number of parameters this state covers.
     pub fn len(&self) -> usize {
         self.m.len()

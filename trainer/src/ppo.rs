@@ -521,6 +521,51 @@ impl Trainer {
         })
     }
 
+    /// Checks that a trainer decoded from a checkpoint is internally consistent:
+    /// valid hyperparameters and environment, networks, optimiser state, wrappers
+    /// and current observations of the sizes the configuration needs. A file with a
+    /// valid header and CRC can still hold any values (found by fuzzing: a
+    /// mismatched observation length panicked on resume).
+    pub fn check_consistency(&self) -> Result<(), TrainError> {
+        let bad = |why: &'static str| {
+            Err(TrainError::Config {
+                field: "checkpoint",
+                why: why.to_string(),
+            })
+        };
+        let ppo = self.config.algo.ppo();
+        ppo.validate()?;
+        self.config.env.validate()?;
+        let st = &self.state;
+        let obs_len = self.config.env.obs_len();
+        if !(st.actor.is_consistent() && st.critic.is_consistent()) {
+            return bad("a network's parameters do not match its sizes");
+        }
+        if st.actor.input_len() != obs_len
+            || st.actor.output_len() != 1
+            || st.critic.input_len() != obs_len
+            || st.critic.output_len() != 1
+        {
+            return bad("the networks do not fit the environment's observation");
+        }
+        if !st
+            .adam
+            .covers(st.actor.params().len() + st.critic.params().len() + 1)
+        {
+            return bad("the optimiser state does not cover the networks");
+        }
+        if !st.envs.is_consistent(&self.config.env, ppo.num_envs) {
+            return bad("the environments or their wrappers do not match the configuration");
+        }
+        if st.next_obs.len() != obs_len * ppo.num_envs || st.next_done.len() != ppo.num_envs {
+            return bad("the current observations do not match the configuration");
+        }
+        if !st.log_std.is_finite() {
+            return bad("log_std is not finite");
+        }
+        Ok(())
+    }
+
     /// The run's configuration.
     pub fn config(&self) -> &TrainConfig {
         &self.config
@@ -1157,6 +1202,30 @@ mod tests {
 
     /// Budget of the learning test.
     const LEARNING_TEST_STEPS: u64 = 200_000;
+
+    #[test]
+    fn inconsistent_decoded_state_is_an_error() {
+        let t = Trainer::new(small_config(1, 64, 2)).unwrap();
+        assert!(t.check_consistency().is_ok());
+        let mut bad = t.clone();
+        bad.state.next_obs.pop();
+        assert!(bad.check_consistency().is_err());
+        let mut bad = t.clone();
+        bad.state.next_done.push(0.0);
+        assert!(bad.check_consistency().is_err());
+        let mut bad = t.clone();
+        bad.state.log_std = f32::NAN;
+        assert!(bad.check_consistency().is_err());
+        let mut bad = t.clone();
+        bad.state.adam = Adam::new(3, 1e-5);
+        assert!(bad.check_consistency().is_err());
+        let mut bad = t.clone();
+        bad.state.actor = Mlp::zeros(bad.state.actor.input_len() + 1, 1);
+        assert!(bad.check_consistency().is_err());
+        let mut bad = t;
+        bad.config.algo.ppo_mut().num_envs = 2;
+        assert!(bad.check_consistency().is_err());
+    }
 
     fn small_config(seed: u64, num_steps: usize, iterations: u64) -> TrainConfig {
         let mut cfg = TrainConfig::preset(Preset::Env0, 4, Algo::Ppo);

@@ -162,6 +162,9 @@ impl Checkpoint {
     pub fn load(dir: &Path) -> Result<Checkpoint> {
         let path = dir.join(CHECKPOINT_FILE);
         let (ck, probe): (Checkpoint, Vec<u32>) = checkpoint::load(&path)?;
+        ck.trainer
+            .check_consistency()
+            .with_context(|| format!("{} holds an inconsistent trainer state", path.display()))?;
         ck.check_shapes()?;
         if ck.probe() != probe {
             bail!(

@@ -135,6 +135,29 @@ impl VecEnv {
         Ok(self)
     }
 
+    /// True when every per-environment vector has one entry per environment,
+    /// every statistic the observation's length, and the environments agree with
+    /// `config` (a decoded checkpoint may claim anything).
+    pub fn is_consistent(&self, config: &EnvConfig, num_envs: usize) -> bool {
+        let n = num_envs;
+        let obs_len = config.obs_len();
+        self.envs.len() == n
+            && self.obs_rms.len() == n
+            && self.reward_scalers.len() == n
+            && self.episode_return.len() == n
+            && self.episode_length.len() == n
+            && self.potential.len() == n
+            && self.obs_len == obs_len
+            && self.obs_rms.iter().all(|r| r.len() == obs_len)
+            && self.reward_scalers.iter().all(|r| r.return_rms.len() == 1)
+            && self.envs.iter().all(|e| {
+                let c = e.config();
+                c.swimmers == config.swimmers
+                    && c.encoding == config.encoding
+                    && e.state().len() == config.swimmers
+            })
+    }
+
     /// Number of parallel environments.
     pub fn num_envs(&self) -> usize {
         self.envs.len()
