@@ -315,6 +315,10 @@ pub fn register_policy_with(
     }
     // The entry goes at the start of the END line, keeping that line's indent.
     let line_start = mod_rs[..e].rfind('\n').map_or(0, |i| i + 1);
+    // Both markers on one line (found by fuzzing): there is no entries line.
+    if line_start < m + MODULES_END.len() {
+        return Err(ExportError::MissingMarkers);
+    }
     let indent = &mod_rs[line_start..e];
     let doc: String = doc.lines().map(|l| format!("/// {l}\n")).collect();
     let mut out = String::with_capacity(mod_rs.len() + 128);

@@ -224,3 +224,10 @@ fn export_to_dir_writes_both_files() {
     assert_eq!(std::fs::read_to_string(dir.join("mod.rs")).unwrap(), m);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Found by fuzzing (`controller_register`): both markers on one line panicked.
+#[test]
+fn markers_on_one_line_are_an_error_not_a_panic() {
+    let text = "ab// END EXPORTED MODULES // END EXPORTED ENTRIES";
+    assert!(controller::export::register_policy(text, "p", "").is_err());
+}

@@ -10,10 +10,14 @@
 //! raw-state, encoded-observation, fixed-size and C paths give the same bits.
 #![no_main]
 
-use controller::ffi::{swarmnav_baseline, swarmnav_policy_act, swarmnav_policy_check, SwarmnavPolicy, SwarmnavState};
+use controller::ffi::{
+    swarmnav_baseline, swarmnav_policy_act, swarmnav_policy_check, SwarmnavPolicy, SwarmnavState,
+};
 use controller::sim::obs::{Encoding, SwarmView};
 use controller::sim::{Target, MAX_SWIMMERS};
-use controller::{Action, Baseline, Policy, PolicyParts, PolicyRef, Status, MAX_HIDDEN, MAX_OBS, SAFE_THETA_M};
+use controller::{
+    Action, Baseline, Policy, PolicyParts, PolicyRef, Status, MAX_HIDDEN, MAX_OBS, SAFE_THETA_M,
+};
 use libfuzzer_sys::fuzz_target;
 use swarmnav_fuzz::{in_angle_range, Input};
 
@@ -25,7 +29,10 @@ struct Gen(u64);
 
 impl Gen {
     fn next(&mut self, scale: f32) -> f32 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         let u = (self.0 >> 40) as f32 / (1u64 << 24) as f32; // [0, 1)
         (2.0 * u - 1.0) * scale
     }
@@ -35,9 +42,18 @@ impl Gen {
 }
 
 fn check_action(a: Action, what: &str) {
-    assert!(a.theta_m.is_finite() && in_angle_range(a.theta_m), "{what}: theta_m {} ({:?})", a.theta_m, a.status);
+    assert!(
+        a.theta_m.is_finite() && in_angle_range(a.theta_m),
+        "{what}: theta_m {} ({:?})",
+        a.theta_m,
+        a.status
+    );
     if !a.is_ok() {
-        assert_eq!(a.theta_m.to_bits(), SAFE_THETA_M.to_bits(), "{what}: failed action must be safe");
+        assert_eq!(
+            a.theta_m.to_bits(),
+            SAFE_THETA_M.to_bits(),
+            "{what}: failed action must be safe"
+        );
     }
     assert_eq!(Status::from_code(a.status as u8), Some(a.status));
     let _ = a.status.to_string();
@@ -55,17 +71,30 @@ fn answerable(view: &SwarmView<'_>) -> bool {
         && t.y.is_finite()
         && t.r.is_finite()
         && t.r > 0.0
-        && view.x.iter().chain(view.y).chain(view.phi).all(|v| v.is_finite())
+        && view
+            .x
+            .iter()
+            .chain(view.y)
+            .chain(view.phi)
+            .all(|v| v.is_finite())
 }
 
 fuzz_target!(|data: &[u8]| {
     let mut input = Input::new(data);
 
     // The policy.
-    let encoding = Encoding::ALL[input.u8() as usize % 5];
+    let encoding = Encoding::ALL[input.u8() as usize % Encoding::ALL.len()];
     let sizes = input.u8();
-    let swimmers = if sizes & 0x80 != 0 { input.upto(70) } else { 1 + input.upto(8) };
-    let hidden = if sizes & 0x40 != 0 { input.upto(70) } else { [1, 2, 3, 4, 5, 7, 8, 64][input.upto(7)] };
+    let swimmers = if sizes & 0x80 != 0 {
+        input.upto(70)
+    } else {
+        1 + input.upto(8)
+    };
+    let hidden = if sizes & 0x40 != 0 {
+        input.upto(70)
+    } else {
+        [1, 2, 3, 4, 5, 7, 8, 64][input.upto(7)]
+    };
     let mut gen = Gen(input.u64());
     let scale = SCALES[input.upto(SCALES.len() - 1)];
     let obs = encoding.len(swimmers);
@@ -106,7 +135,19 @@ fuzz_target!(|data: &[u8]| {
     let expected = [h * obs, h, h * h, h, h, obs, obs];
     let lengths_ok = arrays.iter().zip(expected).all(|(a, n)| a.len() == n);
     let [w1, b1, w2, b2, w3, obs_mean, obs_var] = &arrays;
-    let parts = PolicyParts { encoding, swimmers, hidden, w1, b1, w2, b2, w3, b3, obs_mean, obs_var };
+    let parts = PolicyParts {
+        encoding,
+        swimmers,
+        hidden,
+        w1,
+        b1,
+        w2,
+        b2,
+        w3,
+        b3,
+        obs_mean,
+        obs_var,
+    };
     let usable = (1..=MAX_SWIMMERS).contains(&swimmers)
         && (1..=MAX_HIDDEN).contains(&hidden)
         && lengths_ok
@@ -128,16 +169,49 @@ fuzz_target!(|data: &[u8]| {
 
     // The raw swarm state.
     let mode = input.u8();
-    let n = if mode & 0x03 == 0 { input.upto(70) } else { swimmers.clamp(1, MAX_SWIMMERS) };
-    let lens = if mode & 0x0c == 0 { [input.upto(70), input.upto(70), input.upto(70), input.upto(70)] } else { [n; 4] };
+    let n = if mode & 0x03 == 0 {
+        input.upto(70)
+    } else {
+        swimmers.clamp(1, MAX_SWIMMERS)
+    };
+    let lens = if mode & 0x0c == 0 {
+        [
+            input.upto(70),
+            input.upto(70),
+            input.upto(70),
+            input.upto(70),
+        ]
+    } else {
+        [n; 4]
+    };
     let wild = mode & 0x30 == 0;
-    let val = |input: &mut Input<'_>| if wild { input.f32() } else { input.finite_f32() };
+    let val = |input: &mut Input<'_>| {
+        if wild {
+            input.f32()
+        } else {
+            input.finite_f32()
+        }
+    };
     let x: Vec<f32> = (0..lens[0]).map(|_| val(&mut input)).collect();
     let y: Vec<f32> = (0..lens[1]).map(|_| val(&mut input)).collect();
     let phi: Vec<f32> = (0..lens[2]).map(|_| val(&mut input)).collect();
     let absorbed: Vec<bool> = (0..lens[3]).map(|_| input.u8() & 1 == 1).collect();
-    let target = if mode & 0x40 != 0 { input.target() } else { Target { x: val(&mut input), y: val(&mut input), r: 5.0 } };
-    let view = SwarmView { x: &x, y: &y, phi: &phi, absorbed: &absorbed, target };
+    let target = if mode & 0x40 != 0 {
+        input.target()
+    } else {
+        Target {
+            x: val(&mut input),
+            y: val(&mut input),
+            r: 5.0,
+        }
+    };
+    let view = SwarmView {
+        x: &x,
+        y: &y,
+        phi: &phi,
+        absorbed: &absorbed,
+        target,
+    };
     let ok_view = answerable(&view);
 
     let baseline = Baseline::default().act_view(&view);
@@ -156,7 +230,10 @@ fuzz_target!(|data: &[u8]| {
         target_y: target.y,
         target_r: target.r,
     };
-    let flags: Vec<u8> = absorbed.iter().map(|&a| a as u8 * (1 + input.u8() % 255)).collect();
+    let flags: Vec<u8> = absorbed
+        .iter()
+        .map(|&a| a as u8 * (1 + input.u8() % 255))
+        .collect();
     ffi_state.absorbed = flags.as_ptr();
     // The C caller's contract: n values behind every pointer.
     ffi_state.n = *lens.iter().min().unwrap_or(&0);
@@ -167,29 +244,49 @@ fuzz_target!(|data: &[u8]| {
     let mut theta = f32::NAN;
     // SAFETY: every pointer is null or points to at least `n` values.
     let code = unsafe { swarmnav_baseline(&ffi_state, &mut theta) };
-    check_action(Action { theta_m: theta, status: Status::from_code(code).expect("known status code") }, "ffi baseline");
+    check_action(
+        Action {
+            theta_m: theta,
+            status: Status::from_code(code).expect("known status code"),
+        },
+        "ffi baseline",
+    );
 
     let Some(p) = policy else { return };
     let a = p.act_view(&view);
     check_action(a, "policy");
     if a.is_ok() {
-        assert!(ok_view && view.x.len() == swimmers, "policy answered an unanswerable state");
+        assert!(
+            ok_view && view.x.len() == swimmers,
+            "policy answered an unanswerable state"
+        );
         // The same bits through the encoded observation.
         let mut o = [0.0f32; MAX_OBS];
-        let len = controller::sim::obs::encode(encoding, &view, &mut o).expect("answerable view encodes");
+        let len =
+            controller::sim::obs::encode(encoding, &view, &mut o).expect("answerable view encodes");
         let b = p.act_obs(&o[..len]);
-        assert_eq!((b.theta_m.to_bits(), b.status), (a.theta_m.to_bits(), a.status));
+        assert_eq!(
+            (b.theta_m.to_bits(), b.status),
+            (a.theta_m.to_bits(), a.status)
+        );
     } else if ok_view && view.x.len() == swimmers {
         // A well-formed state fails only through overflow in the network.
         assert!(
-            matches!(a.status, Status::NonFiniteObservation | Status::NonFiniteOutput),
+            matches!(
+                a.status,
+                Status::NonFiniteObservation | Status::NonFiniteOutput
+            ),
             "well-formed state failed with {:?}",
             a.status
         );
     }
 
     // Arbitrary encoded observations, any length.
-    let olen = if input.u8() & 1 == 0 { obs } else { input.upto(MAX_OBS + 4) };
+    let olen = if input.u8() & 1 == 0 {
+        obs
+    } else {
+        input.upto(MAX_OBS + 4)
+    };
     let o: Vec<f32> = (0..olen).map(|_| input.f32()).collect();
     check_action(p.act_obs(&o), "act_obs");
     if let Some(m) = p.mean(&o) {
@@ -211,18 +308,33 @@ fuzz_target!(|data: &[u8]| {
         obs_var: obs_var.as_ptr(),
     };
     // SAFETY: the arrays have the lengths the policy's sizes imply.
-    assert_eq!(unsafe { swarmnav_policy_check(&ffi_policy) }, Status::Ok as u8);
+    assert_eq!(
+        unsafe { swarmnav_policy_check(&ffi_policy) },
+        Status::Ok as u8
+    );
     let mut theta = f32::NAN;
-    let st = SwarmnavState { n: view.x.len(), ..ffi_state };
+    let st = SwarmnavState {
+        n: view.x.len(),
+        ..ffi_state
+    };
     if ffi_state.n == view.x.len() && !ffi_state.x.is_null() {
         // SAFETY: as above; n is the common length of every swarm array.
         let code = unsafe { swarmnav_policy_act(&ffi_policy, &st, &mut theta) };
-        let c = Action { theta_m: theta, status: Status::from_code(code).expect("known status code") };
+        let c = Action {
+            theta_m: theta,
+            status: Status::from_code(code).expect("known status code"),
+        };
         check_action(c, "ffi policy");
         if lens.iter().all(|&l| l == view.x.len()) {
             // The same answer; a failure may be named differently (the C ABI
             // checks N > 64 before the policy's size).
-            assert_eq!(c.is_ok(), a.is_ok(), "C ABI {:?} vs {:?}", c.status, a.status);
+            assert_eq!(
+                c.is_ok(),
+                a.is_ok(),
+                "C ABI {:?} vs {:?}",
+                c.status,
+                a.status
+            );
             if a.is_ok() {
                 assert_eq!(c.theta_m.to_bits(), a.theta_m.to_bits(), "C ABI differs");
             }
@@ -252,7 +364,11 @@ fuzz_target!(|data: &[u8]| {
         fixed.b2.copy_from_slice(b2);
         fixed.w3.copy_from_slice(w3);
         let f = fixed.act_view(&view);
-        assert_eq!((f.theta_m.to_bits(), f.status), (a.theta_m.to_bits(), a.status), "Policy<15, 4> differs");
+        assert_eq!(
+            (f.theta_m.to_bits(), f.status),
+            (a.theta_m.to_bits(), a.status),
+            "Policy<15, 4> differs"
+        );
         // Unchecked weights (NaN, infinity) in the fixed-size type: still a
         // finite answer or a status.
         let i = input.upto(14);

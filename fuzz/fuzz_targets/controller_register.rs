@@ -14,9 +14,15 @@ const MODULES_END: &str = "// END EXPORTED MODULES";
 const ENTRIES_END: &str = "// END EXPORTED ENTRIES";
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
     let mut parts = text.splitn(3, '\n');
-    let (name, doc, mod_rs) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""), parts.next().unwrap_or(""));
+    let (name, doc, mod_rs) = (
+        parts.next().unwrap_or(""),
+        parts.next().unwrap_or(""),
+        parts.next().unwrap_or(""),
+    );
     let name_ok = check_name(name).is_ok();
     if same_line_markers(mod_rs) {
         // KNOWN BUG (reported, not ours to fix): register_policy slices
@@ -31,7 +37,10 @@ fuzz_target!(|data: &[u8]| {
             assert!(name_ok, "registered a bad name {name:?}");
             // A doc that itself holds a marker or a declaration defeats the
             // text search by design; only the no-panic property applies then.
-            if ["END EXPORTED", "pub mod", "exported!("].iter().any(|m| doc.contains(m)) {
+            if ["END EXPORTED", "pub mod", "exported!("]
+                .iter()
+                .any(|m| doc.contains(m))
+            {
                 return;
             }
             let decl = format!("pub mod {name};");
@@ -44,7 +53,10 @@ fuzz_target!(|data: &[u8]| {
             assert!(d < m, "declaration after the marker");
             let en = out.find(&entry).expect("entry written");
             assert!(en < e, "entry after the marker");
-            assert!(register_policy(&out, name, doc).is_err(), "registered twice");
+            assert!(
+                register_policy(&out, name, doc).is_err(),
+                "registered twice"
+            );
         }
         Err(e) => {
             let _ = e.to_string();

@@ -12,14 +12,18 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use sim::{EnvConfig, Preset, SimError, SwarmEnv, TargetRule, MAX_SWIMMERS};
+use sim::{EnvConfig, Preset, SimError, SwarmEnv, TargetRule};
 use swarmnav_fuzz::{assert_state_sane, check_encodings, Input};
 
 fuzz_target!(|data: &[u8]| {
     let mut input = Input::new(data);
     let preset = Preset::ALL[input.u8() as usize % Preset::ALL.len()];
     let mode = input.u8();
-    let swimmers = if mode & 0x07 == 0 { input.upto(70) } else { 1 + input.upto(24) };
+    let swimmers = if mode & 0x07 == 0 {
+        input.upto(70)
+    } else {
+        1 + input.upto(24)
+    };
     let mut config = EnvConfig::preset(preset, swimmers);
     if mode & 0x08 != 0 {
         config.params = input.params();
@@ -28,16 +32,26 @@ fuzz_target!(|data: &[u8]| {
         config.target = if input.u8() & 1 == 0 {
             TargetRule::Fixed(input.target())
         } else {
-            TargetRule::Random { half_width: input.f32(), r_min: input.f32(), r_max: input.f32() }
+            TargetRule::Random {
+                half_width: input.f32(),
+                r_min: input.f32(),
+                r_max: input.f32(),
+            }
         };
     }
     let mut env = match SwarmEnv::new(config) {
         Ok(env) => {
-            assert!(config.validate().is_ok(), "SwarmEnv::new accepted {config:?}");
+            assert!(
+                config.validate().is_ok(),
+                "SwarmEnv::new accepted {config:?}"
+            );
             env
         }
         Err(e) => {
-            assert!(config.validate().is_err(), "SwarmEnv::new rejected {config:?}: {e}");
+            assert!(
+                config.validate().is_err(),
+                "SwarmEnv::new rejected {config:?}: {e}"
+            );
             let _ = e.to_string();
             return;
         }
@@ -51,7 +65,11 @@ fuzz_target!(|data: &[u8]| {
         let before = env.clone();
         match input.u8() % 8 {
             0 | 1 => {
-                let seed = if input.u8() & 1 == 0 { Some(input.u64()) } else { None };
+                let seed = if input.u8() & 1 == 0 {
+                    Some(input.u64())
+                } else {
+                    None
+                };
                 match env.reset(seed) {
                     Ok(()) => {
                         running = true;
@@ -64,10 +82,13 @@ fuzz_target!(|data: &[u8]| {
                     }
                     Err(e) => {
                         assert_eq!(env, before, "failed reset changed the env: {e}");
-                        assert!(matches!(
-                            e,
-                            SimError::TargetUnplaceable(_) | SimError::TargetContainsSwimmer(_)
-                        ), "unexpected reset error {e}");
+                        assert!(
+                            matches!(
+                                e,
+                                SimError::TargetUnplaceable(_) | SimError::TargetContainsSwimmer(_)
+                            ),
+                            "unexpected reset error {e}"
+                        );
                         let _ = e.to_string();
                     }
                 }
@@ -79,7 +100,10 @@ fuzz_target!(|data: &[u8]| {
                 match r {
                     Ok(()) => {
                         assert!(random && d.is_finite() && d >= 0.0);
-                        assert!(env.config().validate().is_ok(), "half width {d} made the config invalid");
+                        assert!(
+                            env.config().validate().is_ok(),
+                            "half width {d} made the config invalid"
+                        );
                     }
                     Err(e) => {
                         assert_eq!(env, before);
@@ -88,7 +112,7 @@ fuzz_target!(|data: &[u8]| {
                 }
             }
             3 => {
-                let mut buf = [f32::NAN; 3 * MAX_SWIMMERS + 8];
+                let mut buf = [f32::NAN; swarmnav_fuzz::BUF];
                 let len = input.upto(buf.len());
                 match env.observe(&mut buf[..len]) {
                     Ok(k) => assert_eq!(k, obs_len),
@@ -99,7 +123,11 @@ fuzz_target!(|data: &[u8]| {
                 }
             }
             _ => {
-                let theta_m = if input.u8() % 8 == 0 { input.f32() } else { input.finite_f32() };
+                let theta_m = if input.u8().is_multiple_of(8) {
+                    input.f32()
+                } else {
+                    input.finite_f32()
+                };
                 match env.step(theta_m) {
                     Ok(r) => {
                         assert!(running, "step ran without an episode");
@@ -115,7 +143,10 @@ fuzz_target!(|data: &[u8]| {
                             assert_eq!(e, SimError::EpisodeOver);
                         } else {
                             assert!(
-                                matches!(e, SimError::NonFiniteAction(_) | SimError::OutOfRange { .. }),
+                                matches!(
+                                    e,
+                                    SimError::NonFiniteAction(_) | SimError::OutOfRange { .. }
+                                ),
                                 "{e}"
                             );
                         }
@@ -125,7 +156,7 @@ fuzz_target!(|data: &[u8]| {
         }
     }
     let s = env.state();
-    check_encodings(&s.view(), Some(s.len()), 3 * MAX_SWIMMERS + 8);
+    check_encodings(&s.view(), Some(s.len()), swarmnav_fuzz::BUF);
 });
 
 /// The state right after a successful reset.
@@ -137,13 +168,26 @@ fn check_reset(env: &SwarmEnv) {
     assert_eq!(s.len(), env.config().swimmers);
     let t = s.target;
     for i in 0..s.len() {
-        assert!(!t.contains(s.x()[i], s.y()[i]), "swimmer {i} starts inside the target");
+        assert!(
+            !t.contains(s.x()[i], s.y()[i]),
+            "swimmer {i} starts inside the target"
+        );
     }
     match env.config().target {
         TargetRule::Fixed(fixed) => assert_eq!(t, fixed),
-        TargetRule::Random { half_width, r_min, r_max } => {
-            assert!(t.x.abs() <= half_width && t.y.abs() <= half_width, "{t:?} outside {half_width}");
-            assert!(t.r >= r_min && t.r <= r_max, "{t:?} radius outside [{r_min}, {r_max}]");
+        TargetRule::Random {
+            half_width,
+            r_min,
+            r_max,
+        } => {
+            assert!(
+                t.x.abs() <= half_width && t.y.abs() <= half_width,
+                "{t:?} outside {half_width}"
+            );
+            assert!(
+                t.r >= r_min && t.r <= r_max,
+                "{t:?} radius outside [{r_min}, {r_max}]"
+            );
         }
     }
 }

@@ -28,14 +28,24 @@ fuzz_target!(|data: &[u8]| {
     let finite_only = mode & 0x30 != 0;
     let draw = |input: &mut Input<'_>, k: usize| -> Vec<f32> {
         (0..k)
-            .map(|_| if finite_only { input.finite_f32() } else { input.f32() })
+            .map(|_| {
+                if finite_only {
+                    input.finite_f32()
+                } else {
+                    input.f32()
+                }
+            })
             .collect()
     };
     let x = draw(&mut input, nx);
     let y = draw(&mut input, ny);
     let phi = draw(&mut input, nphi);
     let target = if mode & 0x40 == 0 {
-        sim::Target { x: input.finite_f32(), y: input.finite_f32(), r: 1.0 + input.upto(40) as f32 }
+        sim::Target {
+            x: input.finite_f32(),
+            y: input.finite_f32(),
+            r: 1.0 + input.upto(40) as f32,
+        }
     } else {
         input.target()
     };
@@ -44,9 +54,19 @@ fuzz_target!(|data: &[u8]| {
     // The encoders straight on the raw slices, NaN and mismatched lengths included.
     let na = if mode & 0x0f == 0 { input.upto(70) } else { nx };
     let absorbed: Vec<bool> = (0..na).map(|_| input.u8() & 1 == 1).collect();
-    let raw = sim::obs::SwarmView { x: &x, y: &y, phi: &phi, absorbed: &absorbed, target };
+    let raw = sim::obs::SwarmView {
+        x: &x,
+        y: &y,
+        phi: &phi,
+        absorbed: &absorbed,
+        target,
+    };
     let consistent = nx == ny && ny == nphi && nphi == na && nx > 0;
-    check_encodings(&raw, consistent.then_some(nx), input.upto(3 * MAX_SWIMMERS + 8));
+    check_encodings(
+        &raw,
+        consistent.then_some(nx),
+        input.upto(swarmnav_fuzz::BUF),
+    );
 
     let valid = nx == ny
         && ny == nphi
@@ -69,7 +89,11 @@ fuzz_target!(|data: &[u8]| {
     assert_eq!(state.steps, 0);
     assert_eq!(state.absorbed_count(), 0);
     assert_eq!(state.x(), &x[..]);
-    check_encodings(&state.view(), Some(state.len()), input.upto(3 * MAX_SWIMMERS + 8));
+    check_encodings(
+        &state.view(),
+        Some(state.len()),
+        input.upto(swarmnav_fuzz::BUF),
+    );
 
     let params_ok = params.validate().is_ok();
     let mut steps = 0;
@@ -79,7 +103,10 @@ fuzz_target!(|data: &[u8]| {
         let before = state.clone();
         match state.step(&params, theta_m) {
             Err(e) => {
-                assert!(same_bits(&state, &before), "failed step changed the state: {e}");
+                assert!(
+                    same_bits(&state, &before),
+                    "failed step changed the state: {e}"
+                );
                 // Valid inputs may still fail when the move would overflow f32.
                 assert!(
                     !theta_m.is_finite() || !params_ok || matches!(e, SimError::OutOfRange { .. }),
@@ -118,8 +145,12 @@ fuzz_target!(|data: &[u8]| {
             }
         }
         if steps % 16 == 1 {
-            check_encodings(&state.view(), Some(state.len()), input.upto(3 * MAX_SWIMMERS + 8));
+            check_encodings(
+                &state.view(),
+                Some(state.len()),
+                input.upto(swarmnav_fuzz::BUF),
+            );
         }
     }
-    check_encodings(&state.view(), Some(state.len()), 3 * MAX_SWIMMERS + 8);
+    check_encodings(&state.view(), Some(state.len()), swarmnav_fuzz::BUF);
 });

@@ -12,7 +12,9 @@ use swarmnav_fuzz::assert_state_sane;
 use trainer::simulate::Scenario;
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
     let scenario = match Scenario::parse(text) {
         Ok(s) => s,
         Err(e) => {

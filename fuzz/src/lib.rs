@@ -170,13 +170,17 @@ pub fn assert_state_sane(s: &State) {
     assert!(s.target.validate().is_ok(), "target {:?}", s.target);
 }
 
+/// Size of the observation buffers the targets use: the longest encoding of
+/// 64 swimmers, plus room to see writes past the end.
+pub const BUF: usize = Encoding::max_len(sim::MAX_SWIMMERS) + 8;
+
 /// Runs every encoding over `view` into buffers of the right size, one too
 /// small and one of `extra_len`, and checks lengths, untouched tails and the
 /// angle ranges. `n` is the swimmer count when the view is consistent.
 pub fn check_encodings(view: &SwarmView<'_>, n: Option<usize>, extra_len: usize) {
     const SENTINEL: f32 = -12345.5;
     for enc in Encoding::ALL {
-        let mut buf = [SENTINEL; 3 * sim::MAX_SWIMMERS + 8];
+        let mut buf = [SENTINEL; BUF];
         let extra_len = extra_len.min(buf.len());
         let r = sim::obs::encode(enc, view, &mut buf[..extra_len]);
         match n {
@@ -185,11 +189,24 @@ pub fn check_encodings(view: &SwarmView<'_>, n: Option<usize>, extra_len: usize)
                 let needed = enc.len(n);
                 if extra_len >= needed {
                     assert_eq!(r, Ok(needed), "{enc:?}");
-                    assert!(buf[needed..].iter().all(|&v| v == SENTINEL), "{enc:?} wrote past its length");
+                    assert!(
+                        buf[needed..].iter().all(|&v| v == SENTINEL),
+                        "{enc:?} wrote past its length"
+                    );
                     check_obs_values(enc, view, &buf[..needed]);
                 } else {
-                    assert_eq!(r, Err(ObsError::BufferTooSmall { needed, got: extra_len }), "{enc:?}");
-                    assert!(buf.iter().all(|&v| v == SENTINEL), "{enc:?} wrote into a too-small buffer");
+                    assert_eq!(
+                        r,
+                        Err(ObsError::BufferTooSmall {
+                            needed,
+                            got: extra_len
+                        }),
+                        "{enc:?}"
+                    );
+                    assert!(
+                        buf.iter().all(|&v| v == SENTINEL),
+                        "{enc:?} wrote into a too-small buffer"
+                    );
                 }
             }
         }
@@ -209,7 +226,9 @@ fn check_obs_values(enc: Encoding, view: &SwarmView<'_>, obs: &[f32]) {
             assert!(xy_ok(obs));
             let wrapped: Vec<f32> = view.phi.iter().map(|&p| sim::angle::wrap(p)).collect();
             assert!(same(&obs[2 * n..3 * n], &wrapped));
-            assert!(obs[2 * n..3 * n].iter().all(|&p| !p.is_finite() || in_angle_range(p)));
+            assert!(obs[2 * n..3 * n]
+                .iter()
+                .all(|&p| !p.is_finite() || in_angle_range(p)));
             assert!(same(&obs[3 * n..3 * n + 3], &t));
             if enc == Encoding::FullBearing {
                 let b = obs[3 * n + 3];
@@ -220,8 +239,20 @@ fn check_obs_values(enc: Encoding, view: &SwarmView<'_>, obs: &[f32]) {
             assert!(xy_ok(obs));
             assert!(same(&obs[2 * n..2 * n + 3], &t));
         }
+        Encoding::Relative => {
+            for i in 0..n {
+                let d = [view.x[i] - view.target.x, view.y[i] - view.target.y];
+                assert!(same(&obs[3 * i..3 * i + 2], &d));
+                assert_eq!(obs[3 * i + 2], if view.absorbed[i] { 1.0 } else { 0.0 });
+            }
+            assert!(same(&obs[3 * n..3 * n + 1], &t[2..]));
+        }
         Encoding::Mean | Encoding::MeanFree => {
-            assert!(!obs[2].is_finite() || in_angle_range(obs[2]), "mean_phi {}", obs[2]);
+            assert!(
+                !obs[2].is_finite() || in_angle_range(obs[2]),
+                "mean_phi {}",
+                obs[2]
+            );
             assert!(same(&obs[3..6], &t));
         }
     }

@@ -166,7 +166,7 @@ impl Checkpoint {
             .check_consistency()
             .with_context(|| format!("{} holds an inconsistent trainer state", path.display()))?;
         ck.check_shapes()?;
-        if ck.probe() != probe {
+        if probe.is_empty() || ck.probe() != probe {
             bail!(
                 "{} was written by an incompatible trainer build: its policy no longer gives the actions \
                  recorded at save time (the trainer's state layout or the controller's forward pass changed \
