@@ -518,7 +518,11 @@ fn write_outputs(
         let (bas, _) = col(&|r| r.baseline_success);
         let (secs, _) = col(&|r| r.train_seconds);
         // Compared as shown (two decimals), so "4.00" is never marked short of 4.
-        let short = if (ret * 100.0).round() < (cell.paper * 100.0).round() { " <" } else { "" };
+        let short = if (ret * 100.0).round() < (cell.paper * 100.0).round() {
+            " <"
+        } else {
+            ""
+        };
         let best_cols = match &best {
             None => String::new(),
             Some(dir) => {
