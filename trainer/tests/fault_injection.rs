@@ -193,7 +193,7 @@ fn sigkill_at_random_moments_then_resume_gives_the_same_bits() {
     // Each attempt runs for a random part of about one KILLS-th of a whole run
     // (and at least one process start), so the run is still unfinished at the
     // last kill and the kills are spread over all of it.
-    let window = full.mul_f64(1.2 / KILLS as f64) + Duration::from_millis(20);
+    let mut window = full.mul_f64(1.2 / KILLS as f64) + Duration::from_millis(20);
     let mut delays = Delays(0x5eed_f00d);
     let mut last_iteration = 0u64;
     let mut kills = 0usize;
@@ -214,11 +214,14 @@ fn sigkill_at_random_moments_then_resume_gives_the_same_bits() {
                 // again from scratch so that the run compared below has been
                 // killed KILLS times.
                 assert!(status.success(), "an attempt failed on its own");
+                // The window is too long for this machine now (the first run was
+                // measured slower, e.g. on a cold cache): halve it and start over.
                 finished_early += 1;
                 assert!(
-                    finished_early < 5,
+                    finished_early < 8,
                     "the run keeps finishing before the kill: window {window:?}"
                 );
+                window /= 2;
                 check_files_whole(&killed, kills);
                 std::fs::remove_dir_all(&killed).unwrap();
                 last_iteration = 0;
