@@ -105,11 +105,11 @@ pub struct ParsedPolicy {
     pub swimmers: usize,
     /// Hidden width.
     pub hidden: usize,
-    /// First layer, row-major.
+    /// First layer, input-major as exported (`w1[j * hidden + i]`, input `j` to unit `i`).
     pub w1: Vec<f32>,
     /// First bias.
     pub b1: Vec<f32>,
-    /// Second layer, row-major.
+    /// Second layer, input-major as exported (`w2[j * hidden + i]`).
     pub w2: Vec<f32>,
     /// Second bias.
     pub b2: Vec<f32>,
