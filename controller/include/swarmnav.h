@@ -52,6 +52,7 @@ extern "C" {
 #define SWARMNAV_ENCODING_MEAN_FREE 3    /* 6 */
 #define SWARMNAV_ENCODING_FULL_BEARING 4 /* 3N+4 */
 #define SWARMNAV_ENCODING_RELATIVE 5     /* 3N+1 */
+#define SWARMNAV_ENCODING_EGO 6          /* 3N+1, actions relative to the bearing */
 
 /* A swarm: n entries behind each pointer. */
 typedef struct swarmnav_state {

@@ -120,6 +120,7 @@ fn encoding_path(e: sim::obs::Encoding) -> &'static str {
         MeanFree => "MeanFree",
         FullBearing => "FullBearing",
         Relative => "Relative",
+        Ego => "Ego",
     }
 }
 

@@ -51,7 +51,8 @@ pub struct EvalSummary {
 /// One evaluation episode recorded at export, replayed by the tests through `sim`
 /// to prove the compiled-in weights act exactly as the exported ones did.
 ///
-/// The episode: `sim::SwarmEnv::new(EnvConfig::preset(preset, swimmers))`, then
+/// The episode: `sim::SwarmEnv::new(EnvConfig::preset(preset, swimmers))` (with the
+/// policy's `encoding`, which a policy trained with `--encoding` changes), then
 /// `set_target_half_width(w)` if `target_half_width` is `Some(w)`, then
 /// `reset(Some(seed))`, then until the episode ends: act on `state().view()` with
 /// [`crate::PolicyRef::act_view`] and `step(theta_m)`. See [`crate::rollout`].

@@ -433,7 +433,9 @@ impl<'a, W: Weight> PolicyRef<'a, W> {
     /// `theta_m` for an already encoded, not yet normalised observation of length
     /// [`PolicyRef::obs_len`] (what `sim`'s environments return). A wrong length is
     /// [`Status::LengthMismatch`]; a non-finite value is
-    /// [`Status::NonFiniteObservation`].
+    /// [`Status::NonFiniteObservation`]. For the `ego` encoding the angle is in the
+    /// encoding's turned frame (the observation does not carry the turn): use
+    /// [`PolicyRef::act_view`], or add the turn with `sim::obs::field_angle`.
     pub fn act_obs(&self, obs: &[f32]) -> Action {
         let mut z = [0.0f32; MAX_OBS];
         let mut h1 = [0.0f32; MAX_HIDDEN];
@@ -484,10 +486,20 @@ fn act_view_with<W: Weight, const FAST: bool>(
         Ok(len) => len,
         Err(_) => return Action::failed(Status::InvalidPolicy),
     };
-    match obs.get_mut(..len) {
+    let action = match obs.get_mut(..len) {
         Some(obs) => forward::<W, FAST>(p, obs, h1, h2),
-        None => Action::failed(Status::InvalidPolicy),
+        None => return Action::failed(Status::InvalidPolicy),
+    };
+    if action.status != Status::Ok {
+        return action;
     }
+    // The policy's angle in its encoding's frame, as the field angle; the identity
+    // (same bits) for every encoding but `ego`.
+    Action::ok(half_open(sim::obs::field_angle(
+        p.parts.encoding,
+        view,
+        action.theta_m,
+    )))
 }
 
 /// Steps 1 to 5 of the module docs on the raw observation `obs` (overwritten by

@@ -18,13 +18,10 @@ fn exported_policies_replay_their_reference_rollout() {
         let m = p.meta;
         let preset = Preset::from_name(m.preset)
             .unwrap_or_else(|| panic!("{}: unknown preset {}", m.name, m.preset));
-        assert_eq!(
-            preset.encoding(),
-            m.encoding,
-            "{}: encoding differs from the preset's",
-            m.name
-        );
-        let mut env = SwarmEnv::new(EnvConfig::preset(preset, m.swimmers)).unwrap();
+        // The preset's physics and target rule, the policy's own observations.
+        let mut config = EnvConfig::preset(preset, m.swimmers);
+        config.encoding = m.encoding;
+        let mut env = SwarmEnv::new(config).unwrap();
         if let Some(w) = m.reference.target_half_width {
             env.set_target_half_width(w).unwrap();
         }

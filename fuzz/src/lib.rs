@@ -247,6 +247,17 @@ fn check_obs_values(enc: Encoding, view: &SwarmView<'_>, obs: &[f32]) {
             }
             assert!(same(&obs[3 * n..3 * n + 1], &t[2..]));
         }
+        Encoding::Ego => {
+            // A rotation keeps each swimmer's distance to the target centre.
+            for i in 0..n {
+                let (dx, dy) = (view.x[i] - view.target.x, view.y[i] - view.target.y);
+                let (u, w) = (obs[3 * i], obs[3 * i + 1]);
+                let (r2, q2) = (dx * dx + dy * dy, u * u + w * w);
+                assert!(!r2.is_finite() || !q2.is_finite() || (r2 - q2).abs() <= 1e-5 * r2.max(1e-30) + 1e-30);
+                assert_eq!(obs[3 * i + 2], if view.absorbed[i] { 1.0 } else { 0.0 });
+            }
+            assert!(same(&obs[3 * n..3 * n + 1], &t[2..]));
+        }
         Encoding::Mean | Encoding::MeanFree => {
             assert!(
                 !obs[2].is_finite() || in_angle_range(obs[2]),

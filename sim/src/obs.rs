@@ -33,17 +33,31 @@ pub enum Encoding {
     /// then `r_t`: `3N + 1` values. Not in the paper: a translation-invariant view
     /// of the random-target task (one of the "best" settings of `trainer table`).
     Relative,
+    /// Egocentric: [`Encoding::Relative`] turned by `-b`, where `b` is the bearing
+    /// from the free swimmer nearest to the target centre to that centre
+    /// ([`frame_bearing`]), so that this swimmer always sees the target along `+x`:
+    /// for each swimmer `u_i, w_i, absorbed_i`, then `r_t`: `3N + 1` values. The
+    /// policy's action is read in the same turned frame: `theta_m = wrap(a + b)`
+    /// ([`field_angle`]). Not in the paper. The model is invariant under rotations
+    /// (every heading is `theta_m - rho_i pi/2`, and `rho_i` depends on distances
+    /// only), so in this frame a random target differs from a fixed one only in its
+    /// distance and radius, and `a` is the turn the policy adds to "straight at the
+    /// target" for the next swimmer to deliver. The frame knows nothing of the
+    /// hydrodynamics: that turn is left to learn. Orientations are left out: they
+    /// never change the dynamics.
+    Ego,
 }
 
 impl Encoding {
     /// Every encoding, in the order of SPEC section 2.
-    pub const ALL: [Encoding; 6] = [
+    pub const ALL: [Encoding; 7] = [
         Encoding::Full,
         Encoding::Positions,
         Encoding::Mean,
         Encoding::MeanFree,
         Encoding::FullBearing,
         Encoding::Relative,
+        Encoding::Ego,
     ];
 
     /// Length of the observation vector for `n` swimmers.
@@ -59,7 +73,7 @@ impl Encoding {
             Encoding::Positions => 2 * n + 3,
             Encoding::Mean | Encoding::MeanFree => 6,
             Encoding::FullBearing => 3 * n + 4,
-            Encoding::Relative => 3 * n + 1,
+            Encoding::Relative | Encoding::Ego => 3 * n + 1,
         }
     }
 
@@ -90,6 +104,7 @@ impl Encoding {
             Encoding::MeanFree => "mean-free",
             Encoding::FullBearing => "full-bearing",
             Encoding::Relative => "relative",
+            Encoding::Ego => "ego",
         }
     }
 
@@ -189,6 +204,66 @@ pub fn mean_position(x: &[f32], y: &[f32]) -> (f32, f32) {
     (sx / k, sy / k)
 }
 
+/// The angle `b` that [`Encoding::Ego`] turns its frame by: the bearing
+/// `atan2(y_t - y_k, x_t - x_k)` from the free swimmer `k` nearest to the target
+/// centre (the first in index order among equals) to that centre, in `(-pi, pi]`.
+/// With every swimmer absorbed it is taken from the mean position instead; an
+/// empty view gives 0.
+///
+/// ```
+/// use sim::obs::{frame_bearing, SwarmView};
+/// use sim::Target;
+/// // Swimmer 1 is absorbed; swimmer 0 is the nearest free one, the target is above it.
+/// let view = SwarmView {
+///     x: &[5.0, 0.0, 30.0], y: &[0.0, 0.0, 0.0], phi: &[0.0; 3], absorbed: &[false, true, false],
+///     target: Target { x: 5.0, y: 10.0, r: 2.0 },
+/// };
+/// assert_eq!(frame_bearing(&view), core::f32::consts::FRAC_PI_2);
+/// ```
+pub fn frame_bearing(view: &SwarmView<'_>) -> f32 {
+    let (tx, ty) = (view.target.x, view.target.y);
+    let (mut best, mut from) = (f32::INFINITY, None);
+    let rows = view.x.iter().zip(view.y).zip(view.absorbed);
+    for ((&x, &y), &absorbed) in rows {
+        let d2 = (x - tx) * (x - tx) + (y - ty) * (y - ty);
+        // `from.is_none()`: a swimmer at a non-finite distance is still a swimmer.
+        if !absorbed && (from.is_none() || d2 < best) {
+            (best, from) = (d2, Some((x, y)));
+        }
+    }
+    let (fx, fy) = match from {
+        Some(p) => p,
+        None if view.is_empty() => return 0.0,
+        None => mean_position(view.x, view.y),
+    };
+    // Wrapped like the other bearings: atan2 can return -pi.
+    crate::angle::wrap(libm::atan2f(ty - fy, tx - fx))
+}
+
+/// The field angle `theta_m` for the policy's action `a` (already clipped to
+/// `[-pi, pi]`) under `encoding`: `a` itself for every encoding but
+/// [`Encoding::Ego`], whose actions are relative to its frame, `wrap(a + b)` with
+/// `b` = [`frame_bearing`]. Training and deployment both call this, so the angle
+/// that reaches the coils is the one the policy was trained with.
+///
+/// ```
+/// use sim::obs::{field_angle, Encoding, SwarmView};
+/// use sim::Target;
+/// let view = SwarmView {
+///     x: &[0.0], y: &[0.0], phi: &[0.0], absorbed: &[false],
+///     target: Target { x: 0.0, y: 10.0, r: 2.0 },
+/// };
+/// assert_eq!(field_angle(Encoding::Full, &view, 0.25), 0.25);
+/// let up = core::f32::consts::FRAC_PI_2;
+/// assert_eq!(field_angle(Encoding::Ego, &view, 0.25), 0.25 + up);
+/// ```
+pub fn field_angle(encoding: Encoding, view: &SwarmView<'_>, a: f32) -> f32 {
+    match encoding {
+        Encoding::Ego => crate::angle::wrap(a + frame_bearing(view)),
+        _ => a,
+    }
+}
+
 /// Writes the observation `encoding` of `view` into `out[..encoding.len(n)]` and
 /// returns that length. Values past it are left as they were.
 ///
@@ -245,6 +320,16 @@ pub fn encode(
             let rel = rows.flat_map(|((&x, &y), &a)| [x - tx, y - ty, if a { 1.0 } else { 0.0 }]);
             put(&mut rel.chain([view.target.r]))
         }
+        Encoding::Ego => {
+            let (tx, ty) = (view.target.x, view.target.y);
+            let (s, c) = libm::sincosf(frame_bearing(view));
+            let rows = view.x.iter().zip(view.y).zip(view.absorbed);
+            let ego = rows.flat_map(|((&x, &y), &a)| {
+                let (dx, dy) = (x - tx, y - ty);
+                [c * dx + s * dy, c * dy - s * dx, if a { 1.0 } else { 0.0 }]
+            });
+            put(&mut ego.chain([view.target.r]))
+        }
         Encoding::Mean | Encoding::MeanFree => {
             let all = |_: bool| true;
             let m = if encoding == Encoding::MeanFree {
@@ -263,7 +348,7 @@ pub fn encode(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use core::f32::consts::FRAC_PI_2;
+    use core::f32::consts::{FRAC_PI_2, PI};
 
     fn view<'a>(x: &'a [f32], y: &'a [f32], phi: &'a [f32], absorbed: &'a [bool]) -> SwarmView<'a> {
         SwarmView {
@@ -277,6 +362,50 @@ mod tests {
                 r: 5.0,
             },
         }
+    }
+
+    #[test]
+    fn ego_turns_the_scene_so_the_nearest_free_swimmer_sees_the_target_along_x() {
+        // Target (10, 20). Swimmer 0 at (10, 10) is the nearest free one: the target
+        // is straight above it, b = pi/2, and the frame turns by -pi/2, which maps
+        // (dx, dy) to (dy, -dx). Swimmer 1 is absorbed (nearer, but not free).
+        // Swimmer 2 at (40, 20) is 30 um to the right of the centre.
+        let v = view(
+            &[10.0, 10.0, 40.0],
+            &[10.0, 18.0, 20.0],
+            &[1.0; 3],
+            &[false, true, false],
+        );
+        assert_eq!(frame_bearing(&v), FRAC_PI_2);
+        let mut out = [0.0f32; 10];
+        assert_eq!(encode(Encoding::Ego, &v, &mut out), Ok(10));
+        let want = [-10.0, 0.0, 0.0, -2.0, 0.0, 1.0, 0.0, -30.0, 0.0, 5.0];
+        for (k, (&got, &w)) in out.iter().zip(&want).enumerate() {
+            assert!((got - w).abs() < 1e-5, "value {k}: {got} vs {w}");
+        }
+        // The action is an angle from that bearing.
+        assert_eq!(field_angle(Encoding::Ego, &v, 0.0), FRAC_PI_2);
+        assert_eq!(
+            field_angle(Encoding::Ego, &v, 3.0),
+            crate::angle::wrap(3.0 + FRAC_PI_2)
+        );
+        // Every other encoding passes the action through, bit for bit.
+        for e in Encoding::ALL.into_iter().filter(|&e| e != Encoding::Ego) {
+            assert_eq!(field_angle(e, &v, -PI).to_bits(), (-PI).to_bits());
+        }
+    }
+
+    #[test]
+    fn ego_frame_without_a_free_swimmer_uses_the_mean_position() {
+        // Both absorbed, mean at (0, 0); the target is at (10, 20).
+        let v = view(&[-1.0, 1.0], &[0.0, 0.0], &[0.0; 2], &[true, true]);
+        assert_eq!(
+            frame_bearing(&v),
+            crate::angle::wrap(libm::atan2f(20.0, 10.0))
+        );
+        // Ties go to the first swimmer: both free ones are 10 um from the centre.
+        let v = view(&[10.0, 0.0], &[10.0, 20.0], &[0.0; 2], &[false, false]);
+        assert_eq!(frame_bearing(&v), FRAC_PI_2);
     }
 
     #[test]

@@ -29,7 +29,7 @@ impl std::fmt::Display for Mismatch {
 }
 
 /// Rebuilds the reference environment from `meta` (`EnvConfig::preset(preset,
-/// swimmers)`, the recorded target half-width, reset with the recorded seed), runs the
+/// swimmers)` with the policy's encoding, the recorded target half-width, reset with the recorded seed), runs the
 /// episode with `policy`, and compares steps, absorbed count, the recorded first
 /// actions and the digest of every action.
 ///
@@ -42,17 +42,13 @@ pub fn replay(policy: &dyn Controller, meta: &PolicyMeta<'_>) -> Result<(), Mism
     };
     let preset = Preset::from_name(meta.preset)
         .ok_or_else(|| fail(format!("unknown preset `{}`", meta.preset)))?;
-    if preset.encoding() != meta.encoding {
-        return Err(fail(format!(
-            "preset {} uses `{}` observations, the policy `{}`",
-            meta.preset,
-            preset.encoding().name(),
-            meta.encoding.name()
-        )));
-    }
     let r = &meta.reference;
-    let mut env = SwarmEnv::new(EnvConfig::preset(preset, meta.swimmers))
-        .map_err(|e| fail(format!("environment: {e}")))?;
+    // The preset's physics and target rule; the observations are the policy's own
+    // (a policy trained with `--encoding` differs from its preset there, and the
+    // controller encodes the swarm itself anyway).
+    let mut config = EnvConfig::preset(preset, meta.swimmers);
+    config.encoding = meta.encoding;
+    let mut env = SwarmEnv::new(config).map_err(|e| fail(format!("environment: {e}")))?;
     if let Some(w) = r.target_half_width {
         env.set_target_half_width(w)
             .map_err(|e| fail(format!("target half-width: {e}")))?;
@@ -200,6 +196,7 @@ pub fn parse_exported(src: &str) -> Result<ParsedPolicy, String> {
         "MeanFree" => Encoding::MeanFree,
         "FullBearing" => Encoding::FullBearing,
         "Relative" => Encoding::Relative,
+        "Ego" => Encoding::Ego,
         other => return Err(format!("unknown encoding `{other}`")),
     };
     let unquote = |s: &str| s.trim().trim_matches('"').to_string();

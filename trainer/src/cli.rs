@@ -143,7 +143,9 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 4)]
     pub swimmers: usize,
     /// Observation encoding instead of the preset's: full, positions, mean, mean-free,
-    /// full-bearing, or relative (target-relative positions and absorbed flags; ours).
+    /// full-bearing, relative (target-relative positions and absorbed flags; ours), or
+    /// ego (relative, turned so that the target lies along +x, with the action read as
+    /// an angle from that bearing; ours).
     #[arg(long)]
     pub encoding: Option<String>,
     /// Learning algorithm.

@@ -6,7 +6,8 @@
 //!
 //! [`controller::PolicyMeta`] records the preset and swarm size, not every physical
 //! constant, so the reference episode runs in the environment the metadata describes:
-//! `EnvConfig::preset(preset, swimmers)`, the target half-width `d_f` for a curriculum
+//! `EnvConfig::preset(preset, swimmers)` (observations aside: the controller encodes the
+//! swarm itself, with the policy's encoding), the target half-width `d_f` for a curriculum
 //! run, reset with the evaluation's first seed ([`crate::eval::episode_seed`]). The
 //! replay test in `tests` rebuilds exactly that environment. A run trained with other
 //! physics still exports (its evaluation figures use its own environment), with a note.
@@ -198,6 +199,8 @@ pub fn export_checkpoint(
     {
         *half_width = w;
     }
+    // The encoding is the policy's own (the controller encodes the swarm itself).
+    meta_env.encoding = cfg.train.env.encoding;
     let mut run_env = cfg.train.env;
     if let (Some(w), sim::TargetRule::Random { half_width, .. }) =
         (reference.target_half_width, &mut run_env.target)

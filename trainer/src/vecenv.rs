@@ -7,7 +7,8 @@
 //! environment keeps its own observation and reward statistics; this module does the same.
 //! The order of one step of environment `i` follows the wrapper stack:
 //!
-//! 1. the action is clipped to `[-pi, pi]` and the swarm steps;
+//! 1. the action is clipped to `[-pi, pi]`, turned into a field angle
+//!    ([`sim::obs::field_angle`]: itself, except for the `ego` encoding) and the swarm steps;
 //! 2. the raw reward (swimmers absorbed) is added to the episode's return and length;
 //! 3. the new observation updates the running statistics, then is normalised and clipped;
 //! 4. the discounted return updates the reward statistics, the reward is scaled and clipped;
@@ -241,7 +242,9 @@ impl VecEnv {
         mut on_episode: impl FnMut(EpisodeRecord),
     ) -> Result<(), SimError> {
         for i in 0..self.envs.len() {
-            let theta_m = actions[i].clamp(-PI, PI);
+            let a = actions[i].clamp(-PI, PI);
+            let env = &self.envs[i];
+            let theta_m = sim::obs::field_angle(env.config().encoding, &env.state().view(), a);
             let r = self.envs[i].step(theta_m)?;
             let mut learner_reward = r.reward as f64;
             if self.shaping > 0.0 {
