@@ -193,6 +193,10 @@ const fn panic_on(e: PolicyError) -> ExportedPolicy {
 #[rustfmt::skip]
 #[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub mod env_2_omc_n16_rpo_s1;
+/// `rpo` on `env-2-omc`, 25 swimmers, seed 1, 999424 steps (training return 24.75, eval mean absorbed 25.00 over 100 episodes).
+#[rustfmt::skip]
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+pub mod env_2_omc_n25_rpo_ego_s1;
 // END EXPORTED MODULES
 
 /// Every exported policy, in the order they were registered.
@@ -205,6 +209,7 @@ pub mod env_2_omc_n16_rpo_s1;
 pub static ALL: &[ExportedPolicy] = &[
     // BEGIN EXPORTED ENTRIES
     exported!(env_2_omc_n16_rpo_s1),
+    exported!(env_2_omc_n25_rpo_ego_s1),
     // END EXPORTED ENTRIES
 ];
 
