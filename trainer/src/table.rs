@@ -178,6 +178,12 @@ pub struct RunResult {
     pub baseline_absorbed: f64,
     /// Baseline controller: success rate.
     pub baseline_success: f64,
+    /// Deterministic evaluation: mean episode length (steps).
+    #[serde(default)]
+    pub eval_steps: f64,
+    /// Baseline controller: mean episode length (steps).
+    #[serde(default)]
+    pub baseline_steps: f64,
     /// Environment steps trained.
     pub steps: u64,
     /// Training wall time (s).
@@ -257,6 +263,8 @@ fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<RunResult> {
         eval_success: report.policy.success_rate,
         baseline_absorbed: report.baseline.mean_absorbed,
         baseline_success: report.baseline.success_rate,
+        eval_steps: report.policy.mean_steps,
+        baseline_steps: report.baseline.mean_steps,
         steps: ck.trainer.global_step(),
         train_seconds: ck.train_seconds,
     };
@@ -433,9 +441,11 @@ fn write_outputs(
             let train: f64 = results.values().map(|r| r.train_seconds).sum();
             let wall_text = if wall > 0.0 { format!(", {:.1} min of wall time", wall / 60.0) } else { String::new() };
             format!(
-                "Training time summed over the {} runs: {:.1} min{wall_text} (2 cores shared with other work). ",
+                "Training time summed over the {} runs: {:.1} min{wall_text} ({} jobs on {} cores). ",
                 results.len(),
-                train / 60.0
+                train / 60.0,
+                opts.jobs,
+                std::thread::available_parallelism().map_or(1, |n| n.get()),
             )
         },
         opts.eval_episodes,
@@ -451,7 +461,9 @@ fn write_outputs(
             let _ = writeln!(
                 md,
                 "Best: the same cells trained with our own settings `{extra}`, {} steps, {} seed(s) per cell \
-                 (`trainer table --out {} --seeds {} --steps {} -- {extra}`); return and deterministic eval as above.\n",
+                 (`trainer table --out {} --seeds {} --steps {} -- {extra}`); return and deterministic eval as above, \
+                 means over the seeds; episode steps: the mean length of the evaluation episodes, the baseline's in \
+                 brackets (an episode ends when every swimmer is in, so fewer is faster delivery).\n",
                 s.steps,
                 s.seeds,
                 dir.display(),
@@ -465,8 +477,8 @@ fn write_outputs(
     };
     let (best_head, best_rule) = if best.is_some() {
         (
-            " best: return | best: eval absorbed (all-in) |",
-            " --- | --- |",
+            " best: return | best: eval absorbed (all-in) | best: episode steps (baseline) |",
+            " --- | --- | --- |",
         )
     } else {
         ("", "")
@@ -528,16 +540,21 @@ fn write_outputs(
             Some(dir) => {
                 let b = finished_runs(dir, cell);
                 if b.is_empty() {
-                    " | |".to_string()
+                    " | | |".to_string()
                 } else {
                     let col =
                         |f: fn(&RunResult) -> f64| mean_std(&b.iter().map(f).collect::<Vec<_>>());
-                    let ((r, rsd), (e, _), (es, _)) = (
+                    let ((r, rsd), (e, _), (es, _), (st, _), (bst, _)) = (
                         col(|r| r.return_last100),
                         col(|r| r.eval_absorbed),
                         col(|r| r.eval_success),
+                        col(|r| r.eval_steps),
+                        col(|r| r.baseline_steps),
                     );
-                    format!(" {r:.2} +- {rsd:.2} | {e:.2} ({:.0}%) |", 100.0 * es)
+                    format!(
+                        " {r:.2} +- {rsd:.2} | {e:.2} ({:.0}%) | {st:.0} ({bst:.0}) |",
+                        100.0 * es
+                    )
                 }
             }
         };

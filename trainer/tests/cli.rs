@@ -667,3 +667,96 @@ fn non_finite_training_stops_cleanly_and_keeps_a_good_checkpoint() {
     assert!(ck.trainer.actor().params().iter().all(|p| p.is_finite()));
     assert_eq!(ck.iterations.len() as u64, ck.trainer.iteration());
 }
+
+#[test]
+fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = |out: &str, extra: &[&str]| {
+        let mut args = vec![
+            "table",
+            "--only",
+            "env-0-n4-ppo",
+            "--seeds",
+            "2",
+            "--jobs",
+            "2",
+            "--steps",
+            "1024",
+            "--eval-episodes",
+            "2",
+            "--out",
+            out,
+            "--",
+        ];
+        args.extend_from_slice(&TINY[..6]);
+        args.extend_from_slice(extra);
+        trainer(&args, dir.path())
+    };
+    ok(&sweep("paper", &[]));
+    let p = dir.path().join("paper");
+    for f in ["table1.md", "runs.csv", "settings.json", "fig2_env0.png"] {
+        assert!(p.join(f).is_file(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(p.join("runs.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    assert!(rows[0].starts_with("env-0,4,ppo,1,4,") && rows[1].starts_with("env-0,4,ppo,2,4,"));
+    let result = p.join("runs/env-0-n4-ppo-s1/table-result.json");
+    let before = std::fs::read(&result).unwrap();
+
+    // The best sweep: our own settings, passed to every run.
+    ok(&sweep("best", &["--encoding", "ego"]));
+    let cfg =
+        std::fs::read_to_string(dir.path().join("best/runs/env-0-n4-ppo-s1/config.json")).unwrap();
+    assert!(
+        cfg.contains("\"ego\""),
+        "the extra option reached the run: {cfg}"
+    );
+
+    // The report pass trains nothing, keeps the finished runs and adds the best columns.
+    let mut args = vec![
+        "table",
+        "--only",
+        "env-0-n4-ppo",
+        "--seeds",
+        "2",
+        "--steps",
+        "1024",
+        "--out",
+        "paper",
+        "--report-only",
+        "--best-from",
+        "best",
+        "--",
+    ];
+    args.extend_from_slice(&TINY[..6]);
+    ok(&trainer(&args, dir.path()));
+    assert_eq!(std::fs::read(&result).unwrap(), before);
+    let md = std::fs::read_to_string(p.join("table1.md")).unwrap();
+    assert!(md.contains("best: episode steps (baseline)"), "{md}");
+    assert!(md.contains("--encoding ego"), "{md}");
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| env-0 | 4 | PPO | 4 |"))
+        .expect("the cell's row");
+    assert_eq!(row.matches('|').count(), 15, "every column filled: {row}");
+
+    // A best folder that is not a sweep's output is a clear error.
+    let mut args = vec![
+        "table",
+        "--only",
+        "env-0-n4-ppo",
+        "--seeds",
+        "2",
+        "--steps",
+        "1024",
+        "--out",
+        "paper",
+        "--report-only",
+        "--best-from",
+        "nowhere",
+        "--",
+    ];
+    args.extend_from_slice(&TINY[..6]);
+    fails_with(&trainer(&args, dir.path()), "nowhere");
+}
