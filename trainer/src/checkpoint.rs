@@ -150,6 +150,33 @@ pub fn write_replace_fast(path: &Path, contents: &[u8]) -> Result<()> {
     write_replace(path, contents, false)
 }
 
+/// Removes the temporary files (`.NAME.PID.tmp`) that writers killed between create
+/// and rename left in `dir`; returns how many. Called when a run directory is
+/// taken over (resume, `--force`), so that no one else is writing into it.
+pub fn remove_stale_temporaries(dir: &Path) -> Result<usize> {
+    let entries =
+        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
+    let mut removed = 0;
+    for entry in entries {
+        let entry = entry.with_context(|| format!("cannot list {}", dir.display()))?;
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        let pid = name
+            .strip_prefix('.')
+            .and_then(|n| n.strip_suffix(".tmp"))
+            .and_then(|n| n.rsplit_once('.'))
+            .map(|(_, pid)| pid);
+        if pid.is_some_and(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit())) {
+            let path = entry.path();
+            std::fs::remove_file(&path).with_context(|| {
+                format!("cannot remove stale temporary file {}", path.display())
+            })?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
 fn write_replace(path: &Path, contents: &[u8], durable: bool) -> Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,

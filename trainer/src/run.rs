@@ -597,6 +597,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainOutcome> {
             // The metrics files may be ahead of the checkpoint if the run was killed
             // between a checkpoint and the metrics rewrite: make them agree.
             write_metrics(dir, &ck)?;
+            crate::checkpoint::remove_stale_temporaries(dir)?;
             (dir.clone(), ck)
         }
         None => {
@@ -615,6 +616,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainOutcome> {
             std::fs::create_dir_all(&dir)
                 .with_context(|| format!("cannot create run directory {}", dir.display()))?;
             if args.force {
+                crate::checkpoint::remove_stale_temporaries(&dir)?;
                 // Files of the replaced run that this one would only write at its end.
                 for f in [POLICY_FILE, crate::eval::EVAL_FILE] {
                     let p = dir.join(f);

@@ -189,10 +189,17 @@ fn resume_ends_bit_for_bit_where_a_straight_run_ends() {
     let mid = Checkpoint::load(&d.join("split")).unwrap();
     assert_eq!(mid.trainer.iteration(), 1);
     assert_eq!(mid.iterations.len(), 1);
+    // What a writer killed between create and rename leaves behind; a resume clears it
+    // and leaves every other file alone.
+    let stale = d.join("split/.checkpoint.bin.4242.tmp");
+    std::fs::write(&stale, b"half a checkpoint").unwrap();
+    std::fs::write(d.join("split/.notes.tmp"), b"not ours").unwrap();
     ok(&trainer(
         &["train", "--resume", "split", "--no-progress"],
         d,
     ));
+    assert!(!stale.exists(), "stale temporary file left behind");
+    assert!(d.join("split/.notes.tmp").exists());
 
     let a = Checkpoint::load(&d.join("straight")).unwrap();
     let b = Checkpoint::load(&d.join("split")).unwrap();
@@ -714,23 +721,26 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
     );
 
     // The report pass trains nothing, keeps the finished runs and adds the best columns.
-    let mut args = vec![
-        "table",
-        "--only",
-        "env-0-n4-ppo",
-        "--seeds",
-        "2",
-        "--steps",
-        "1024",
-        "--out",
-        "paper",
-        "--report-only",
-        "--best-from",
-        "best",
-        "--",
-    ];
-    args.extend_from_slice(&TINY[..6]);
-    ok(&trainer(&args, dir.path()));
+    let report = |best: &str| {
+        let mut args = vec![
+            "table",
+            "--only",
+            "env-0-n4-ppo",
+            "--seeds",
+            "2",
+            "--steps",
+            "1024",
+            "--out",
+            "paper",
+            "--report-only",
+            "--best-from",
+            best,
+            "--",
+        ];
+        args.extend_from_slice(&TINY[..6]);
+        trainer(&args, dir.path())
+    };
+    ok(&report("best"));
     assert_eq!(std::fs::read(&result).unwrap(), before);
     let md = std::fs::read_to_string(p.join("table1.md")).unwrap();
     assert!(md.contains("best: episode steps (baseline)"), "{md}");
@@ -742,21 +752,5 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
     assert_eq!(row.matches('|').count(), 15, "every column filled: {row}");
 
     // A best folder that is not a sweep's output is a clear error.
-    let mut args = vec![
-        "table",
-        "--only",
-        "env-0-n4-ppo",
-        "--seeds",
-        "2",
-        "--steps",
-        "1024",
-        "--out",
-        "paper",
-        "--report-only",
-        "--best-from",
-        "nowhere",
-        "--",
-    ];
-    args.extend_from_slice(&TINY[..6]);
-    fails_with(&trainer(&args, dir.path()), "nowhere");
+    fails_with(&report("nowhere"), "nowhere");
 }
