@@ -24,14 +24,8 @@ fuzz_target!(|data: &[u8]| {
         parts.next().unwrap_or(""),
     );
     let name_ok = check_name(name).is_ok();
-    if same_line_markers(mod_rs) {
-        // KNOWN BUG (reported, not ours to fix): register_policy slices
-        // `mod_rs[m..line_start]` with m > line_start and panics when the
-        // entries marker's line starts before the modules marker, e.g.
-        // "ab// END EXPORTED MODULES // END EXPORTED ENTRIES". Skipped so the
-        // fuzzer explores the rest; delete this guard once it returns an error.
-        return;
-    }
+    // Both markers on one line used to panic (a slice with start > end); it is
+    // an input like any other now: an error or a correct registration.
     match register_policy(mod_rs, name, doc) {
         Ok(out) => {
             assert!(name_ok, "registered a bad name {name:?}");
@@ -63,13 +57,3 @@ fuzz_target!(|data: &[u8]| {
         }
     }
 });
-
-/// The precondition of the known bug: the line holding the first entries
-/// marker starts before the end of the first modules marker.
-fn same_line_markers(mod_rs: &str) -> bool {
-    let (Some(m), Some(e)) = (mod_rs.find(MODULES_END), mod_rs.find(ENTRIES_END)) else {
-        return false;
-    };
-    let line_start = mod_rs[..e].rfind('\n').map_or(0, |i| i + 1);
-    e >= m && line_start < m + MODULES_END.len()
-}

@@ -71,21 +71,11 @@ fuzz_target!(|data: &[u8]| {
     let _ = metrics_csv(&ck.iterations);
     let _ = episodes_csv(&ck.episodes);
     let _ = ck.return_last100();
-    let policy_ok = match OwnedPolicy::from_trainer(&ck.trainer, &ck.config) {
-        Ok(p) => p.as_ref().is_ok(),
-        Err(e) => {
-            let _ = format!("{e:#}");
-            false
-        }
-    };
-    if !policy_ok {
-        // KNOWN BUG (reported, not ours to fix): `Checkpoint::load` accepts a
-        // checkpoint whose policy is unusable when its stored probe is empty
-        // (probe() returns an empty Vec on failure, and empty == empty), and
-        // `iterate` then panics on its inconsistent state (ppo.rs rollout,
-        // copy_from_slice of next_done). Skipped so the fuzzer explores the
-        // rest; delete this guard once load rejects such a checkpoint.
-        return;
+    // A loaded checkpoint is consistent with its configuration (`Checkpoint::load`
+    // runs `Trainer::check_consistency`; before that fix, one with an unusable
+    // policy panicked in `iterate`), so every one may be exported and iterated.
+    if let Err(e) = OwnedPolicy::from_trainer(&ck.trainer, &ck.config) {
+        let _ = format!("{e:#}");
     }
     let obs = vec![0.5f32; ck.config.train.env.obs_len()];
     let _ = ck.trainer.act_deterministic(&obs);

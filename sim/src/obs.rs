@@ -8,7 +8,9 @@
 //!
 //! Cost: one pass over the swimmers, plus one `sinf` and one `cosf` per swimmer
 //! for the circular mean of the `mean`/`mean-free` encodings and one `atan2f`
-//! for the bearing. No allocation, no panic.
+//! for the bearing; `ego` makes one more pass (the nearest free swimmer), one
+//! `atan2f` and one `sincosf`, and [`field_angle`] repeats that pass and the
+//! `atan2f`. No allocation, no panic.
 
 use crate::Target;
 
