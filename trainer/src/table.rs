@@ -807,8 +807,8 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
     if !variants.is_empty() {
         plots::figure(
             &opts.out.join("fig5_env2_variants.png"),
-            "random target: bearing, parallel envs and curriculum (RPO)",
-            &[panel("episodic return", "absorbed", variants)],
+            "env-2 variants (RPO): episodic return",
+            &[panel("om: bearing, 4 envs; omc: also curriculum", "absorbed", variants)],
             1,
         )?;
     }
