@@ -678,26 +678,29 @@ fn non_finite_training_stops_cleanly_and_keeps_a_good_checkpoint() {
 #[test]
 fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
     let dir = tempfile::tempdir().unwrap();
-    let sweep = |out: &str, extra: &[&str]| {
+    // `trainer table` on the one cell, 2 seeds, tiny runs; `flags` before `--`,
+    // `extra` (train options) after the tiny-run ones.
+    let table = |flags: &[&str], extra: &[&str]| {
         let mut args = vec![
             "table",
             "--only",
             "env-0-n4-ppo",
             "--seeds",
             "2",
-            "--jobs",
-            "2",
             "--steps",
             "1024",
-            "--eval-episodes",
-            "2",
-            "--out",
-            out,
-            "--",
         ];
+        args.extend_from_slice(flags);
+        args.push("--");
         args.extend_from_slice(&TINY[..6]);
         args.extend_from_slice(extra);
         trainer(&args, dir.path())
+    };
+    let sweep = |out: &str, extra: &[&str]| {
+        table(
+            &["--jobs", "2", "--eval-episodes", "2", "--out", out],
+            extra,
+        )
     };
     ok(&sweep("paper", &[]));
     let p = dir.path().join("paper");
@@ -722,23 +725,10 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
 
     // The report pass trains nothing, keeps the finished runs and adds the best columns.
     let report = |best: &str| {
-        let mut args = vec![
-            "table",
-            "--only",
-            "env-0-n4-ppo",
-            "--seeds",
-            "2",
-            "--steps",
-            "1024",
-            "--out",
-            "paper",
-            "--report-only",
-            "--best-from",
-            best,
-            "--",
-        ];
-        args.extend_from_slice(&TINY[..6]);
-        trainer(&args, dir.path())
+        table(
+            &["--out", "paper", "--report-only", "--best-from", best],
+            &[],
+        )
     };
     ok(&report("best"));
     assert_eq!(std::fs::read(&result).unwrap(), before);
