@@ -808,7 +808,11 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
         plots::figure(
             &opts.out.join("fig5_env2_variants.png"),
             "env-2 variants (RPO): episodic return",
-            &[panel("om: bearing, 4 envs; omc: also curriculum", "absorbed", variants)],
+            &[panel(
+                "om: bearing, 4 envs; omc: also curriculum",
+                "absorbed",
+                variants,
+            )],
             1,
         )?;
     }
