@@ -260,13 +260,15 @@ fuzz_target!(|data: &[u8]| {
             ok_view && view.x.len() == swimmers,
             "policy answered an unanswerable state"
         );
-        // The same bits through the encoded observation.
+        // The same bits through the encoded observation, once turned out of the
+        // encoding's frame (the identity for every encoding but `ego`).
         let mut o = [0.0f32; MAX_OBS];
         let len =
             controller::sim::obs::encode(encoding, &view, &mut o).expect("answerable view encodes");
         let b = p.act_obs(&o[..len]);
+        let b_theta = controller::sim::obs::field_angle(encoding, &view, b.theta_m);
         assert_eq!(
-            (b.theta_m.to_bits(), b.status),
+            (b_theta.to_bits(), b.status),
             (a.theta_m.to_bits(), a.status)
         );
     } else if ok_view && view.x.len() == swimmers {
