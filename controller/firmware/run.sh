@@ -42,6 +42,8 @@ for n in 16 25; do
         echo "run.sh: firmware check FAILED for $n swimmers" >&2
         status=1
     fi
+    # The check image runs sim's whole episode loop (reset, step, encode) on the MCU.
+    ../scripts/check-no-panic.sh "$bin" llvm-nm-22 controller::rollout::rollout || status=1
     echo "== $n swimmers: deployment footprint"
     build "footprint${feat:+,$feat}"
     # -icount shift=0: virtual time runs at one instruction per ns, so SysTick
@@ -76,6 +78,7 @@ for name in $(sed -n 's/^ *exported\(_bf16\)\?!(\([a-z0-9_]*\)),.*/\2/p' ../src/
     echo "== exported policy $name: host-vs-firmware check"
     SWARMNAV_FIRMWARE_POLICY=$name build "${extra:-}" || { status=1; continue; }
     qemu "$bin" || { echo "run.sh: firmware check FAILED for $name" >&2; status=1; }
+    ../scripts/check-no-panic.sh "$bin" llvm-nm-22 controller::rollout::rollout || status=1
 done
 
 echo "== C ABI static library for $target: no panic path"

@@ -326,8 +326,12 @@ impl SwarmEnv {
         })?;
         state.target = match cfg.target {
             TargetRule::Fixed(t) => {
-                if let Some(i) = (0..state.len()).find(|&i| t.contains(state.x()[i], state.y()[i]))
-                {
+                let inside = state
+                    .x()
+                    .iter()
+                    .zip(state.y())
+                    .position(|(&x, &y)| t.contains(x, y));
+                if let Some(i) = inside {
                     return Err(SimError::TargetContainsSwimmer(i));
                 }
                 t

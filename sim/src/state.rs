@@ -153,19 +153,28 @@ impl State {
         // Each pair once: for swimmer i the terms still arrive in ascending j
         // (from earlier outer rows first, then from its own row), so the sum has
         // the same bits as the per-swimmer loop of the spec.
-        for i in 0..n {
-            let (xi, yi) = (x[i], y[i]);
-            for j in i + 1..n {
-                let dx = xi - x[j];
-                let dy = yi - y[j];
+        for (i, (&xi, &yi)) in x.iter().zip(y).enumerate() {
+            // Iterators and `get` instead of indexing: no bounds check, so no panic
+            // path reaches the firmware images that run the model.
+            let Some((out_i, out_rest)) = out.get_mut(i..).and_then(|o| o.split_first_mut()) else {
+                break;
+            };
+            let rest = x
+                .get(i + 1..)
+                .unwrap_or(&[])
+                .iter()
+                .zip(y.get(i + 1..).unwrap_or(&[]));
+            for ((&xj, &yj), out_j) in rest.zip(out_rest) {
+                let dx = xi - xj;
+                let dy = yi - yj;
                 let r2 = dx * dx + dy * dy;
                 let term = if r2 == 0.0 {
                     f32::INFINITY
                 } else {
                     params.hyd_coeff / r2
                 };
-                out[i] += term;
-                out[j] += term;
+                *out_i += term;
+                *out_j += term;
             }
         }
         for r in out.iter_mut() {
@@ -218,33 +227,39 @@ impl State {
         // f32's range (positions or angles near f32::MAX) is an error that
         // leaves the state untouched instead of a state holding inf or NaN.
         let mut moved = [(0.0f32, 0.0f32, 0.0f32); MAX_SWIMMERS];
-        for i in 0..n {
-            if self.absorbed[i] {
+        let rows = self
+            .x
+            .iter()
+            .zip(&self.y)
+            .zip(&self.absorbed)
+            .zip(&rho)
+            .zip(&mut moved);
+        for (i, ((((&x, &y), &absorbed), &rho_i), next)) in rows.enumerate() {
+            if absorbed {
                 continue;
             }
-            let rho_i = rho[i];
             let theta_i = rho_i * theta_hyd + (1.0 - rho_i) * theta_m;
             let (sin, cos) = libm::sincosf(theta_i);
-            let next = (
-                self.x[i] + step_len * cos,
-                self.y[i] + step_len * sin,
-                angle::wrap(theta_i),
-            );
+            *next = (x + step_len * cos, y + step_len * sin, angle::wrap(theta_i));
             if !(next.0.is_finite() && next.1.is_finite() && next.2.is_finite()) {
                 return Err(SimError::OutOfRange { index: i });
             }
-            moved[i] = next;
         }
         let mut reward = 0u32;
-        for (i, &(x, y, phi)) in moved[..n].iter().enumerate() {
-            if self.absorbed[i] {
+        let rows = self
+            .x
+            .iter_mut()
+            .zip(self.y.iter_mut())
+            .zip(self.phi.iter_mut());
+        for (((x, y), phi), (absorbed, &(nx, ny, nphi))) in
+            rows.zip(self.absorbed.iter_mut().zip(&moved))
+        {
+            if *absorbed {
                 continue;
             }
-            self.x[i] = x;
-            self.y[i] = y;
-            self.phi[i] = phi;
-            if target.contains(x, y) {
-                self.absorbed[i] = true;
+            (*x, *y, *phi) = (nx, ny, nphi);
+            if target.contains(nx, ny) {
+                *absorbed = true;
                 reward += 1;
             }
         }
@@ -282,6 +297,9 @@ impl State {
         // Grid coordinates are small integers: their means are computed exactly
         // in f64 and rounded once, so the layout is centred as well as f32 allows.
         let (mut sc, mut sr) = (0u64, 0u64);
+        // `cols >= 1` for `n >= 1`; `max(1)` says so to the compiler (no division by
+        // zero path).
+        let cols = cols.max(1);
         for k in 0..n {
             sc += (k % cols) as u64;
             sr += (k / cols) as u64;
@@ -294,10 +312,15 @@ impl State {
             &[0.0; MAX_SWIMMERS][..n],
             target,
         )?;
-        for k in 0..n {
-            state.x[k] = (((k % cols) as f64 - mc) * s) as f32;
-            state.y[k] = (((k / cols) as f64 - mr) * s) as f32;
-            state.phi[k] = phi(k);
+        let rows = state
+            .x
+            .iter_mut()
+            .zip(state.y.iter_mut())
+            .zip(state.phi.iter_mut());
+        for (k, ((x, y), p)) in rows.enumerate() {
+            *x = (((k % cols) as f64 - mc) * s) as f32;
+            *y = (((k / cols) as f64 - mr) * s) as f32;
+            *p = phi(k);
         }
         Ok(state)
     }
