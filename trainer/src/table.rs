@@ -236,12 +236,13 @@ fn train_args(
 }
 
 /// Trains (or finishes) one run and evaluates it; reuses a finished one.
-fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<RunResult> {
+/// The run's result, and whether this call trained (false: a finished run reused).
+fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<(RunResult, bool)> {
     let dir = opts.out.join("runs").join(cell.run_name(seed));
     let done_file = dir.join("table-result.json");
     if let Ok(text) = std::fs::read_to_string(&done_file) {
         if let Ok(r) = serde_json::from_str::<RunResult>(&text) {
-            return Ok(r);
+            return Ok((r, false));
         }
     }
     if opts.report_only {
@@ -269,7 +270,7 @@ fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<RunResult> {
         train_seconds: ck.train_seconds,
     };
     write_atomic(&done_file, serde_json::to_string_pretty(&r)?.as_bytes())?;
-    Ok(r)
+    Ok((r, true))
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -354,6 +355,7 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
         }
     };
     let next = AtomicUsize::new(0);
+    let trained = AtomicUsize::new(0);
     let results: Mutex<BTreeMap<(usize, u64), RunResult>> = Mutex::new(BTreeMap::new());
     let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
@@ -364,7 +366,10 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
                 let cell = &cells[c];
                 bar.set_message(cell.run_name(seed));
                 match run_one(cell, seed, opts) {
-                    Ok(r) => {
+                    Ok((r, did_train)) => {
+                        if did_train {
+                            trained.fetch_add(1, Ordering::SeqCst);
+                        }
                         say(format!(
                             "{:<28} return {:5.2}  eval {:5.2} ({:3.0}% all)  {:.0} s",
                             r.run,
@@ -391,7 +396,9 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
         }
     });
     bar.finish_and_clear();
-    if !opts.report_only {
+    // Only invocations that trained count: re-running a finished sweep (which redraws
+    // the outputs) leaves its wall time as it was.
+    if !opts.report_only && trained.load(Ordering::SeqCst) > 0 {
         settings.wall_seconds += start.elapsed().as_secs_f64();
         write_atomic(
             &settings_path,

@@ -713,6 +713,17 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
     assert!(rows[0].starts_with("env-0,4,ppo,1,4,") && rows[1].starts_with("env-0,4,ppo,2,4,"));
     let result = p.join("runs/env-0-n4-ppo-s1/table-result.json");
     let before = std::fs::read(&result).unwrap();
+    // Running the finished sweep again reuses every run: nothing is retrained and its
+    // wall time, which counts only invocations that trained, stays as it was.
+    let settings = std::fs::read_to_string(p.join("settings.json")).unwrap();
+    let wall: serde_json::Value = serde_json::from_str(&settings).unwrap();
+    assert!(wall["wall_seconds"].as_f64().unwrap() > 0.0, "{settings}");
+    ok(&sweep("paper", &[]));
+    assert_eq!(std::fs::read(&result).unwrap(), before);
+    assert_eq!(
+        std::fs::read_to_string(p.join("settings.json")).unwrap(),
+        settings
+    );
 
     // The best sweep: our own settings, passed to every run.
     ok(&sweep("best", &["--encoding", "ego"]));
