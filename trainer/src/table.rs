@@ -694,51 +694,33 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
             ),
         );
     }
-    let series =
-        |preset: &str, algo: &str, col: usize, label: &dyn Fn(usize) -> String| -> Vec<Series> {
-            cells
-                .iter()
-                .filter(|c| c.preset == preset && c.algo == algo)
-                .filter_map(|c| {
-                    by_cell.get(&c.run_name(0)).map(|(ret, len)| Series {
-                        label: label(c.swimmers),
-                        points: if col == 1 { ret.clone() } else { len.clone() },
-                    })
-                })
-                .collect()
-        };
-    let swimmers = |n: usize| format!("{n} swimmers");
-    let panel = |title: &str, y: &str, s: Vec<Series>| Panel {
+    // One panel: a line per swimmer count of `preset` and `algo`, the averaged
+    // return (`lengths` false) or episode length (true) against steps.
+    let panel = |title: &str, preset: &str, algo: &str, lengths: bool| Panel {
         title: title.into(),
         x_label: "environment steps".into(),
-        y_label: y.into(),
-        series: s,
+        y_label: if lengths { "steps" } else { "absorbed" }.into(),
+        series: cells
+            .iter()
+            .filter(|c| c.preset == preset && c.algo == algo)
+            .filter_map(|c| {
+                by_cell.get(&c.run_name(0)).map(|(ret, len)| Series {
+                    label: format!("{} swimmers", c.swimmers),
+                    points: if lengths { len.clone() } else { ret.clone() },
+                })
+            })
+            .collect(),
     };
+    let returns = |title: &str, preset: &str, algo: &str| panel(title, preset, algo, false);
     let figs: [(&str, &str, Vec<Panel>, usize); 3] = [
         (
             "fig2_env0.png",
             "env-0: fixed target, full state",
             vec![
-                panel(
-                    "(a) episodic length, PPO",
-                    "steps",
-                    series("env-0", "ppo", 2, &swimmers),
-                ),
-                panel(
-                    "(b) episodic return, PPO",
-                    "absorbed",
-                    series("env-0", "ppo", 1, &swimmers),
-                ),
-                panel(
-                    "(c) episodic length, RPO",
-                    "steps",
-                    series("env-0", "rpo", 2, &swimmers),
-                ),
-                panel(
-                    "(d) episodic return, RPO",
-                    "absorbed",
-                    series("env-0", "rpo", 1, &swimmers),
-                ),
+                panel("(a) episodic length, PPO", "env-0", "ppo", true),
+                returns("(b) episodic return, PPO", "env-0", "ppo"),
+                panel("(c) episodic length, RPO", "env-0", "rpo", true),
+                returns("(d) episodic return, RPO", "env-0", "rpo"),
             ],
             2,
         ),
@@ -746,36 +728,12 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
             "fig3_env1.png",
             "state modification: episodic return",
             vec![
-                panel(
-                    "(a) PPO, env-1a",
-                    "absorbed",
-                    series("env-1a", "ppo", 1, &swimmers),
-                ),
-                panel(
-                    "(b) PPO, env-1b",
-                    "absorbed",
-                    series("env-1b", "ppo", 1, &swimmers),
-                ),
-                panel(
-                    "(c) PPO, env-1c",
-                    "absorbed",
-                    series("env-1c", "ppo", 1, &swimmers),
-                ),
-                panel(
-                    "(d) RPO, env-1a",
-                    "absorbed",
-                    series("env-1a", "rpo", 1, &swimmers),
-                ),
-                panel(
-                    "(e) RPO, env-1b",
-                    "absorbed",
-                    series("env-1b", "rpo", 1, &swimmers),
-                ),
-                panel(
-                    "(f) RPO, env-1c",
-                    "absorbed",
-                    series("env-1c", "rpo", 1, &swimmers),
-                ),
+                returns("(a) PPO, env-1a", "env-1a", "ppo"),
+                returns("(b) PPO, env-1b", "env-1b", "ppo"),
+                returns("(c) PPO, env-1c", "env-1c", "ppo"),
+                returns("(d) RPO, env-1a", "env-1a", "rpo"),
+                returns("(e) RPO, env-1b", "env-1b", "rpo"),
+                returns("(f) RPO, env-1c", "env-1c", "rpo"),
             ],
             3,
         ),
@@ -783,8 +741,8 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
             "fig4_env2.png",
             "env-2: random target, episodic return",
             vec![
-                panel("(a) PPO", "absorbed", series("env-2", "ppo", 1, &swimmers)),
-                panel("(b) RPO", "absorbed", series("env-2", "rpo", 1, &swimmers)),
+                returns("(a) PPO", "env-2", "ppo"),
+                returns("(b) RPO", "env-2", "rpo"),
             ],
             2,
         ),
@@ -812,14 +770,16 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
     })
     .collect();
     if !variants.is_empty() {
+        let p = Panel {
+            title: "om: bearing, 4 envs; omc: also curriculum".into(),
+            x_label: "environment steps".into(),
+            y_label: "absorbed".into(),
+            series: variants,
+        };
         plots::figure(
             &opts.out.join("fig5_env2_variants.png"),
             "env-2 variants (RPO): episodic return",
-            &[panel(
-                "om: bearing, 4 envs; omc: also curriculum",
-                "absorbed",
-                variants,
-            )],
+            &[p],
             1,
         )?;
     }
