@@ -310,10 +310,12 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
             );
         }
     }
-    write_atomic(
-        &settings_path,
-        serde_json::to_string_pretty(&settings)?.as_bytes(),
-    )?;
+    if !opts.report_only {
+        write_atomic(
+            &settings_path,
+            serde_json::to_string_pretty(&settings)?.as_bytes(),
+        )?;
+    }
     if let Some(b) = &opts.best_from {
         if !b.join("settings.json").exists() {
             bail!(
@@ -413,6 +415,14 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
         .into_inner()
         .map_err(|_| anyhow!("a run thread panicked"))?;
 
+    if opts.report_only && results.is_empty() {
+        // Redrawing from nothing would overwrite a table with empty rows.
+        bail!(
+            "--report-only: no finished run under {} (the run directories are not in the \
+             repository; rerun the sweep without --report-only to rebuild them); nothing written",
+            opts.out.join("runs").display()
+        );
+    }
     let md = write_outputs(opts, &cells, &results, wall)?;
     if !errors.is_empty() && !opts.report_only {
         bail!(

@@ -752,6 +752,18 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
         .expect("the cell's row");
     assert_eq!(row.matches('|').count(), 15, "every column filled: {row}");
 
+    // A report of a folder with no finished run is an error that writes nothing.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    std::fs::write(empty.join("table1.md"), "kept").unwrap();
+    let mut args = vec!["table", "--out", "empty", "--report-only", "--"];
+    args.extend_from_slice(&TINY[..6]);
+    fails_with(&trainer(&args, dir.path()), "no finished run");
+    assert_eq!(
+        std::fs::read_to_string(empty.join("table1.md")).unwrap(),
+        "kept"
+    );
+
     // A best folder that is not a sweep's output is a clear error.
     fails_with(&report("nowhere"), "nowhere");
 }
