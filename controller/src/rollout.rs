@@ -22,7 +22,8 @@ pub struct RolloutSummary {
 }
 
 /// Resets `env` with `seed`, then steps it with `controller`'s `theta_m` for the
-/// current state until the episode ends. The first `first_actions.len()` actions'
+/// current state until the episode ends. The controller encodes the swarm itself,
+/// so the environment's observations are not built ([`SwarmEnv::step_state`]). The first `first_actions.len()` actions'
 /// bits are written to `first_actions` (pass `&mut []` for none).
 ///
 /// This is the reference rollout of [`crate::ReferenceRollout`]: the trainer calls
@@ -56,7 +57,7 @@ pub fn rollout(
         if let Some(slot) = slots.next() {
             *slot = action.theta_m.to_bits();
         }
-        let step = env.step(action.theta_m)?;
+        let step = env.step_state(action.theta_m)?;
         if step.terminated || step.truncated {
             break;
         }

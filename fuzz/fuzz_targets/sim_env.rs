@@ -1,6 +1,6 @@
 //! The paper's environments under arbitrary configurations and arbitrary
-//! sequences of `reset` (with and without seed), `step`, `observe` and
-//! `set_target_half_width`.
+//! sequences of `reset` (with and without seed), `step`, `step_state`,
+//! `observe` and `set_target_half_width`.
 //!
 //! Checks: no panic; `SwarmEnv::new` succeeds exactly when the configuration
 //! validates; every failed call leaves the environment unchanged; a successful
@@ -8,7 +8,8 @@
 //! target with no swimmer inside and (for random targets) inside the drawing
 //! square and radius range; the same seed gives the same episode; `step`
 //! refuses to run before a reset or after the episode ended; `observe` writes
-//! exactly `obs_len` values.
+//! exactly `obs_len` values, and the observation `reset` and `step` return has
+//! its bits.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -71,9 +72,10 @@ fuzz_target!(|data: &[u8]| {
                     None
                 };
                 match env.reset(seed) {
-                    Ok(()) => {
+                    Ok(first) => {
                         running = true;
                         check_reset(&env);
+                        check_observation(&env, &first);
                         if let Some(s) = seed {
                             let mut again = before.clone();
                             again.reset(Some(s)).expect("same seed, same config");
@@ -128,12 +130,22 @@ fuzz_target!(|data: &[u8]| {
                 } else {
                     input.finite_f32()
                 };
-                match env.step(theta_m) {
-                    Ok(r) => {
+                // Every other step without the observation (the trainer's path):
+                // the same state either way (unit-tested in sim).
+                let stepped = if ops % 2 == 0 {
+                    env.step(theta_m).map(|r| {
+                        check_observation(&env, &r.observation);
+                        (r.terminated, r.truncated)
+                    })
+                } else {
+                    env.step_state(theta_m).map(|r| (r.terminated, r.truncated))
+                };
+                match stepped {
+                    Ok((terminated, truncated)) => {
                         assert!(running, "step ran without an episode");
                         assert!(theta_m.is_finite());
                         assert_state_sane(env.state());
-                        if r.terminated || r.truncated {
+                        if terminated || truncated {
                             running = false;
                         }
                     }
@@ -158,6 +170,15 @@ fuzz_target!(|data: &[u8]| {
     let s = env.state();
     check_encodings(&s.view(), Some(s.len()), swarmnav_fuzz::BUF);
 });
+
+/// The observation `reset` or `step` returned is what `observe` writes.
+fn check_observation(env: &SwarmEnv, obs: &sim::Observation) {
+    let mut buf = [f32::NAN; swarmnav_fuzz::BUF];
+    let len = env.observe(&mut buf).expect("observe after a successful step");
+    assert_eq!(obs.len(), len);
+    let same = obs.iter().zip(&buf[..len]).all(|(a, b)| a.to_bits() == b.to_bits());
+    assert!(same, "the returned observation differs from observe's");
+}
 
 /// The state right after a successful reset.
 fn check_reset(env: &SwarmEnv) {

@@ -1,4 +1,7 @@
-//! One physics step for 4, 16 and 25 swimmers, and a reset.
+//! One physics step for 4, 16 and 25 swimmers, a reset, and one environment step
+//! with its observation (`env-2-om`, `full-bearing`) both ways: `SwarmEnv::step`
+//! (the returned `Observation`) and `step_state` + `observe` into the caller's
+//! buffer (the trainer's path).
 //! Run: `cargo bench -p sim --bench step`.
 
 use std::hint::black_box;
@@ -30,5 +33,41 @@ fn step(c: &mut Criterion) {
     c.bench_function("reset/env-2/n=16", |b| b.iter(|| env.reset(None).unwrap()));
 }
 
-criterion_group!(benches, step);
+/// The angle of iteration `k`, and the environment back at `start` every 400
+/// steps or when its episode ended.
+fn env_step(c: &mut Criterion) {
+    let theta = |k: u32| (k % 628) as f32 * 0.01 - core::f32::consts::PI;
+    for n in [4usize, 16, 25] {
+        let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2Om, n)).unwrap();
+        env.reset(Some(1)).unwrap();
+        let start = env.clone();
+        let mut k = 0u32;
+        c.bench_function(&format!("env_step/n={n}"), |b| {
+            b.iter(|| {
+                k = k.wrapping_add(1);
+                let r = env.step(black_box(theta(k))).unwrap();
+                if k.is_multiple_of(400) || r.terminated || r.truncated {
+                    env = start.clone();
+                }
+                black_box(r)
+            })
+        });
+        let mut env = start.clone();
+        let mut obs = vec![0.0f32; env.config().obs_len()];
+        let mut k = 0u32;
+        c.bench_function(&format!("env_step_state_observe/n={n}"), |b| {
+            b.iter(|| {
+                k = k.wrapping_add(1);
+                let r = env.step_state(black_box(theta(k))).unwrap();
+                env.observe(&mut obs).unwrap();
+                if k.is_multiple_of(400) || r.terminated || r.truncated {
+                    env = start.clone();
+                }
+                black_box((r, &obs));
+            })
+        });
+    }
+}
+
+criterion_group!(benches, step, env_step);
 criterion_main!(benches);

@@ -4,7 +4,7 @@ use core::f32::consts::PI;
 
 use rand_core::SeedableRng;
 
-use crate::obs::Encoding;
+use crate::obs::{Encoding, Observation};
 use crate::rng::{self, EpisodeRng};
 use crate::{angle, Params, SimError, State, StepResult, Target};
 
@@ -272,12 +272,48 @@ impl EnvConfig {
     }
 }
 
-/// One environment: `reset(seed)`, `step(theta_m)`, `observe(buffer)`.
+/// What [`SwarmEnv::step`] returns, in Gymnasium's names and order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// The observation after the step, in the environment's encoding.
+    pub observation: Observation,
+    /// Swimmers absorbed by the target in this step.
+    pub reward: u32,
+    /// Every swimmer is absorbed, or the swarm's mean is farther than
+    /// [`Params::max_distance`] from the target centre.
+    pub terminated: bool,
+    /// [`Params::max_steps`] steps are done and the episode did not terminate.
+    pub truncated: bool,
+}
+
+/// One environment with Gymnasium's API: `reset(seed)` returns the first
+/// [`Observation`], `step(theta_m)` a [`Step`].
 ///
 /// Each reset lays the swimmers on the grid, draws their orientations and the
 /// target from the environment's own RNG; `reset(Some(seed))` reseeds it first,
 /// `reset(None)` continues its stream (as Gymnasium's vector environments do
 /// after the first seeded reset).
+///
+/// For callers that encode into their own buffer (the trainer steps millions of
+/// times and normalises in place), [`SwarmEnv::step_state`] steps without
+/// building an observation and [`SwarmEnv::observe`] writes one into a slice;
+/// `step` is exactly `step_state` followed by the observation of the new state.
+///
+/// ```
+/// use sim::{EnvConfig, Preset, SwarmEnv};
+/// let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2, 9)).unwrap();
+/// let mut obs = env.reset(Some(3)).unwrap();
+/// loop {
+///     // A policy maps `obs` to an angle; this one steers at the target's x side.
+///     let theta_m = if obs[obs.len() - 3] > 0.0 { 0.0 } else { 3.0 };
+///     let step = env.step(theta_m).unwrap();
+///     if step.terminated || step.truncated {
+///         break;
+///     }
+///     obs = step.observation;
+/// }
+/// assert!(env.step(0.0).is_err()); // reset first
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SwarmEnv {
@@ -309,8 +345,9 @@ impl SwarmEnv {
         })
     }
 
-    /// Starts an episode. On error nothing changes.
-    pub fn reset(&mut self, seed: Option<u64>) -> Result<(), SimError> {
+    /// Starts an episode and returns its first observation. On error nothing
+    /// changes.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<Observation, SimError> {
         let mut rng = match seed {
             Some(s) => EpisodeRng::seed_from_u64(s),
             None => self.rng.clone(),
@@ -342,20 +379,51 @@ impl SwarmEnv {
                 r_max,
             } => draw_target(&mut rng, &state, half_width, r_min, r_max)?,
         };
+        let first = Observation::encode(cfg.encoding, &state.view())?;
         self.state = state;
         self.rng = rng;
         self.running = true;
-        Ok(())
+        Ok(first)
     }
 
-    /// One step with field angle `theta_m`. After the episode ends, reset first.
-    pub fn step(&mut self, theta_m: f32) -> Result<StepResult, SimError> {
+    /// One step with field angle `theta_m` (rad, any finite value): the
+    /// observation after it, the reward and the end flags. After the episode
+    /// ends, reset first. On error nothing changes.
+    pub fn step(&mut self, theta_m: f32) -> Result<Step, SimError> {
+        // The only ways the encoding can fail (no swimmer, slices of different
+        // lengths: a deserialized state) are checked before the state moves.
+        self.state.view().len()?;
+        let StepResult {
+            reward,
+            terminated,
+            truncated,
+        } = self.step_state(theta_m)?;
+        Ok(Step {
+            observation: self.observation()?,
+            reward,
+            terminated,
+            truncated,
+        })
+    }
+
+    /// [`SwarmEnv::step`] without building the observation: reward and end flags
+    /// only. For callers that read the observation with [`SwarmEnv::observe`]
+    /// into their own buffer. On error nothing changes.
+    pub fn step_state(&mut self, theta_m: f32) -> Result<StepResult, SimError> {
         if !self.running {
             return Err(SimError::EpisodeOver);
         }
         let result = self.state.step(&self.config.params, theta_m)?;
         self.running = !(result.terminated || result.truncated);
         Ok(result)
+    }
+
+    /// The observation of the current state, in the configured encoding.
+    pub fn observation(&self) -> Result<Observation, SimError> {
+        Ok(Observation::encode(
+            self.config.encoding,
+            &self.state.view(),
+        )?)
     }
 
     /// Writes the configured observation into `out`; returns its length.
@@ -454,6 +522,39 @@ mod tests {
         };
         assert!((c.half_width(2000) - (50.0 - 40.0 / core::f32::consts::E)).abs() < 1e-4);
         assert!(Curriculum { t_d: 0.0, ..c }.validate().is_err());
+    }
+
+    #[test]
+    fn step_returns_what_observe_writes() {
+        for p in Preset::ALL {
+            let mut env = SwarmEnv::new(EnvConfig::preset(p, 9)).unwrap();
+            let mut buf = [0.0f32; crate::MAX_OBS];
+            let first = env.reset(Some(4)).unwrap();
+            let len = env.observe(&mut buf).unwrap();
+            assert_eq!(first.as_slice(), &buf[..len]);
+            assert_eq!(first.len(), env.config().obs_len());
+            let mut twin = env.clone();
+            for k in 0..600 {
+                let theta_m = (k % 7) as f32 - 3.0;
+                let step = env.step(theta_m).unwrap();
+                let state_only = twin.step_state(theta_m).unwrap();
+                assert_eq!(env, twin);
+                assert_eq!(
+                    (step.reward, step.terminated, step.truncated),
+                    (
+                        state_only.reward,
+                        state_only.terminated,
+                        state_only.truncated
+                    )
+                );
+                let len = env.observe(&mut buf).unwrap();
+                assert_eq!(step.observation.as_slice(), &buf[..len], "{}", p.name());
+                assert_eq!(step.observation, env.observation().unwrap());
+                if step.terminated || step.truncated {
+                    break;
+                }
+            }
+        }
     }
 
     #[test]

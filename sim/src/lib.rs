@@ -23,9 +23,15 @@
 //! # Layout
 //!
 //! - [`State`]: the swimmers and the target, and one physics step ([`State::step`]).
-//! - [`obs`]: the five observation encodings shared by training and deployment.
+//! - [`obs`]: the seven observation encodings ([`obs::Encoding::ALL`]: the five
+//!   of SPEC section 2, and `relative` and `ego`) shared by training and
+//!   deployment, and the fixed-capacity [`Observation`].
 //! - [`SwarmEnv`], [`EnvConfig`], [`Preset`], [`Curriculum`]: the paper's
-//!   environments with a Gymnasium-like `reset` / `step` API.
+//!   environments with Gymnasium's API: [`SwarmEnv::reset`] returns the first
+//!   [`Observation`], [`SwarmEnv::step`] a [`Step`] (observation, reward,
+//!   terminated, truncated). [`SwarmEnv::step_state`] and
+//!   [`SwarmEnv::observe`] are the path for callers that encode into their own
+//!   buffer.
 //!
 //! # Example
 //!
@@ -33,11 +39,14 @@
 //! use sim::{EnvConfig, Preset, SwarmEnv};
 //!
 //! let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env0, 4)).unwrap();
-//! env.reset(Some(7)).unwrap();
-//! let mut obs = [0.0f32; 15];
-//! assert_eq!(env.observe(&mut obs).unwrap(), 15);
+//! let first = env.reset(Some(7)).unwrap();
+//! assert_eq!(first.len(), 15); // `full`: 3N + 3
 //! let step = env.step(1.2).unwrap();
 //! assert!(!step.terminated && !step.truncated);
+//! assert_eq!(step.reward, 0);
+//! let mut obs = [0.0f32; 15];
+//! assert_eq!(env.observe(&mut obs).unwrap(), 15);
+//! assert_eq!(step.observation.as_slice(), &obs);
 //! ```
 #![no_std]
 #![forbid(unsafe_code)]
@@ -51,10 +60,16 @@ mod params;
 pub mod rng;
 mod state;
 
-pub use env::{Curriculum, EnvConfig, Preset, SwarmEnv, TargetRule};
+pub use env::{Curriculum, EnvConfig, Preset, Step, SwarmEnv, TargetRule};
 pub use error::SimError;
+pub use obs::Observation;
 pub use params::{Params, Target};
 pub use state::{State, StepResult};
 
 /// Largest swarm a [`State`] holds: storage is fixed-size, nothing is allocated.
 pub const MAX_SWIMMERS: usize = 64;
+
+/// Longest observation of any encoding for [`MAX_SWIMMERS`] swimmers
+/// (`full-bearing`, `3 * 64 + 4 = 196` values): the capacity of an
+/// [`Observation`].
+pub const MAX_OBS: usize = obs::Encoding::max_len(MAX_SWIMMERS);

@@ -156,6 +156,74 @@ impl SwarmView<'_> {
     }
 }
 
+/// One observation vector in fixed storage: what [`crate::SwarmEnv::reset`] and
+/// [`crate::SwarmEnv::step`] return.
+///
+/// Holds at most [`crate::MAX_OBS`] values (`f32`, 784 bytes inline, no
+/// allocation); its length is the encoding's for the swarm it was built from.
+/// Read it with [`Observation::as_slice`] (or through `Deref` to `[f32]`).
+/// Callers that keep their own buffers (the trainer's hot loop) use
+/// [`crate::SwarmEnv::observe`] instead and skip the copy.
+///
+/// ```
+/// use sim::obs::{Encoding, Observation, SwarmView};
+/// use sim::Target;
+/// let view = SwarmView {
+///     x: &[1.0], y: &[2.0], phi: &[0.5], absorbed: &[false],
+///     target: Target { x: 10.0, y: 0.0, r: 2.0 },
+/// };
+/// let obs = Observation::encode(Encoding::Full, &view).unwrap();
+/// assert_eq!(obs.as_slice(), &[1.0, 2.0, 0.5, 10.0, 0.0, 2.0]);
+/// ```
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Observation(heapless::Vec<f32, { crate::MAX_OBS }>);
+
+impl Observation {
+    /// The observation `encoding` of `view` ([`encode`] into fixed storage).
+    pub fn encode(encoding: Encoding, view: &SwarmView<'_>) -> Result<Observation, ObsError> {
+        let needed = encoding.len(view.len()?);
+        let mut values = heapless::Vec::new();
+        values
+            .resize(needed, 0.0)
+            .map_err(|_| ObsError::BufferTooSmall {
+                needed,
+                got: crate::MAX_OBS,
+            })?;
+        encode(encoding, view, &mut values)?;
+        Ok(Observation(values))
+    }
+
+    /// The values, in the order of the encoding.
+    pub fn as_slice(&self) -> &[f32] {
+        &self.0
+    }
+
+    /// Number of values.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// True for [`Observation::default`] only: every encoding of a swarm has at
+    /// least one value.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+impl core::ops::Deref for Observation {
+    type Target = [f32];
+
+    fn deref(&self) -> &[f32] {
+        &self.0
+    }
+}
+
+impl AsRef<[f32]> for Observation {
+    fn as_ref(&self) -> &[f32] {
+        &self.0
+    }
+}
+
 /// Why an observation could not be encoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum ObsError {

@@ -37,18 +37,18 @@ fn digest_env(env: &SwarmEnv, h: &mut Fnv) {
 }
 
 /// Runs `episodes` episodes of `preset` with actions from a fixed LCG and digests
-/// every state and every observation.
+/// every state and every observation (the ones `reset` and `step` return, before
+/// the episode's end).
 #[allow(clippy::approx_constant)] // literal constants: the recorded digests depend on their bits
 fn run(preset: Preset, n: usize, seed: u64, episodes: usize) -> (u64, u32) {
     let mut env = SwarmEnv::new(EnvConfig::preset(preset, n)).unwrap();
     let mut h = Fnv::new();
-    let mut obs = vec![0.0f32; env.config().obs_len()];
     let mut lcg = 0x2545_f491_4f6c_dd1du64;
     let mut absorbed = 0u32;
     for e in 0..episodes {
-        env.reset(if e == 0 { Some(seed) } else { None }).unwrap();
+        let mut obs = env.reset(if e == 0 { Some(seed) } else { None }).unwrap();
         loop {
-            env.observe(&mut obs).unwrap();
+            assert_eq!(obs.len(), env.config().obs_len());
             obs.iter().for_each(|&v| h.f32(v));
             lcg = lcg
                 .wrapping_mul(6364136223846793005)
@@ -65,6 +65,7 @@ fn run(preset: Preset, n: usize, seed: u64, episodes: usize) -> (u64, u32) {
             if r.terminated || r.truncated {
                 break;
             }
+            obs = r.observation;
         }
     }
     (h.0, absorbed)

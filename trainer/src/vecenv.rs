@@ -245,7 +245,7 @@ impl VecEnv {
             let a = actions[i].clamp(-PI, PI);
             let env = &self.envs[i];
             let theta_m = sim::obs::field_angle(env.config().encoding, &env.state().view(), a);
-            let r = self.envs[i].step(theta_m)?;
+            let r = self.envs[i].step_state(theta_m)?;
             let mut learner_reward = r.reward as f64;
             if self.shaping > 0.0 {
                 let next = potential(self.envs[i].state());
