@@ -76,7 +76,8 @@ pub struct Curriculum {
     pub d_s: f32,
     /// Final half-width `d_f` (um). Default 100.
     pub d_f: f32,
-    /// Decay constant `t_d` in episodes. Default 1000 (the paper used 2000 for 25 swimmers).
+    /// Decay constant `t_d` in episodes. Default 1000 (SPEC section 3);
+    /// [`Preset::curriculum_for`] gives the paper's value for a swarm size.
     pub t_d: f32,
 }
 
@@ -200,16 +201,40 @@ impl Preset {
         match self {
             Preset::Env2Om => 4,
             Preset::Env2Omc => 2,
-            _ => 1,
+            Preset::Env0 | Preset::Env1a | Preset::Env1b | Preset::Env1c | Preset::Env2 => 1,
         }
     }
 
-    /// The target curriculum, for `env-2-omc` only.
+    /// The target curriculum with SPEC section 3's defaults (`t_d = 1000` for
+    /// every swarm size), for `env-2-omc` only. [`Preset::curriculum_for`] is the
+    /// paper's curriculum for a given swarm size.
     pub fn curriculum(self) -> Option<Curriculum> {
         match self {
             Preset::Env2Omc => Some(Curriculum::default()),
-            _ => None,
+            Preset::Env0
+            | Preset::Env1a
+            | Preset::Env1b
+            | Preset::Env1c
+            | Preset::Env2
+            | Preset::Env2Om => None,
         }
+    }
+
+    /// The target curriculum the paper used with `swimmers` swimmers, for
+    /// `env-2-omc` only: `d_s = 20`, `d_f = 100` um and `t_d = 2000` episodes for
+    /// 25 swimmers or more, `t_d = 1000` for fewer. The paper reports `t_d = 1000`
+    /// for its 16-swimmer runs and `2000` for its 25-swimmer runs; sizes it did
+    /// not train are given the value of the nearest size it did (up to 24: 1000).
+    ///
+    /// ```
+    /// use sim::Preset;
+    /// assert_eq!(Preset::Env2Omc.curriculum_for(16).map(|c| c.t_d), Some(1000.0));
+    /// assert_eq!(Preset::Env2Omc.curriculum_for(25).map(|c| c.t_d), Some(2000.0));
+    /// assert_eq!(Preset::Env2.curriculum_for(25), None);
+    /// ```
+    pub fn curriculum_for(self, swimmers: usize) -> Option<Curriculum> {
+        let t_d = if swimmers >= 25 { 2000.0 } else { 1000.0 };
+        self.curriculum().map(|c| Curriculum { t_d, ..c })
     }
 }
 
@@ -229,10 +254,12 @@ pub struct EnvConfig {
 
 impl EnvConfig {
     /// The configuration of a preset with `swimmers` swimmers and default physics.
-    /// With a curriculum, the half-width starts at the curriculum's `d(0)`.
+    /// With a curriculum ([`Preset::curriculum_for`]), the half-width starts at
+    /// the curriculum's `d(0) = d_s`.
     pub fn preset(preset: Preset, swimmers: usize) -> Self {
         let mut target = preset.target_rule();
-        if let (Some(c), TargetRule::Random { half_width, .. }) = (preset.curriculum(), &mut target)
+        if let (Some(c), TargetRule::Random { half_width, .. }) =
+            (preset.curriculum_for(swimmers), &mut target)
         {
             *half_width = c.half_width(0);
         }
@@ -522,6 +549,31 @@ mod tests {
         };
         assert!((c.half_width(2000) - (50.0 - 40.0 / core::f32::consts::E)).abs() < 1e-4);
         assert!(Curriculum { t_d: 0.0, ..c }.validate().is_err());
+    }
+
+    #[test]
+    fn curriculum_for_follows_the_paper() {
+        for (n, t_d) in [
+            (1, 1000.0),
+            (4, 1000.0),
+            (16, 1000.0),
+            (24, 1000.0),
+            (25, 2000.0),
+            (64, 2000.0),
+        ] {
+            let c = Preset::Env2Omc.curriculum_for(n).unwrap();
+            assert_eq!((c.d_s, c.d_f, c.t_d), (20.0, 100.0, t_d), "{n} swimmers");
+            assert!(c.validate().is_ok());
+        }
+        for p in Preset::ALL.into_iter().filter(|&p| p != Preset::Env2Omc) {
+            assert_eq!(p.curriculum_for(25), None);
+            assert_eq!(p.curriculum(), None);
+        }
+        // Only t_d differs, and the first half-width d(0) = d_s does not depend on it.
+        assert_eq!(
+            EnvConfig::preset(Preset::Env2Omc, 16).target,
+            EnvConfig::preset(Preset::Env2Omc, 25).target
+        );
     }
 
     #[test]

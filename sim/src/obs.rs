@@ -330,7 +330,12 @@ pub fn frame_bearing(view: &SwarmView<'_>) -> f32 {
 pub fn field_angle(encoding: Encoding, view: &SwarmView<'_>, a: f32) -> f32 {
     match encoding {
         Encoding::Ego => crate::angle::wrap(a + frame_bearing(view)),
-        _ => a,
+        Encoding::Full
+        | Encoding::Positions
+        | Encoding::Mean
+        | Encoding::MeanFree
+        | Encoding::FullBearing
+        | Encoding::Relative => a,
     }
 }
 
