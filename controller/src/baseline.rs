@@ -18,6 +18,10 @@
 //! each following pick starts close. Steering the centroid instead leaves the
 //! swimmers whose `rho` differs from the average to miss the target.
 //!
+//! `rho_k` is the simulator's own ([`sim::rho_i`], the function
+//! `sim::State::rho` sums with), so the baseline's angle uses the very bits the
+//! physics will apply.
+//!
 //! # Cost
 //!
 //! One pass over the swimmers (squared distances, no `sqrt`), one pass for
@@ -54,11 +58,13 @@ pub struct Baseline {
 
 impl Default for Baseline {
     /// The coefficients of `sim::Params::default()` (2 um^2 and 1).
+    ///
+    /// ```
+    /// let p = controller::sim::Params::default();
+    /// assert_eq!(controller::Baseline::default(), controller::Baseline::from_params(&p));
+    /// ```
     fn default() -> Self {
-        Baseline {
-            hyd_coeff: 2.0,
-            rho_cap: 1.0,
-        }
+        Baseline::from_params(&Params::default())
     }
 }
 
@@ -103,7 +109,7 @@ impl Baseline {
         let (Some(&xk), Some(&yk)) = (view.x.get(k), view.y.get(k)) else {
             return Action::failed(Status::LengthMismatch);
         };
-        let rho = self.rho(view.x, view.y, k);
+        let rho = sim::rho_i(view.x, view.y, k, self.hyd_coeff, self.rho_cap);
         let bearing = libm::atan2f(t.y - yk, t.x - xk);
         let theta_m = sim::angle::wrap(bearing + rho * FRAC_PI_2);
         if !theta_m.is_finite() {
@@ -129,32 +135,6 @@ impl Baseline {
             }
         }
         best.map(|(i, _)| i)
-    }
-
-    /// `rho_k = min(cap, sum_{j != k} c / r_kj^2)` over ascending `j`, as the sim
-    /// computes it (coincident swimmers give the cap).
-    fn rho(&self, x: &[f32], y: &[f32], k: usize) -> f32 {
-        let (Some(&xk), Some(&yk)) = (x.get(k), y.get(k)) else {
-            return 0.0;
-        };
-        let mut sum = 0.0f32;
-        for (j, (&xj, &yj)) in x.iter().zip(y).enumerate() {
-            if j == k {
-                continue;
-            }
-            let (dx, dy) = (xk - xj, yk - yj);
-            let r2 = dx * dx + dy * dy;
-            sum += if r2 == 0.0 {
-                f32::INFINITY
-            } else {
-                self.hyd_coeff / r2
-            };
-        }
-        if sum < self.rho_cap {
-            sum
-        } else {
-            self.rho_cap
-        }
     }
 }
 

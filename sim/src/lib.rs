@@ -64,7 +64,7 @@ pub use env::{Curriculum, EnvConfig, Preset, Step, SwarmEnv, TargetRule};
 pub use error::SimError;
 pub use obs::Observation;
 pub use params::{Params, Target};
-pub use state::{State, StepResult};
+pub use state::{rho_i, State, StepResult};
 
 /// Largest swarm a [`State`] holds: storage is fixed-size, nothing is allocated.
 pub const MAX_SWIMMERS: usize = 64;

@@ -165,24 +165,13 @@ impl State {
                 .iter()
                 .zip(y.get(i + 1..).unwrap_or(&[]));
             for ((&xj, &yj), out_j) in rest.zip(out_rest) {
-                let dx = xi - xj;
-                let dy = yi - yj;
-                let r2 = dx * dx + dy * dy;
-                let term = if r2 == 0.0 {
-                    f32::INFINITY
-                } else {
-                    params.hyd_coeff / r2
-                };
+                let term = pair_term(xi - xj, yi - yj, params.hyd_coeff);
                 *out_i += term;
                 *out_j += term;
             }
         }
         for r in out.iter_mut() {
-            *r = if *r < params.rho_cap {
-                *r
-            } else {
-                params.rho_cap
-            };
+            *r = capped(*r, params.rho_cap);
         }
     }
 
@@ -323,6 +312,65 @@ impl State {
             *p = phi(k);
         }
         Ok(state)
+    }
+}
+
+/// The hydrodynamic weight of swimmer `i` alone:
+/// `rho_i = min(rho_cap, sum_{j != i} hyd_coeff / r_ij^2)`, summed over ascending
+/// `j` (SPEC section 1, step 1), from positions `x`, `y` (um). Coincident
+/// swimmers give the cap; an `i` past the end of either slice gives 0.
+///
+/// The same bits as entry `i` of [`State::rho`] (which visits each pair once for
+/// the whole swarm, in an order that keeps every swimmer's sum ascending in `j`),
+/// at `N - 1` terms instead of `N (N - 1) / 2`: for a controller that needs one
+/// swimmer's weight.
+///
+/// ```
+/// use sim::{rho_i, Params, State, Target};
+/// let (x, y) = ([0.0, 10.0, 3.0], [0.0, 0.0, 4.0]);
+/// let s = State::new(&x, &y, &[0.0; 3], Target { x: 99.0, y: 0.0, r: 1.0 }).unwrap();
+/// let p = Params::default();
+/// let mut all = [0.0; 3];
+/// s.rho(&p, &mut all);
+/// for i in 0..3 {
+///     assert_eq!(rho_i(&x, &y, i, p.hyd_coeff, p.rho_cap).to_bits(), all[i].to_bits());
+/// }
+/// ```
+pub fn rho_i(x: &[f32], y: &[f32], i: usize, hyd_coeff: f32, rho_cap: f32) -> f32 {
+    let (Some(&xi), Some(&yi)) = (x.get(i), y.get(i)) else {
+        return 0.0;
+    };
+    let mut sum = 0.0f32;
+    for (j, (&xj, &yj)) in x.iter().zip(y).enumerate() {
+        if j != i {
+            // xi - xj here, xj - xi in `State::rho` for j < i: the squares are
+            // the same bits.
+            sum += pair_term(xi - xj, yi - yj, hyd_coeff);
+        }
+    }
+    capped(sum, rho_cap)
+}
+
+/// One term `c / r^2` of a hydrodynamic weight for the offset `(dx, dy)`
+/// between two swimmers; coincident swimmers (`r = 0`) give infinity, which the
+/// cap then takes.
+#[inline]
+fn pair_term(dx: f32, dy: f32, hyd_coeff: f32) -> f32 {
+    let r2 = dx * dx + dy * dy;
+    if r2 == 0.0 {
+        f32::INFINITY
+    } else {
+        hyd_coeff / r2
+    }
+}
+
+/// `min(sum, cap)`; a NaN sum gives the cap.
+#[inline]
+fn capped(sum: f32, cap: f32) -> f32 {
+    if sum < cap {
+        sum
+    } else {
+        cap
     }
 }
 

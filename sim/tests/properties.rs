@@ -65,6 +65,22 @@ proptest! {
     }
 
     #[test]
+    fn rho_of_one_swimmer_has_the_bits_of_the_whole_swarm_sum(
+        (x, y, phi) in swarm(),
+        coeff in prop_oneof![4 => Just(2.0f32), 1 => 0.0f32..50.0],
+        cap in prop_oneof![4 => Just(1.0f32), 1 => 0.0f32..=1.0],
+    ) {
+        let s = State::new(&x, &y, &phi, Target { x: 500.0, y: 0.0, r: 1.0 }).unwrap();
+        let p = Params { hyd_coeff: coeff, rho_cap: cap, ..Params::default() };
+        let mut all = vec![0.0f32; x.len()];
+        s.rho(&p, &mut all);
+        for (i, r) in all.iter().enumerate() {
+            prop_assert_eq!(sim::rho_i(&x, &y, i, coeff, cap).to_bits(), r.to_bits());
+        }
+        prop_assert_eq!(sim::rho_i(&x, &y, x.len(), coeff, cap), 0.0);
+    }
+
+    #[test]
     fn hostile_constructors_and_params_are_errors(
         x in any_f32(), y in any_f32(), phi in any_f32(),
         tx in any_f32(), ty in any_f32(), tr in any_f32(),
