@@ -8,7 +8,7 @@ use std::hint::black_box;
 
 use controller::sim::obs::Encoding;
 use controller::sim::Preset;
-use controller::{Baseline, PolicyRef};
+use controller::{Baseline, Controller, PolicyRef};
 use criterion::{criterion_group, criterion_main, Criterion};
 use support::TestPolicy;
 

@@ -31,7 +31,7 @@
 use core::f32::consts::FRAC_PI_2;
 
 use sim::obs::SwarmView;
-use sim::{Params, Target};
+use sim::Params;
 
 use crate::input::{check_swarm, half_open};
 use crate::{Action, Controller, Status};
@@ -39,7 +39,7 @@ use crate::{Action, Controller, Status};
 /// The classical baseline controller (see the [module docs](self)).
 ///
 /// ```
-/// use controller::{Baseline, Status};
+/// use controller::{Baseline, Controller, Status};
 /// use controller::sim::Target;
 /// let b = Baseline::default();
 /// // One swimmer (rho = 0): head straight for the target at (0, 10).
@@ -77,27 +77,10 @@ impl Baseline {
         }
     }
 
-    /// `theta_m` for a raw swarm state. Never panics; a bad input gives
-    /// [`crate::SAFE_THETA_M`] and its [`Status`]. With every swimmer absorbed
-    /// there is nothing left to steer: the answer is `0.0` with [`Status::Ok`].
-    pub fn act(
-        &self,
-        x: &[f32],
-        y: &[f32],
-        phi: &[f32],
-        absorbed: &[bool],
-        target: Target,
-    ) -> Action {
-        self.act_view(&SwarmView {
-            x,
-            y,
-            phi,
-            absorbed,
-            target,
-        })
-    }
-
-    /// [`Baseline::act`] on a [`SwarmView`].
+    /// `theta_m` for the swarm in `view` ([`Controller::act`] for raw slices).
+    /// Never panics; a bad input gives [`crate::SAFE_THETA_M`] and its
+    /// [`Status`]. With every swimmer absorbed there is nothing left to steer:
+    /// the answer is `0.0` with [`Status::Ok`].
     pub fn act_view(&self, view: &SwarmView<'_>) -> Action {
         if let Err(status) = check_swarm(view) {
             return Action::failed(status);

@@ -64,8 +64,8 @@
 //!   encoder, libm): about 5 KiB on a Cortex-M4F. Weights plus code for 25
 //!   swimmers: 42.1 KiB (f32), 24.2 KiB (bf16).
 //! - RAM: no static state. Stack: `OBS + 2H` floats of buffers in
-//!   [`Policy::act`]; measured peak 1.2 KiB for 25 swimmers on the M4F
-//!   ([`PolicyRef::act`] uses `MAX_OBS + 2 MAX_HIDDEN` floats, 1.3 KiB).
+//!   [`Policy::act_view`]; measured peak 1.2 KiB for 25 swimmers on the M4F
+//!   ([`PolicyRef::act_view`] uses `MAX_OBS + 2 MAX_HIDDEN` floats, 1.3 KiB).
 //! - Time: about 68 000 instructions per call for 25 swimmers on the M4F
 //!   (qemu instruction count; roughly 0.4-0.5 ms at 168 MHz), under 3 us on
 //!   the host (criterion bench `forward`).
@@ -123,21 +123,39 @@ pub use status::{Action, Status, SAFE_THETA_M};
 pub use weight::{Bf16, Weight};
 
 use sim::obs::SwarmView;
+use sim::Target;
 
 /// Anything that maps a swarm state to a field angle: [`Baseline`],
-/// [`PolicyRef`], [`Policy`], [`ExportedPolicy`].
+/// [`PolicyRef`], [`Policy`], [`ExportedPolicy`], [`policies::StoredPolicy`].
+///
+/// Implementors write [`Controller::act_view`]; [`Controller::act`], the entry
+/// point for firmware that holds the swarm in its own arrays, is provided (bring
+/// the trait into scope: `use controller::Controller;`).
 ///
 /// ```
 /// use controller::{Baseline, Controller};
 /// use controller::sim::{obs::SwarmView, Target};
 /// let c: &dyn Controller = &Baseline::default();
-/// let view = SwarmView {
-///     x: &[0.0], y: &[0.0], phi: &[0.0], absorbed: &[false],
-///     target: Target { x: 5.0, y: 0.0, r: 1.0 },
-/// };
+/// let target = Target { x: 5.0, y: 0.0, r: 1.0 };
+/// let view = SwarmView { x: &[0.0], y: &[0.0], phi: &[0.0], absorbed: &[false], target };
 /// assert_eq!(c.act_view(&view).theta_m, 0.0);
+/// assert_eq!(c.act(&[0.0], &[0.0], &[0.0], &[false], target), c.act_view(&view));
 /// ```
 pub trait Controller {
-    /// `theta_m` and its [`Status`] for the swarm in `view`. Never panics.
+    /// `theta_m` and its [`Status`] for the swarm in `view`. Never panics; a bad
+    /// input gives [`SAFE_THETA_M`] and the [`Status`] that names the problem.
     fn act_view(&self, view: &SwarmView<'_>) -> Action;
+
+    /// `theta_m` for a raw swarm state: positions `x`, `y` (um), orientations
+    /// `phi` (rad), `absorbed` flags, one entry per swimmer, and the target.
+    /// [`Controller::act_view`] on those slices; never panics.
+    fn act(&self, x: &[f32], y: &[f32], phi: &[f32], absorbed: &[bool], target: Target) -> Action {
+        self.act_view(&SwarmView {
+            x,
+            y,
+            phi,
+            absorbed,
+            target,
+        })
+    }
 }

@@ -44,7 +44,7 @@
 //! log-std is not part of the policy: deployment uses the mean.
 
 use sim::obs::{Encoding, SwarmView};
-use sim::{Target, MAX_SWIMMERS};
+use sim::MAX_SWIMMERS;
 
 use crate::input::{check_swarm, half_open};
 use crate::{Action, Bf16, Controller, Status, Weight};
@@ -58,10 +58,11 @@ pub const OBS_CLIP: f32 = 10.0;
 /// Largest hidden layer width a [`PolicyRef`] accepts (the paper uses 64).
 pub const MAX_HIDDEN: usize = 64;
 
-/// Largest observation of any encoding for [`MAX_SWIMMERS`] swimmers (`full-bearing`).
-pub const MAX_OBS: usize = Encoding::max_len(MAX_SWIMMERS);
+/// Largest observation of any encoding for [`MAX_SWIMMERS`] swimmers
+/// (`full-bearing`): [`sim::MAX_OBS`].
+pub const MAX_OBS: usize = sim::MAX_OBS;
 
-/// Whether [`PolicyRef::act`] and friends use the fast rational `tanh`
+/// Whether [`PolicyRef::act_view`] and friends use the fast rational `tanh`
 /// (feature `fast-math`) rather than `libm::tanhf`.
 pub const FAST_MATH: bool = cfg!(feature = "fast-math");
 
@@ -183,11 +184,11 @@ pub struct PolicyParts<'a, W: Weight = f32> {
 /// pass used by the trainer (weights in `Vec<f32>`), the tests, the C ABI and,
 /// through [`Policy`], the firmware.
 ///
-/// Stack per [`PolicyRef::act`]: two `[f32; MAX_HIDDEN]` and one
+/// Stack per [`PolicyRef::act_view`] (and [`Controller::act`]): two `[f32; MAX_HIDDEN]` and one
 /// `[f32; MAX_OBS]` buffer (1.3 KiB) plus the encoder's frame.
 ///
 /// ```
-/// use controller::{PolicyParts, PolicyRef, Status};
+/// use controller::{Controller, PolicyParts, PolicyRef, Status};
 /// use controller::sim::{obs::Encoding, Target};
 /// let (obs, h) = (Encoding::Full.len(1), 2); // 6 inputs, 2 hidden units
 /// let w1 = [0.0f32; 12];
@@ -392,28 +393,11 @@ impl<'a, W: Weight> PolicyRef<'a, W> {
         self.parts.encoding
     }
 
-    /// `theta_m` for a raw swarm state: checks it, encodes it with
-    /// [`sim::obs::encode`], then runs [`PolicyRef::act_obs`].
+    /// `theta_m` for the swarm in `view` (for instance `sim::State::view()`;
+    /// [`Controller::act`] for raw slices): checks it, encodes it with
+    /// [`sim::obs::encode`], then runs the forward pass of [`PolicyRef::act_obs`].
     ///
     /// Never panics; a bad input gives [`crate::SAFE_THETA_M`] and its [`Status`].
-    pub fn act(
-        &self,
-        x: &[f32],
-        y: &[f32],
-        phi: &[f32],
-        absorbed: &[bool],
-        target: Target,
-    ) -> Action {
-        self.act_view(&SwarmView {
-            x,
-            y,
-            phi,
-            absorbed,
-            target,
-        })
-    }
-
-    /// [`PolicyRef::act`] on a [`SwarmView`] (for instance `sim::State::view()`).
     pub fn act_view(&self, view: &SwarmView<'_>) -> Action {
         let mut obs = [0.0f32; MAX_OBS];
         let mut h1 = [0.0f32; MAX_HIDDEN];
@@ -642,7 +626,7 @@ fn dense_tanh<W: Weight, const FAST: bool>(
 /// exactly `OBS` and `H` on the stack.
 ///
 /// ```
-/// use controller::{Policy, Status};
+/// use controller::{Controller, Policy, Status};
 /// use controller::sim::{obs::Encoding, Target};
 /// static P: Policy<6, 2> = Policy {
 ///     encoding: Encoding::Full, swimmers: 1,
@@ -710,32 +694,15 @@ impl<const OBS: usize, const H: usize, W: Weight> Policy<OBS, H, W> {
         }
     }
 
-    /// `theta_m` for a raw swarm state, as [`PolicyRef::act`], with stack buffers
-    /// of exactly `OBS` and `2 H` floats.
+    /// `theta_m` for the swarm in `view`, as [`PolicyRef::act_view`], with stack
+    /// buffers of exactly `OBS` and `2 H` floats ([`Controller::act`] for raw
+    /// slices).
     ///
     /// The array lengths are fixed by the type, so the only checks per call are
     /// cheap: `encoding.len(swimmers) == OBS` and `H <= MAX_HIDDEN` (else
     /// [`Status::InvalidPolicy`]). Non-finite weights cannot make it fail
     /// silently: a non-finite result is [`Status::NonFiniteOutput`]. Use
     /// [`Policy::checked`] once at start-up to reject them early.
-    pub fn act(
-        &self,
-        x: &[f32],
-        y: &[f32],
-        phi: &[f32],
-        absorbed: &[bool],
-        target: Target,
-    ) -> Action {
-        self.act_view(&SwarmView {
-            x,
-            y,
-            phi,
-            absorbed,
-            target,
-        })
-    }
-
-    /// [`Policy::act`] on a [`SwarmView`].
     pub fn act_view(&self, view: &SwarmView<'_>) -> Action {
         let n = self.swimmers;
         if n == 0 || n > MAX_SWIMMERS || H == 0 || H > MAX_HIDDEN || self.encoding.len(n) != OBS {

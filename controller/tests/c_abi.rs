@@ -13,7 +13,7 @@ use std::sync::OnceLock;
 
 use controller::sim::obs::Encoding;
 use controller::sim::{Preset, Target};
-use controller::{Baseline, PolicyRef, Status};
+use controller::{Baseline, Controller, PolicyRef, Status};
 use support::{RawState, TestPolicy};
 
 const N: usize = 9;

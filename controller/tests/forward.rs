@@ -11,7 +11,9 @@ use core::f32::consts::PI;
 
 use controller::sim::obs::Encoding;
 use controller::sim::Target;
-use controller::{Policy, PolicyError, PolicyParts, PolicyRef, Status, OBS_CLIP, SAFE_THETA_M};
+use controller::{
+    Controller, Policy, PolicyError, PolicyParts, PolicyRef, Status, OBS_CLIP, SAFE_THETA_M,
+};
 use support::{Lcg, TestPolicy};
 
 /// A random but plausible swarm: `n` swimmers within +-60 um, some absorbed.

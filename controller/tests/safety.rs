@@ -9,7 +9,7 @@ use core::f32::consts::PI;
 
 use controller::sim::obs::Encoding;
 use controller::sim::Target;
-use controller::{Action, Baseline, PolicyRef, Status, SAFE_THETA_M};
+use controller::{Action, Baseline, Controller, PolicyRef, Status, SAFE_THETA_M};
 use proptest::prelude::*;
 use support::TestPolicy;
 

@@ -20,7 +20,8 @@ use cortex_m_semihosting::hio;
 use controller::sim::Target;
 #[cfg(not(feature = "footprint"))]
 use controller::sim::{EnvConfig, Preset, SwarmEnv};
-use controller::Baseline;
+// `act` (raw slices in, `Action` out) is the `Controller` trait's.
+use controller::{Baseline, Controller};
 #[cfg(not(feature = "footprint"))]
 use controller::{rollout, Action};
 

@@ -28,25 +28,8 @@ pub enum StoredPolicy {
 }
 
 impl StoredPolicy {
-    /// `theta_m` for a raw swarm state ([`PolicyRef::act`]).
-    pub fn act(
-        &self,
-        x: &[f32],
-        y: &[f32],
-        phi: &[f32],
-        absorbed: &[bool],
-        target: sim::Target,
-    ) -> Action {
-        self.act_view(&SwarmView {
-            x,
-            y,
-            phi,
-            absorbed,
-            target,
-        })
-    }
-
-    /// [`StoredPolicy::act`] on a [`SwarmView`].
+    /// `theta_m` for the swarm in `view` ([`PolicyRef::act_view`];
+    /// [`Controller::act`] for raw slices).
     pub fn act_view(&self, view: &SwarmView<'_>) -> Action {
         match self {
             StoredPolicy::F32(p) => p.act_view(view),
