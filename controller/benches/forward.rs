@@ -10,11 +10,11 @@ use controller::sim::obs::Encoding;
 use controller::sim::Preset;
 use controller::{Baseline, Controller, PolicyRef};
 use criterion::{criterion_group, criterion_main, Criterion};
-use support::TestPolicy;
+use support::test_policy;
 
 fn forward(c: &mut Criterion) {
     for n in [16usize, 25] {
-        let tp = TestPolicy::generate(Encoding::FullBearing, n, 64, 1);
+        let tp = test_policy(Encoding::FullBearing, n, 64, 1);
         let p = PolicyRef::new(tp.parts()).unwrap();
         let states = support::recorded_states(Preset::Env2Om, n, 1, 10);
         let (x, y, phi, ab, t) = &states[states.len() / 2];

@@ -18,7 +18,7 @@ use std::time::Instant;
 use controller::sim::obs::{Encoding, SwarmView};
 use controller::sim::{EnvConfig, Preset, SwarmEnv, Target};
 use controller::{rollout, Action, Controller, PolicyRef};
-use support::{Lcg, TestPolicy};
+use support::{test_policy, Lcg};
 
 /// A controller from a closure (here: a policy's exact path).
 struct Exact<F: Fn(&SwarmView<'_>) -> Action>(F);
@@ -51,7 +51,7 @@ fn mean_absorbed(c: &dyn Controller, preset: Preset, n: usize, episodes: u64) ->
 fn main() {
     const { assert!(controller::FAST_MATH, "build with --features fast-math") };
     for n in [16usize, 25] {
-        let tp = TestPolicy::generate(Encoding::FullBearing, n, 64, 2026);
+        let tp = test_policy(Encoding::FullBearing, n, 64, 2026);
         let p = PolicyRef::new(tp.parts()).unwrap();
         let mut rng = Lcg(n as u64);
         let mut states = support::recorded_states(Preset::Env2Om, n, 5, 3);

@@ -22,7 +22,7 @@ fn time(label: &str, iters: u32, mut f: impl FnMut() -> f32) {
 
 fn main() {
     for n in [16usize, 25] {
-        let tp = TestPolicy::generate(Encoding::FullBearing, n, 64, 1);
+        let tp = test_policy(Encoding::FullBearing, n, 64, 1);
         let p = PolicyRef::new(tp.parts()).unwrap();
         let obs: Vec<f32> = (0..p.obs_len())
             .map(|i| (i as f32 * 0.37).sin() * 30.0)
@@ -50,4 +50,4 @@ fn main() {
         );
     }
 }
-use support::TestPolicy;
+use support::test_policy;

@@ -48,7 +48,7 @@ fn main() {
         16
     };
     let encoding = Encoding::FullBearing;
-    let tp = support::TestPolicy::generate(encoding, n, 64, 2026);
+    let tp = support::test_policy(encoding, n, 64, 2026);
     let bf16 = std::env::var_os("CARGO_FEATURE_BF16").is_some();
     let (w1, w2): (Vec<Bf16>, Vec<Bf16>) = (
         tp.w1.iter().map(|&w| Bf16::round(w)).collect(),

@@ -18,7 +18,9 @@
 //! - [`Bf16`]: optional `bfloat16` storage of the weight matrices, for the
 //!   largest policies (half the flash; host and firmware still agree bit for bit).
 //! - `ffi` (feature `ffi`): a C ABI, header in `include/swarmnav.h`.
-//! - `export` (feature `std`): writes an exported policy's source file.
+//! - `export` and [`OwnedPolicy`] (feature `std`): writes an exported policy's
+//!   source file; a policy's arrays in `Vec`s, the one owned weight type of the
+//!   trainer, the tests and the fuzz targets.
 //! - feature `fast-math`: a rational `tanh` instead of `libm::tanhf` (faster,
 //!   within 3e-4 rad of the exact `theta_m`, no longer bit-exact with training).
 //!
@@ -106,6 +108,8 @@ mod fast;
 pub mod ffi;
 mod input;
 mod meta;
+#[cfg(feature = "std")]
+mod owned;
 pub mod policies;
 pub mod policy;
 mod rollout;
@@ -114,6 +118,8 @@ pub mod weight;
 
 pub use baseline::Baseline;
 pub use meta::{ActionDigest, Algorithm, EvalSummary, PolicyMeta, ReferenceRollout};
+#[cfg(feature = "std")]
+pub use owned::OwnedPolicy;
 pub use policies::ExportedPolicy;
 pub use policy::{
     Policy, PolicyError, PolicyParts, PolicyRef, FAST_MATH, MAX_HIDDEN, MAX_OBS, OBS_CLIP, OBS_EPS,

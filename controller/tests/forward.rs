@@ -14,7 +14,7 @@ use controller::sim::Target;
 use controller::{
     Controller, Policy, PolicyError, PolicyParts, PolicyRef, Status, OBS_CLIP, SAFE_THETA_M,
 };
-use support::{Lcg, TestPolicy};
+use support::{test_policy, Lcg};
 
 /// A random but plausible swarm: `n` swimmers within +-60 um, some absorbed.
 fn random_state(rng: &mut Lcg, n: usize) -> support::RawState {
@@ -52,7 +52,7 @@ fn encode_f64(e: Encoding, s: &support::RawState) -> Vec<f64> {
 }
 
 /// Independent f64 forward pass: normalise, clip, two tanh layers, mean.
-fn mean_f64(p: &TestPolicy, obs: &[f64]) -> f64 {
+fn mean_f64(p: &controller::OwnedPolicy, obs: &[f64]) -> f64 {
     let h = p.hidden;
     let z: Vec<f64> = obs
         .iter()
@@ -97,7 +97,7 @@ fn matches_an_independent_f64_reference() {
     .into_iter()
     .enumerate()
     {
-        let tp = TestPolicy::generate(e, n, 64, k as u64);
+        let tp = test_policy(e, n, 64, k as u64);
         let p = PolicyRef::new(tp.parts()).unwrap();
         let mut rng = Lcg(99 + k as u64);
         for _ in 0..300 {
@@ -122,7 +122,7 @@ fn matches_an_independent_f64_reference() {
 
 #[test]
 fn const_generic_policy_gives_the_same_bits_as_policy_ref() {
-    let tp = TestPolicy::generate(Encoding::FullBearing, 16, 64, 3);
+    let tp = test_policy(Encoding::FullBearing, 16, 64, 3);
     let p = PolicyRef::new(tp.parts()).unwrap();
     let rows =
         |v: &[f32], cols: usize| -> Vec<Vec<f32>> { v.chunks(cols).map(|c| c.to_vec()).collect() };
@@ -221,7 +221,7 @@ const GOLDEN_MF16: &[u32] = &[
 fn golden_outputs_bit_for_bit() {
     let print = std::env::var_os("CONTROLLER_PRINT_GOLDEN").is_some();
     for &(e, n, seed, expect) in GOLDEN {
-        let tp = TestPolicy::generate(e, n, 64, seed);
+        let tp = test_policy(e, n, 64, seed);
         let p = PolicyRef::new(tp.parts()).unwrap();
         let mut rng = Lcg(seed * 1000);
         let got: Vec<u32> = (0..16)
@@ -360,7 +360,7 @@ fn corrupt_weights_give_a_status_not_nan() {
 
 #[test]
 fn construction_rejects_bad_arrays() {
-    let tp = TestPolicy::generate(Encoding::Full, 4, 8, 1);
+    let tp = test_policy(Encoding::Full, 4, 8, 1);
     let ok = tp.parts();
     assert!(PolicyRef::new(ok).is_ok());
     let short = &tp.w1[..tp.w1.len() - 1];
@@ -428,7 +428,7 @@ fn construction_rejects_bad_arrays() {
 
 #[test]
 fn statuses_for_bad_states() {
-    let tp = TestPolicy::generate(Encoding::FullBearing, 4, 64, 2);
+    let tp = test_policy(Encoding::FullBearing, 4, 64, 2);
     let p = PolicyRef::new(tp.parts()).unwrap();
     let t = Target {
         x: 30.0,
@@ -489,7 +489,7 @@ fn statuses_for_bad_states() {
     assert_eq!(huge.status, Status::Ok);
     assert!(huge.theta_m.is_finite());
     // With the `mean` encoding that overflow is the observation itself.
-    let tp = TestPolicy::generate(Encoding::Mean, 2, 64, 2);
+    let tp = test_policy(Encoding::Mean, 2, 64, 2);
     let p = PolicyRef::new(tp.parts()).unwrap();
     let a = p.act(&[f32::MAX; 2], &[0.0; 2], &[0.0; 2], &[false; 2], t);
     assert_eq!(
@@ -538,7 +538,7 @@ fn bf16_rounding_is_nearest_even() {
 fn bf16_storage_gives_the_bits_of_f32_storage_of_the_rounded_weights() {
     use controller::Bf16;
     for (e, n) in [(Encoding::FullBearing, 25), (Encoding::Mean, 4)] {
-        let mut tp = TestPolicy::generate(e, n, 64, 21);
+        let mut tp = test_policy(e, n, 64, 21);
         let w1: Vec<Bf16> = tp.w1.iter().map(|&w| Bf16::round(w)).collect();
         let w2: Vec<Bf16> = tp.w2.iter().map(|&w| Bf16::round(w)).collect();
         tp.w1 = w1.iter().map(|w| w.to_f32()).collect();

@@ -10,7 +10,7 @@ use controller::sim::{EnvConfig, Preset, SwarmEnv};
 use controller::{
     export, rollout, Algorithm, EvalSummary, PolicyMeta, PolicyRef, ReferenceRollout,
 };
-use support::TestPolicy;
+use support::test_policy;
 
 #[test]
 fn exported_policies_replay_their_reference_rollout() {
@@ -56,7 +56,7 @@ fn exported_policies_replay_their_reference_rollout() {
     );
 }
 
-fn test_meta<'a>(name: &'a str, tp: &TestPolicy, first: &'a [u32]) -> PolicyMeta<'a> {
+fn test_meta<'a>(name: &'a str, tp: &controller::OwnedPolicy, first: &'a [u32]) -> PolicyMeta<'a> {
     PolicyMeta {
         name,
         preset: "env-2-om",
@@ -119,7 +119,7 @@ fn floats_of(src: &str, field: &str) -> Vec<f32> {
 
 #[test]
 fn exported_source_holds_the_exact_bits() {
-    let mut tp = TestPolicy::generate(Encoding::FullBearing, 4, 64, 5);
+    let mut tp = test_policy(Encoding::FullBearing, 4, 64, 5);
     // Values whose shortest form needs care: tiny, huge, negative zero.
     tp.w1[0] = 1.0e-38;
     tp.w1[1] = -0.0;
@@ -201,7 +201,7 @@ fn export_to_dir_writes_both_files() {
     std::fs::create_dir_all(&dir).unwrap();
     let real = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/policies/mod.rs");
     std::fs::copy(&real, dir.join("mod.rs")).unwrap();
-    let tp = TestPolicy::generate(Encoding::Mean, 9, 64, 6);
+    let tp = test_policy(Encoding::Mean, 9, 64, 6);
     let p = PolicyRef::new(tp.parts()).unwrap();
     let path = export::export_to_dir(&dir, &p, &test_meta("env2_rpo_n9", &tp, &[])).unwrap();
     assert_eq!(path, dir.join("env2_rpo_n9.rs"));

@@ -11,7 +11,7 @@ use controller::sim::obs::Encoding;
 use controller::sim::Target;
 use controller::{Action, Baseline, Controller, PolicyRef, Status, SAFE_THETA_M};
 use proptest::prelude::*;
-use support::TestPolicy;
+use support::test_policy;
 
 /// Floats biased toward trouble: specials, extremes and ordinary values.
 fn any_f32() -> impl Strategy<Value = f32> {
@@ -71,7 +71,7 @@ fn expected_status(
     None
 }
 
-fn policies() -> Vec<(TestPolicy, usize)> {
+fn policies() -> Vec<(controller::OwnedPolicy, usize)> {
     [
         (Encoding::FullBearing, 4),
         (Encoding::Full, 3),
@@ -81,7 +81,7 @@ fn policies() -> Vec<(TestPolicy, usize)> {
     ]
     .into_iter()
     .enumerate()
-    .map(|(k, (e, n))| (TestPolicy::generate(e, n, 64, 40 + k as u64), n))
+    .map(|(k, (e, n))| (test_policy(e, n, 64, 40 + k as u64), n))
     .collect()
 }
 
@@ -134,7 +134,7 @@ proptest! {
         let phi: Vec<f32> = xs.iter().map(|s| s.2).collect();
         let ab: Vec<bool> = xs.iter().map(|s| s.3).collect();
         let target = Target { x: t.0, y: t.1, r: t.2 };
-        let tp = TestPolicy::generate(Encoding::FullBearing, 4, 64, 7);
+        let tp = test_policy(Encoding::FullBearing, 4, 64, 7);
         let a = PolicyRef::new(tp.parts()).unwrap().act(&x, &y, &phi, &ab, target);
         prop_assert_eq!(a.status, Status::Ok);
         check_contract(a);
@@ -153,7 +153,7 @@ proptest! {
         let ab = vec![false; n];
         let target = Target { x: 1.0, y: 2.0, r: 3.0 };
         check_contract(Baseline::default().act(&xs, &zs, &zs, &ab, target));
-        let tp = TestPolicy::generate(Encoding::Full, 64, 64, 9);
+        let tp = test_policy(Encoding::Full, 64, 64, 9);
         let a = PolicyRef::new(tp.parts()).unwrap().act(&xs, &xs, &zs, &ab, target);
         check_contract(a);
         prop_assert_eq!(a.status == Status::SwarmSizeMismatch, n != 64);

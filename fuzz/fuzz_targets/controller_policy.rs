@@ -16,7 +16,7 @@ use controller::ffi::{
 use controller::sim::obs::{Encoding, SwarmView};
 use controller::sim::{Target, MAX_SWIMMERS};
 use controller::{
-    Action, Baseline, Policy, PolicyParts, PolicyRef, Status, MAX_HIDDEN, MAX_OBS, SAFE_THETA_M,
+    Action, Baseline, OwnedPolicy, Policy, Status, MAX_HIDDEN, MAX_OBS, SAFE_THETA_M,
 };
 use libfuzzer_sys::fuzz_target;
 use swarmnav_fuzz::{in_angle_range, Input};
@@ -99,25 +99,37 @@ fuzz_target!(|data: &[u8]| {
     let scale = SCALES[input.upto(SCALES.len() - 1)];
     let obs = encoding.len(swimmers);
     let h = hidden;
-    let mut arrays: [Vec<f32>; 7] = [
-        gen.vec(h * obs, scale),
-        gen.vec(h, scale),
-        gen.vec(h * h, scale),
-        gen.vec(h, scale),
-        gen.vec(h, scale),
-        gen.vec(obs, 50.0),
-        gen.vec(obs, 100.0).into_iter().map(f32::abs).collect(),
-    ];
-    let mut b3 = gen.next(scale);
+    // Fields in the order drawn (a struct literal evaluates in written order).
+    let mut owned = OwnedPolicy {
+        encoding,
+        swimmers,
+        hidden,
+        w1: gen.vec(h * obs, scale),
+        b1: gen.vec(h, scale),
+        w2: gen.vec(h * h, scale),
+        b2: gen.vec(h, scale),
+        w3: gen.vec(h, scale),
+        obs_mean: gen.vec(obs, 50.0),
+        obs_var: gen.vec(obs, 100.0).into_iter().map(f32::abs).collect(),
+        b3: gen.next(scale),
+    };
     // Corruptions: a value replaced (NaN, inf, negative variance...) or an
     // array one too short or too long.
     for _ in 0..input.upto(2) {
         let which = input.upto(7);
-        if which == 7 {
-            b3 = input.f32();
-            continue;
-        }
-        let a = &mut arrays[which];
+        let a = match which {
+            0 => &mut owned.w1,
+            1 => &mut owned.b1,
+            2 => &mut owned.w2,
+            3 => &mut owned.b2,
+            4 => &mut owned.w3,
+            5 => &mut owned.obs_mean,
+            6 => &mut owned.obs_var,
+            _ => {
+                owned.b3 = input.f32();
+                continue;
+            }
+        };
         match input.u8() % 4 {
             0 if !a.is_empty() => {
                 a.pop();
@@ -132,29 +144,27 @@ fuzz_target!(|data: &[u8]| {
             _ => {}
         }
     }
+    let OwnedPolicy {
+        ref w1,
+        ref b1,
+        ref w2,
+        ref b2,
+        ref w3,
+        b3,
+        ref obs_mean,
+        ref obs_var,
+        ..
+    } = owned;
+    let arrays = [w1, b1, w2, b2, w3, obs_mean, obs_var];
     let expected = [h * obs, h, h * h, h, h, obs, obs];
     let lengths_ok = arrays.iter().zip(expected).all(|(a, n)| a.len() == n);
-    let [w1, b1, w2, b2, w3, obs_mean, obs_var] = &arrays;
-    let parts = PolicyParts {
-        encoding,
-        swimmers,
-        hidden,
-        w1,
-        b1,
-        w2,
-        b2,
-        w3,
-        b3,
-        obs_mean,
-        obs_var,
-    };
     let usable = (1..=MAX_SWIMMERS).contains(&swimmers)
         && (1..=MAX_HIDDEN).contains(&hidden)
         && lengths_ok
-        && arrays.iter().flatten().all(|v| v.is_finite())
+        && arrays.iter().copied().flatten().all(|v| v.is_finite())
         && b3.is_finite()
         && obs_var.iter().all(|&v| v >= 0.0);
-    let policy = match PolicyRef::new(parts) {
+    let policy = match owned.as_ref() {
         Ok(p) => {
             assert!(usable, "PolicyRef::new accepted unusable arrays");
             assert_eq!(p.obs_len(), obs);

@@ -174,9 +174,14 @@ fuzz_target!(|data: &[u8]| {
 /// The observation `reset` or `step` returned is what `observe` writes.
 fn check_observation(env: &SwarmEnv, obs: &sim::Observation) {
     let mut buf = [f32::NAN; swarmnav_fuzz::BUF];
-    let len = env.observe(&mut buf).expect("observe after a successful step");
+    let len = env
+        .observe(&mut buf)
+        .expect("observe after a successful step");
     assert_eq!(obs.len(), len);
-    let same = obs.iter().zip(&buf[..len]).all(|(a, b)| a.to_bits() == b.to_bits());
+    let same = obs
+        .iter()
+        .zip(&buf[..len])
+        .all(|(a, b)| a.to_bits() == b.to_bits());
     assert!(same, "the returned observation differs from observe's");
 }
 

@@ -5,7 +5,7 @@
 //! [`replay`] is the check; [`parse_exported`] reads an exported source file back
 //! into arrays, so a test can check a freshly exported file without compiling it in.
 
-use controller::{rollout, Controller, PolicyMeta, PolicyParts, PolicyRef};
+use controller::{rollout, Controller, OwnedPolicy, PolicyMeta, PolicyRef};
 use sim::obs::Encoding;
 use sim::{EnvConfig, Preset, SwarmEnv};
 
@@ -95,28 +95,9 @@ pub struct ParsedPolicy {
     pub name: String,
     /// Preset name.
     pub preset: String,
-    /// Encoding.
-    pub encoding: Encoding,
-    /// Swarm size.
-    pub swimmers: usize,
-    /// Hidden width.
-    pub hidden: usize,
-    /// First layer, input-major as exported (`w1[j * hidden + i]`, input `j` to unit `i`).
-    pub w1: Vec<f32>,
-    /// First bias.
-    pub b1: Vec<f32>,
-    /// Second layer, input-major as exported (`w2[j * hidden + i]`).
-    pub w2: Vec<f32>,
-    /// Second bias.
-    pub b2: Vec<f32>,
-    /// Output layer.
-    pub w3: Vec<f32>,
-    /// Output bias.
-    pub b3: f32,
-    /// Observation mean.
-    pub obs_mean: Vec<f32>,
-    /// Observation variance.
-    pub obs_var: Vec<f32>,
+    /// Encoding, swarm size, hidden width, the weights (input-major as exported:
+    /// `w1[j * hidden + i]` from input `j` to unit `i`) and the normalisation.
+    pub weights: OwnedPolicy,
     /// Reference seed.
     pub ref_seed: u64,
     /// Reference target half-width.
@@ -221,17 +202,19 @@ pub fn parse_exported(src: &str) -> Result<ParsedPolicy, String> {
     Ok(ParsedPolicy {
         name: unquote(field(meta_head, "name")?),
         preset: unquote(field(meta_head, "preset")?),
-        encoding,
-        swimmers: number(field(policy, "swimmers")?)?,
-        hidden: number(field(meta_head, "hidden")?)?,
-        w1: floats(field(policy, "w1")?)?,
-        b1: floats(field(policy, "b1")?)?,
-        w2: floats(field(policy, "w2")?)?,
-        b2: floats(field(policy, "b2")?)?,
-        w3: floats(field(policy, "w3")?)?,
-        b3: number(field(policy, "b3")?)?,
-        obs_mean: floats(field(policy, "obs_mean")?)?,
-        obs_var: floats(field(policy, "obs_var")?)?,
+        weights: OwnedPolicy {
+            encoding,
+            swimmers: number(field(policy, "swimmers")?)?,
+            hidden: number(field(meta_head, "hidden")?)?,
+            w1: floats(field(policy, "w1")?)?,
+            b1: floats(field(policy, "b1")?)?,
+            w2: floats(field(policy, "w2")?)?,
+            b2: floats(field(policy, "b2")?)?,
+            w3: floats(field(policy, "w3")?)?,
+            b3: number(field(policy, "b3")?)?,
+            obs_mean: floats(field(policy, "obs_mean")?)?,
+            obs_var: floats(field(policy, "obs_var")?)?,
+        },
         ref_seed: number(field(&reference, "seed")?)?,
         ref_half_width,
         ref_steps: number(field(&reference, "steps")?)?,
@@ -242,21 +225,9 @@ pub fn parse_exported(src: &str) -> Result<ParsedPolicy, String> {
 }
 
 impl ParsedPolicy {
-    /// The checked forward pass over the parsed arrays.
+    /// The checked forward pass over the parsed arrays ([`OwnedPolicy::as_ref`]).
     pub fn policy(&self) -> Result<PolicyRef<'_>, controller::PolicyError> {
-        PolicyRef::new(PolicyParts {
-            encoding: self.encoding,
-            swimmers: self.swimmers,
-            hidden: self.hidden,
-            w1: &self.w1,
-            b1: &self.b1,
-            w2: &self.w2,
-            b2: &self.b2,
-            w3: &self.w3,
-            b3: self.b3,
-            obs_mean: &self.obs_mean,
-            obs_var: &self.obs_var,
-        })
+        self.weights.as_ref()
     }
 
     /// The metadata fields [`replay`] reads (training figures left at zero).
@@ -264,9 +235,9 @@ impl ParsedPolicy {
         PolicyMeta {
             name: &self.name,
             preset: &self.preset,
-            swimmers: self.swimmers,
-            encoding: self.encoding,
-            hidden: self.hidden,
+            swimmers: self.weights.swimmers,
+            encoding: self.weights.encoding,
+            hidden: self.weights.hidden,
             algorithm: controller::Algorithm::Ppo,
             seed: 0,
             total_steps: 0,

@@ -65,6 +65,70 @@ fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
+/// The trainer's owned policy as `controller::OwnedPolicy`, field by field: both
+/// are destructured exhaustively, so a field that one has and the other lacks
+/// (or of another type) does not compile. The controller's type is the drop-in
+/// replacement of the trainer's.
+fn same_fields(t: OwnedPolicy) -> controller::OwnedPolicy {
+    let OwnedPolicy {
+        encoding,
+        swimmers,
+        hidden,
+        w1,
+        b1,
+        w2,
+        b2,
+        w3,
+        b3,
+        obs_mean,
+        obs_var,
+    } = t.clone();
+    let c = controller::OwnedPolicy {
+        encoding,
+        swimmers,
+        hidden,
+        w1,
+        b1,
+        w2,
+        b2,
+        w3,
+        b3,
+        obs_mean,
+        obs_var,
+    };
+    let controller::OwnedPolicy {
+        encoding,
+        swimmers,
+        hidden,
+        w1,
+        b1,
+        w2,
+        b2,
+        w3,
+        b3,
+        obs_mean,
+        obs_var,
+    } = c.clone();
+    let back = OwnedPolicy {
+        encoding,
+        swimmers,
+        hidden,
+        w1,
+        b1,
+        w2,
+        b2,
+        w3,
+        b3,
+        obs_mean,
+        obs_var,
+    };
+    assert_eq!(back, t);
+    // `as_ref` of either is the same checked forward pass over the same arrays.
+    let (a, b) = (t.as_ref().unwrap(), c.as_ref().unwrap());
+    assert_eq!((a.obs_len(), a.hidden()), (b.obs_len(), b.hidden()));
+    c
+}
+
 #[test]
 fn a_fresh_export_replays_and_a_perturbed_one_does_not() {
     let dir = tempfile::tempdir().unwrap();
@@ -73,14 +137,15 @@ fn a_fresh_export_replays_and_a_perturbed_one_does_not() {
 
     // The file holds exactly the trained bits.
     let owned = OwnedPolicy::from_trainer(&ck.trainer, &ck.config).unwrap();
-    assert_eq!(bits(&parsed.w1), bits(&owned.w1));
-    assert_eq!(bits(&parsed.w2), bits(&owned.w2));
-    assert_eq!(bits(&parsed.w3), bits(&owned.w3));
-    assert_eq!(bits(&parsed.b1), bits(&owned.b1));
-    assert_eq!(bits(&parsed.b2), bits(&owned.b2));
-    assert_eq!(parsed.b3.to_bits(), owned.b3.to_bits());
-    assert_eq!(bits(&parsed.obs_mean), bits(&owned.obs_mean));
-    assert_eq!(bits(&parsed.obs_var), bits(&owned.obs_var));
+    assert_eq!(bits(&parsed.weights.w1), bits(&owned.w1));
+    assert_eq!(bits(&parsed.weights.w2), bits(&owned.w2));
+    assert_eq!(bits(&parsed.weights.w3), bits(&owned.w3));
+    assert_eq!(bits(&parsed.weights.b1), bits(&owned.b1));
+    assert_eq!(bits(&parsed.weights.b2), bits(&owned.b2));
+    assert_eq!(parsed.weights.b3.to_bits(), owned.b3.to_bits());
+    assert_eq!(bits(&parsed.weights.obs_mean), bits(&owned.obs_mean));
+    assert_eq!(bits(&parsed.weights.obs_var), bits(&owned.obs_var));
+    assert_eq!(parsed.weights, same_fields(owned));
     assert!(parsed.ref_steps > 0);
     assert_eq!(
         parsed.ref_first_actions.len(),
@@ -92,7 +157,7 @@ fn a_fresh_export_replays_and_a_perturbed_one_does_not() {
 
     // One weight of the first layer moved: the actions, and so the digest, change.
     let mut perturbed = parsed.clone();
-    perturbed.w1[3] += 0.25;
+    perturbed.weights.w1[3] += 0.25;
     let err = replay(&perturbed.policy().unwrap(), &perturbed.meta()).unwrap_err();
     assert!(err.what.contains("digest"), "{err}");
     assert!(
@@ -102,7 +167,7 @@ fn a_fresh_export_replays_and_a_perturbed_one_does_not() {
 
     // The frozen normalisation is part of the policy too.
     let mut perturbed = parsed.clone();
-    perturbed.obs_var[0] *= 2.0;
+    perturbed.weights.obs_var[0] *= 2.0;
     assert!(replay(&perturbed.policy().unwrap(), &perturbed.meta()).is_err());
 
     // A wrong recorded digest, steps or seed is caught as well.

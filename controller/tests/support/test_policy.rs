@@ -7,7 +7,7 @@
 #![allow(dead_code)]
 
 use controller::sim::obs::Encoding;
-use controller::PolicyParts;
+use controller::OwnedPolicy;
 
 /// 64-bit LCG (Knuth's MMIX constants); floats from the top 24 bits, exact.
 pub struct Lcg(pub u64);
@@ -39,73 +39,39 @@ pub fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
         .collect()
 }
 
-/// Owned arrays of a test policy in the layout of `controller::policy`.
-#[derive(Clone, Debug)]
-pub struct TestPolicy {
-    pub encoding: Encoding,
-    pub swimmers: usize,
-    pub hidden: usize,
-    pub w1: Vec<f32>,
-    pub b1: Vec<f32>,
-    pub w2: Vec<f32>,
-    pub b2: Vec<f32>,
-    pub w3: Vec<f32>,
-    pub b3: f32,
-    pub obs_mean: Vec<f32>,
-    pub obs_var: Vec<f32>,
-}
-
-impl TestPolicy {
-    /// Weights `U(-a, a)` with `a = 1.5 / sqrt(fan_in)` (hidden layers) and
-    /// `U(-1.5, 1.5)` at the output, so the mean often leaves `[-pi, pi]` and the
-    /// clip is exercised; normalisation statistics on the scale of real
-    /// observations (positions tens of um, angles ~1 rad).
-    pub fn generate(encoding: Encoding, swimmers: usize, hidden: usize, seed: u64) -> TestPolicy {
-        let mut rng = Lcg(seed ^ 0x5eed_0fc0_117e_u64);
-        let obs = encoding.len(swimmers);
-        let mut vec = |len: usize, lo: f32, hi: f32| {
-            (0..len).map(|_| rng.range(lo, hi)).collect::<Vec<f32>>()
-        };
-        let a1 = 1.5 / (obs as f32).sqrt();
-        let a2 = 1.5 / (hidden as f32).sqrt();
-        // Drawn unit by unit (row-major), stored input-major as the policy reads them.
-        let w1 = transpose(&vec(hidden * obs, -a1, a1), hidden, obs);
-        let b1 = vec(hidden, -0.2, 0.2);
-        let w2 = transpose(&vec(hidden * hidden, -a2, a2), hidden, hidden);
-        let b2 = vec(hidden, -0.2, 0.2);
-        let w3 = vec(hidden, -1.5, 1.5);
-        let b3 = vec(1, -0.5, 0.5)[0];
-        let obs_mean = vec(obs, -20.0, 20.0);
-        let obs_var = vec(obs, 0.5, 900.0);
-        TestPolicy {
-            encoding,
-            swimmers,
-            hidden,
-            w1,
-            b1,
-            w2,
-            b2,
-            w3,
-            b3,
-            obs_mean,
-            obs_var,
-        }
-    }
-
-    pub fn parts(&self) -> PolicyParts<'_> {
-        PolicyParts {
-            encoding: self.encoding,
-            swimmers: self.swimmers,
-            hidden: self.hidden,
-            w1: &self.w1,
-            b1: &self.b1,
-            w2: &self.w2,
-            b2: &self.b2,
-            w3: &self.w3,
-            b3: self.b3,
-            obs_mean: &self.obs_mean,
-            obs_var: &self.obs_var,
-        }
+/// A test policy (an [`OwnedPolicy`], the controller's own owned weights):
+/// weights `U(-a, a)` with `a = 1.5 / sqrt(fan_in)` (hidden layers) and
+/// `U(-1.5, 1.5)` at the output, so the mean often leaves `[-pi, pi]` and the
+/// clip is exercised; normalisation statistics on the scale of real
+/// observations (positions tens of um, angles ~1 rad).
+pub fn test_policy(encoding: Encoding, swimmers: usize, hidden: usize, seed: u64) -> OwnedPolicy {
+    let mut rng = Lcg(seed ^ 0x5eed_0fc0_117e_u64);
+    let obs = encoding.len(swimmers);
+    let mut vec =
+        |len: usize, lo: f32, hi: f32| (0..len).map(|_| rng.range(lo, hi)).collect::<Vec<f32>>();
+    let a1 = 1.5 / (obs as f32).sqrt();
+    let a2 = 1.5 / (hidden as f32).sqrt();
+    // Drawn unit by unit (row-major), stored input-major as the policy reads them.
+    let w1 = transpose(&vec(hidden * obs, -a1, a1), hidden, obs);
+    let b1 = vec(hidden, -0.2, 0.2);
+    let w2 = transpose(&vec(hidden * hidden, -a2, a2), hidden, hidden);
+    let b2 = vec(hidden, -0.2, 0.2);
+    let w3 = vec(hidden, -1.5, 1.5);
+    let b3 = vec(1, -0.5, 0.5)[0];
+    let obs_mean = vec(obs, -20.0, 20.0);
+    let obs_var = vec(obs, 0.5, 900.0);
+    OwnedPolicy {
+        encoding,
+        swimmers,
+        hidden,
+        w1,
+        b1,
+        w2,
+        b2,
+        w3,
+        b3,
+        obs_mean,
+        obs_var,
     }
 }
 
