@@ -1,5 +1,5 @@
 //! Host forward-pass time: `cargo bench -p controller --bench forward`
-//! (add `--features fast-math` for micromath's tanh).
+//! (add `--features fast-math` for the rational tanh of `src/fast.rs`).
 
 #[path = "../tests/support/test_policy.rs"]
 mod support;
