@@ -1,11 +1,11 @@
 //! `fast-math`: a cheap `tanh` in place of `libm::tanhf`, for MCUs where cycles
-//! matter more than matching training bit for bit.
+//! matter more than matching the export-time reference rollout bit for bit.
 //!
 //! Only `tanh` is replaced: it is half of the forward pass's time on the host
 //! (`2 H` calls of `libm::tanhf`, which goes through `expm1f`). The square root
 //! of the normalisation stays exact (`OBS` calls, and an approximate one would
 //! shift every normalised input), and so does the bearing's `atan2f`, which is
-//! `sim`'s encoder's and must match training.
+//! `sim`'s encoder's: the observation must stay the one training saw.
 //!
 //! The approximation is Lambert's continued fraction for `tanh` cut after the
 //! `x^7` term, `x (135135 + 17325 x^2 + 378 x^4 + x^6) / (135135 + 62370 x^2 +

@@ -18,14 +18,29 @@
 //! - [`Bf16`]: optional `bfloat16` storage of the weight matrices, for the
 //!   largest policies (half the flash; host and firmware still agree bit for bit).
 //! - `ffi` (feature `ffi`): a C ABI, header in `include/swarmnav.h`.
-//! - `export` and [`OwnedPolicy`] (feature `std`): writes an exported policy's
+//! - `export` and `OwnedPolicy` (feature `std`): writes an exported policy's
 //!   source file; a policy's arrays in `Vec`s, the one owned weight type of the
 //!   trainer, the tests and the fuzz targets.
 //! - feature `fast-math`: a rational `tanh` instead of `libm::tanhf` (faster,
-//!   within 3e-4 rad of the exact `theta_m`, no longer bit-exact with training).
+//!   within 3e-4 rad of the exact `theta_m`; host and firmware still agree with
+//!   each other, but no longer with the reference rollouts recorded at export).
 //!
 //! The observation encodings are not here: the controller calls
-//! [`sim::obs::encode`], the same function the trainer's environments use.
+//! [`sim::obs::encode`], the same function the trainer's environments use, so
+//! the policy sees at deployment the observation bytes it was trained on.
+//!
+//! # What is bit-exact, and what is not
+//!
+//! An exported policy gives the same `theta_m` bits everywhere it runs: in the
+//! reference rollout the trainer records at export (through this crate's
+//! forward pass), in the tests' replay of it, on the host and on the firmware
+//! (`controller/firmware/run.sh` checks every recorded case and the whole
+//! reference episode on the Cortex-M4F). Training itself is not part of that
+//! promise: the trainer's own forward pass uses a rational `tanh` and `f64`
+//! observation statistics, so its mean action is close to this crate's
+//! (`trainer/tests/export_matches_training.rs` checks within `1e-3` rad), not
+//! the same bits. What the reference rollout pins is the exported controller,
+//! from export to firmware.
 //!
 //! # Safety contract
 //!

@@ -406,7 +406,8 @@ impl<'a, W: Weight> PolicyRef<'a, W> {
     }
 
     /// [`PolicyRef::act_view`] with `libm::tanhf` even when the `fast-math`
-    /// feature is on: the exact path that training used, for comparisons.
+    /// feature is on: the default forward pass, the one the export-time reference
+    /// rollout was recorded with, for comparisons.
     pub fn act_view_exact(&self, view: &SwarmView<'_>) -> Action {
         let mut obs = [0.0f32; MAX_OBS];
         let mut h1 = [0.0f32; MAX_HIDDEN];

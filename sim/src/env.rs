@@ -1,4 +1,4 @@
-//! The paper's environments (SPEC section 3) behind a Gymnasium-like API.
+//! The paper's environments (SPEC section 3) behind Gymnasium's API.
 
 use core::f32::consts::PI;
 

@@ -7,7 +7,9 @@ use heapless::Vec;
 use crate::obs::SwarmView;
 use crate::{angle, Params, SimError, Target, MAX_SWIMMERS};
 
-/// What one step produced, in Gymnasium's terms.
+/// What one physics step produced ([`State::step`], [`crate::SwarmEnv::step_state`]):
+/// the reward and Gymnasium's two end flags. [`crate::SwarmEnv::step`] returns
+/// them with the observation, as a [`crate::Step`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct StepResult {
