@@ -6,7 +6,8 @@ use rand_core::SeedableRng;
 
 use crate::obs::Encoding;
 use crate::rng::{self, EpisodeRng};
-use crate::{angle, Params, SimError, State, StepResult, Target};
+use crate::world::WorldState;
+use crate::{angle, Params, SimError, State, StepResult, Target, World};
 
 /// Draws of a random target before [`SimError::TargetUnplaceable`].
 const MAX_TARGET_DRAWS: u32 = 10_000;
@@ -140,11 +141,15 @@ pub enum Preset {
     Env2Om,
     /// As `Env2Om` with the target curriculum and 2 parallel envs.
     Env2Omc,
+    /// Not in the paper: `Env2Omc` in the realistic world [`World::LAB`].
+    Env3,
+    /// Not in the paper: `Env2Omc` in the harsh world [`World::HARSH`].
+    Env3Harsh,
 }
 
 impl Preset {
-    /// Every preset, in the order of Table 1.
-    pub const ALL: [Preset; 7] = [
+    /// Every preset, in the order of Table 1, then the realistic ones.
+    pub const ALL: [Preset; 9] = [
         Preset::Env0,
         Preset::Env1a,
         Preset::Env1b,
@@ -152,6 +157,8 @@ impl Preset {
         Preset::Env2,
         Preset::Env2Om,
         Preset::Env2Omc,
+        Preset::Env3,
+        Preset::Env3Harsh,
     ];
 
     /// The name used by the paper and the CLI, e.g. `"env-2-omc"`.
@@ -164,6 +171,8 @@ impl Preset {
             Preset::Env2 => "env-2",
             Preset::Env2Om => "env-2-om",
             Preset::Env2Omc => "env-2-omc",
+            Preset::Env3 => "env-3",
+            Preset::Env3Harsh => "env-3-harsh",
         }
     }
 
@@ -183,7 +192,9 @@ impl Preset {
             Preset::Env1a => Encoding::Positions,
             Preset::Env1b => Encoding::Mean,
             Preset::Env1c => Encoding::MeanFree,
-            Preset::Env2Om | Preset::Env2Omc => Encoding::FullBearing,
+            Preset::Env2Om | Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => {
+                Encoding::FullBearing
+            }
         }
     }
 
@@ -191,7 +202,9 @@ impl Preset {
     pub const fn target_rule(self) -> TargetRule {
         match self {
             Preset::Env0 | Preset::Env1a | Preset::Env1b | Preset::Env1c => TargetRule::PAPER_FIXED,
-            Preset::Env2 | Preset::Env2Om | Preset::Env2Omc => TargetRule::PAPER_RANDOM,
+            Preset::Env2 | Preset::Env2Om | Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => {
+                TargetRule::PAPER_RANDOM
+            }
         }
     }
 
@@ -199,16 +212,37 @@ impl Preset {
     pub const fn num_envs(self) -> usize {
         match self {
             Preset::Env2Om => 4,
-            Preset::Env2Omc => 2,
-            _ => 1,
+            Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => 2,
+            Preset::Env0 | Preset::Env1a | Preset::Env1b | Preset::Env1c | Preset::Env2 => 1,
         }
     }
 
-    /// The target curriculum, for `env-2-omc` only.
+    /// The target curriculum, for `env-2-omc` and `env-3*` only.
     pub fn curriculum(self) -> Option<Curriculum> {
         match self {
-            Preset::Env2Omc => Some(Curriculum::default()),
-            _ => None,
+            Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => Some(Curriculum::default()),
+            Preset::Env0
+            | Preset::Env1a
+            | Preset::Env1b
+            | Preset::Env1c
+            | Preset::Env2
+            | Preset::Env2Om => None,
+        }
+    }
+
+    /// The world the preset runs in: the paper's ideal one ([`World::OFF`]) for
+    /// the paper's presets; see [`crate::world`] for the levels of the others.
+    pub const fn world(self) -> World {
+        match self {
+            Preset::Env3 => World::LAB,
+            Preset::Env3Harsh => World::HARSH,
+            Preset::Env0
+            | Preset::Env1a
+            | Preset::Env1b
+            | Preset::Env1c
+            | Preset::Env2
+            | Preset::Env2Om
+            | Preset::Env2Omc => World::OFF,
         }
     }
 }
@@ -225,6 +259,9 @@ pub struct EnvConfig {
     pub encoding: Encoding,
     /// Target of each episode.
     pub target: TargetRule,
+    /// The realistic world's effects; default all off (the paper's world).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub world: World,
 }
 
 impl EnvConfig {
@@ -241,6 +278,7 @@ impl EnvConfig {
             params: Params::default(),
             encoding: preset.encoding(),
             target,
+            world: preset.world(),
         }
     }
 
@@ -268,6 +306,7 @@ impl EnvConfig {
                 why: "the reset grid, spacing * ceil(sqrt(N)), must be finite",
             });
         }
+        self.world.validate_with(&self.params)?;
         self.target.validate()
     }
 }
@@ -286,6 +325,8 @@ pub struct SwarmEnv {
     rng: EpisodeRng,
     /// True between a reset and the end of its episode.
     running: bool,
+    /// The realistic world of this episode (ideal unless `config.world` is on).
+    world: WorldState,
 }
 
 impl SwarmEnv {
@@ -306,6 +347,7 @@ impl SwarmEnv {
             state,
             rng: EpisodeRng::seed_from_u64(0),
             running: false,
+            world: WorldState::off(),
         })
     }
 
@@ -342,6 +384,7 @@ impl SwarmEnv {
                 r_max,
             } => draw_target(&mut rng, &state, half_width, r_min, r_max)?,
         };
+        self.world.reset(&cfg.world, seed, &state);
         self.state = state;
         self.rng = rng;
         self.running = true;
@@ -353,18 +396,33 @@ impl SwarmEnv {
         if !self.running {
             return Err(SimError::EpisodeOver);
         }
-        let result = self.state.step(&self.config.params, theta_m)?;
+        let result = self
+            .world
+            .step(&mut self.state, &self.config.params, theta_m)?;
         self.running = !(result.terminated || result.truncated);
         Ok(result)
     }
 
-    /// Writes the configured observation into `out`; returns its length.
+    /// Writes the configured observation of what the camera shows
+    /// ([`SwarmEnv::camera_view`]) into `out`; returns its length.
     pub fn observe(&self, out: &mut [f32]) -> Result<usize, SimError> {
         Ok(crate::obs::encode(
             self.config.encoding,
-            &self.state.view(),
+            &self.camera_view(),
             out,
         )?)
+    }
+
+    /// What the camera shows: the swarm `L` steps late with tracking noise
+    /// ([`crate::world`]), the true state's view when the camera is ideal. A
+    /// policy or the baseline must act on this, not on [`SwarmEnv::state`].
+    pub fn camera_view(&self) -> crate::obs::SwarmView<'_> {
+        self.world.camera_view(&self.state)
+    }
+
+    /// This episode's world: its drawn levels, speeds and camera.
+    pub fn world(&self) -> &WorldState {
+        &self.world
     }
 
     /// The current state.
@@ -458,7 +516,7 @@ mod tests {
 
     #[test]
     fn presets_match_table_1() {
-        assert_eq!(Preset::ALL.len(), 7);
+        assert_eq!(Preset::ALL.len(), 9);
         for p in Preset::ALL {
             assert_eq!(Preset::from_name(p.name()), Some(p));
         }

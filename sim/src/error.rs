@@ -73,6 +73,26 @@ pub enum SimError {
     /// `step` was called after the episode ended (or before the first reset).
     #[error("the episode is over (or was never started): call reset first")]
     EpisodeOver,
+    /// A level of the realistic world ([`crate::World`]) is out of its range.
+    #[error("world level `{name}` = [{lo}, {hi}] is invalid: {why}")]
+    BadLevel {
+        /// The field of [`crate::World`], e.g. `"speed_spread"`.
+        name: &'static str,
+        /// The level's `lo`.
+        lo: f32,
+        /// The level's `hi`.
+        hi: f32,
+        /// The rule it breaks.
+        why: &'static str,
+    },
+    /// The camera latency range is reversed or above [`crate::world::MAX_LATENCY`].
+    #[error("world `latency` = [{lo}, {hi}] steps is invalid: needs lo <= hi <= {max}", max = crate::world::MAX_LATENCY)]
+    BadLatency {
+        /// Fewest steps asked for.
+        lo: u32,
+        /// Most steps asked for.
+        hi: u32,
+    },
     /// The observation buffer is the wrong size or the view is inconsistent.
     #[error("observation: {0}")]
     Obs(#[from] crate::obs::ObsError),

@@ -26,6 +26,8 @@
 //! - [`obs`]: the five observation encodings shared by training and deployment.
 //! - [`SwarmEnv`], [`EnvConfig`], [`Preset`], [`Curriculum`]: the paper's
 //!   environments with a Gymnasium-like `reset` / `step` API.
+//! - [`world`], [`World`]: the realistic world (thermal noise, speed spread, drift,
+//!   a noisy, late camera), off by default.
 //!
 //! # Example
 //!
@@ -50,11 +52,13 @@ pub mod obs;
 mod params;
 pub mod rng;
 mod state;
+pub mod world;
 
 pub use env::{Curriculum, EnvConfig, Preset, SwarmEnv, TargetRule};
 pub use error::SimError;
 pub use params::{Params, Target};
 pub use state::{State, StepResult};
+pub use world::World;
 
 /// Largest swarm a [`State`] holds: storage is fixed-size, nothing is allocated.
 pub const MAX_SWIMMERS: usize = 64;

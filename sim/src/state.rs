@@ -115,6 +115,12 @@ impl State {
         self.absorbed.iter().filter(|&&a| a).count()
     }
 
+    /// Every swimmer's `x, y, phi, absorbed`, for the world's step
+    /// ([`crate::world::step_world`]), which moves swimmers by its own rule.
+    pub(crate) fn columns_mut(&mut self) -> (&mut [f32], &mut [f32], &mut [f32], &mut [bool]) {
+        (&mut self.x, &mut self.y, &mut self.phi, &mut self.absorbed)
+    }
+
     /// A borrowed view for the observation encoders.
     pub fn view(&self) -> SwarmView<'_> {
         SwarmView {
@@ -273,7 +279,7 @@ impl State {
     }
 
     /// `(terminated, truncated)` for the current state.
-    fn end_flags(&self, params: &Params) -> (bool, bool) {
+    pub(crate) fn end_flags(&self, params: &Params) -> (bool, bool) {
         let all_absorbed = self.absorbed.iter().all(|&a| a);
         let (mx, my) = crate::obs::mean_position(&self.x, &self.y);
         let (dx, dy) = (mx - self.target.x, my - self.target.y);
