@@ -1,10 +1,12 @@
-//! One physics step for 4, 16 and 25 swimmers, and a reset.
+//! One physics step for 4, 16 and 25 swimmers, the same for 25 swimmers in the
+//! realistic world with every effect on, and a reset.
 //! Run: `cargo bench -p sim --bench step`.
 
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use sim::{EnvConfig, Preset, SwarmEnv};
+use sim::world::WorldState;
+use sim::{EnvConfig, Preset, SwarmEnv, World};
 
 fn step(c: &mut Criterion) {
     for n in [4usize, 16, 25] {
@@ -25,9 +27,35 @@ fn step(c: &mut Criterion) {
             })
         });
     }
+    world_step(c);
     let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2, 16)).unwrap();
     env.reset(Some(1)).unwrap();
     c.bench_function("reset/env-2/n=16", |b| b.iter(|| env.reset(None).unwrap()));
+}
+
+/// `step/n=25` in `World::LAB` (every effect on: diffusion, heading jitter,
+/// speed spread, drift, camera noise and one step of latency).
+fn world_step(c: &mut Criterion) {
+    let n = 25;
+    let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2, n)).unwrap();
+    env.reset(Some(1)).unwrap();
+    let start = env.state().clone();
+    let mut state = start.clone();
+    let params = env.config().params;
+    let mut world = WorldState::off();
+    world.reset(&World::LAB, Some(1), &state);
+    let mut k = 0u32;
+    c.bench_function(&format!("step/world/n={n}"), |b| {
+        b.iter(|| {
+            k = k.wrapping_add(1);
+            if k.is_multiple_of(400) {
+                state = start.clone();
+                world.reset(&World::LAB, None, &state);
+            }
+            let theta_m = (k % 628) as f32 * 0.01 - core::f32::consts::PI;
+            black_box(world.step(&mut state, &params, black_box(theta_m)).unwrap())
+        })
+    });
 }
 
 criterion_group!(benches, step);
