@@ -87,12 +87,22 @@
 //!   10-20 percent: `delta = 0.1` (`env-3`) and 0.2 (harsh).
 //! - Drift: residual flows in a sealed chamber (evaporation, convection, a slight
 //!   tilt) run at 0.1-1 um/s, up to several um/s in open wells: up to 1 um/s
-//!   (`env-3`, a tenth of `v`) and 1.5-3 um/s (harsh).
+//!   (`env-3`, a tenth of `v`) and 2-4 um/s (harsh).
 //! - Tracking: published closed-loop tracking errors of magnetic micro-robots run
-//!   from below 1 um to several um: `sigma_obs = 0.5 um` (`env-3`) and 2 um (harsh);
+//!   from below 1 um to several um: `sigma_obs = 0.5 um` (`env-3`) and 3 um (harsh);
 //!   a helix's axis estimated from a few-um image: `sigma_phi = 0.1` and 0.3 rad.
 //! - Latency: a camera pipeline (exposure, transfer, segmentation) adds one frame
-//!   of delay or more: `L = 1` step of 0.1 s (`env-3`) and 3 steps (harsh).
+//!   of delay or more: `L = 1` step of 0.1 s (`env-3`); 5 steps (harsh) for a
+//!   slow pipeline (two frames of exposure and transfer at 10 fps, segmentation
+//!   on a PC, the link to the coil driver).
+//!
+//! What the levels do to the classical baseline (`controller::Baseline`, fed the
+//! camera; `cargo run --release -p controller --example baseline_world 200`, the
+//! paper's random target): in `env-3` it still delivers every swimmer of 4-16 in
+//! all 200 episodes and of 25 in 190; in `env-3-harsh` it delivers all 25 in only
+//! 98 of 200 episodes (all 16 in 171), 22.2 on average; every failure is a
+//! truncation at 500 steps with the last swimmers not yet delivered (ideal world:
+//! all 25 in 200 of 200).
 //!
 //! # Cost
 //!
@@ -287,18 +297,19 @@ impl World {
         latency: Latency::fixed(1),
     };
 
-    /// The harsh levels of `env-3-harsh`: free-sphere heading noise, 20 percent
-    /// spread, a drift of 1.5-3 um/s, 2 um / 0.3 rad tracking noise, 3 steps late.
+    /// The harsh levels of `env-3-harsh`, where the classical baseline starts to
+    /// fail: free-sphere heading noise, 20 percent spread, a drift of 2-4 um/s in
+    /// a random direction, 3 um / 0.3 rad tracking noise, 5 steps late.
     pub const HARSH: World = World {
         translational_diffusion: Level::fixed(0.25),
         rotational_diffusion: Level::fixed(0.18),
         speed_spread: Level::fixed(0.2),
         drift: Drift::Random {
-            speed: Level::range(1.5, 3.0),
+            speed: Level::range(2.0, 4.0),
         },
-        tracking_noise: Level::fixed(2.0),
+        tracking_noise: Level::fixed(3.0),
         heading_noise: Level::fixed(0.3),
-        latency: Latency::fixed(3),
+        latency: Latency::fixed(5),
     };
 
     /// True when every effect is off in every episode.
