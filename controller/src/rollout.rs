@@ -21,9 +21,11 @@ pub struct RolloutSummary {
     pub first_failure: Option<Status>,
 }
 
-/// Resets `env` with `seed`, then steps it with `controller`'s `theta_m` for the
-/// current state until the episode ends. The first `first_actions.len()` actions'
-/// bits are written to `first_actions` (pass `&mut []` for none).
+/// Resets `env` with `seed`, then steps it with `controller`'s `theta_m` for what
+/// the camera shows (`SwarmEnv::camera_view`: the state itself unless the env's
+/// world has a noisy or late camera) until the episode ends. The first
+/// `first_actions.len()` actions' bits are written to `first_actions` (pass
+/// `&mut []` for none).
 ///
 /// This is the reference rollout of [`crate::ReferenceRollout`]: the trainer calls
 /// it at export, the tests call it again on the compiled-in policy, and the two
@@ -48,7 +50,7 @@ pub fn rollout(
     let mut first_failure = None;
     let mut slots = first_actions.iter_mut();
     loop {
-        let action = controller.act_view(&env.state().view());
+        let action = controller.act_view(&env.camera_view());
         if !action.is_ok() && first_failure.is_none() {
             first_failure = Some(action.status);
         }
