@@ -1,5 +1,6 @@
 //! `trainer simulate`: replays an explicit scenario through [`sim::State::step`] so that
-//! anyone can check the physics against their own model.
+//! anyone can check the physics against their own model, optionally in the
+//! realistic world of [`sim::world`].
 //!
 //! # Scenario (JSON)
 //!
@@ -18,7 +19,13 @@
 //! - `actions`: `theta_m` of each step (rad), any finite angle (the sim does not clip).
 //! - `params` (optional): overrides of [`sim::Params`] by field name: `spacing`,
 //!   `speed`, `dt`, `hyd_coeff`, `rho_cap`, `max_distance`, `max_steps`. `spacing`
-//!   only matters for a grid reset and is accepted for completeness.
+//!   only matters for a grid reset and is accepted for completeness. The realistic
+//!   world's effects ([`sim::world`], each off by default, fixed levels):
+//!   `translational_diffusion` (um^2/s), `rotational_diffusion` (1/s),
+//!   `speed_spread` (in `[0, 1)`), `drift` (`[u_x, u_y]`, um/s), `tracking_noise`
+//!   (um), `heading_noise` (rad), `latency` (steps, at most
+//!   [`sim::world::MAX_LATENCY`]), and `seed` (u64, default 0), which seeds the
+//!   world's noise generator ([`sim::world::Noise::new`]).
 //!
 //! Unknown keys, wrong types, strings or `null` in place of numbers, numbers that
 //! overflow `f32`, no swimmer, a non-positive radius and bad parameters are errors,
@@ -28,7 +35,10 @@
 //!
 //! One object per step `k = 1, 2, ...`, after the `k`-th action:
 //! `{"step": k, "positions": [[x, y], ...], "orientations": [phi, ...],
-//! "absorbed": [bool, ...], "reward": n, "terminated": b, "truncated": b}`.
+//! "absorbed": [bool, ...], "reward": n, "terminated": b, "truncated": b}`, the true
+//! state. When a camera effect (`tracking_noise`, `heading_noise`, `latency`) is on,
+//! each line also carries what the camera reported after that step:
+//! `"camera": {"positions": ..., "orientations": ..., "absorbed": ...}`.
 //! The replay stops after the step that terminates or truncates the episode, or when
 //! the actions run out. Floats are printed as the shortest decimal that parses back
 //! to the same `f32`.
@@ -37,7 +47,8 @@ use std::io::Write;
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
-use sim::{Params, State, Target};
+use sim::world::{Drift, Latency, Level, WorldState};
+use sim::{Params, State, Target, World};
 
 /// The scenario as it appears in the file, before validation.
 #[derive(Debug, Deserialize)]
@@ -61,6 +72,14 @@ struct RawParams {
     rho_cap: Option<f64>,
     max_distance: Option<f64>,
     max_steps: Option<u32>,
+    translational_diffusion: Option<f64>,
+    rotational_diffusion: Option<f64>,
+    speed_spread: Option<f64>,
+    drift: Option<[f64; 2]>,
+    tracking_noise: Option<f64>,
+    heading_noise: Option<f64>,
+    latency: Option<u32>,
+    seed: Option<u64>,
 }
 
 /// A validated scenario: an initial [`State`], the physics and the actions.
@@ -72,6 +91,10 @@ pub struct Scenario {
     pub params: Params,
     /// `theta_m` of each step (rad), all finite.
     pub actions: Vec<f32>,
+    /// The realistic world (fixed levels; [`World::OFF`] unless `params` set one).
+    pub world: World,
+    /// Seed of the world's noise generator.
+    pub seed: u64,
 }
 
 /// One line of the output.
@@ -91,6 +114,20 @@ pub struct StepLine {
     pub terminated: bool,
     /// The episode was truncated in this step.
     pub truncated: bool,
+    /// What the camera reported, when a camera effect is on.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraLine>,
+}
+
+/// What the camera reported after a step (noisy, late).
+#[derive(Debug, Serialize)]
+pub struct CameraLine {
+    /// `[x, y]` of every swimmer as the camera saw them (um).
+    pub positions: Vec<[f32; 2]>,
+    /// `phi` of every swimmer as the camera saw them (rad).
+    pub orientations: Vec<f32>,
+    /// Absorbed flags as the camera saw them.
+    pub absorbed: Vec<bool>,
 }
 
 /// `v` as an `f32`, or an error naming `what` when it is not a finite `f32`.
@@ -178,11 +215,47 @@ impl Scenario {
             params.max_steps = m;
         }
         params.validate().context("bad `params`")?;
+        let mut world = World::OFF;
+        for (level, value, name) in [
+            (
+                &mut world.translational_diffusion,
+                p.translational_diffusion,
+                "translational_diffusion",
+            ),
+            (
+                &mut world.rotational_diffusion,
+                p.rotational_diffusion,
+                "rotational_diffusion",
+            ),
+            (&mut world.speed_spread, p.speed_spread, "speed_spread"),
+            (
+                &mut world.tracking_noise,
+                p.tracking_noise,
+                "tracking_noise",
+            ),
+            (&mut world.heading_noise, p.heading_noise, "heading_noise"),
+        ] {
+            if let Some(v) = value {
+                *level = Level::fixed(finite_f32(v, &format!("params.{name}"))?);
+            }
+        }
+        if let Some([x, y]) = p.drift {
+            world.drift = Drift::Fixed {
+                x: finite_f32(x, "params.drift[0] (u_x)")?,
+                y: finite_f32(y, "params.drift[1] (u_y)")?,
+            };
+        }
+        if let Some(l) = p.latency {
+            world.latency = Latency::fixed(l);
+        }
+        world.validate_with(&params).context("bad `params`")?;
         let state = State::new(&x, &y, &phi, target).context("bad scenario")?;
         Ok(Scenario {
             state,
             params,
             actions,
+            world,
+            seed: p.seed.unwrap_or(0),
         })
     }
 
@@ -190,10 +263,12 @@ impl Scenario {
     /// Returns the number of steps taken.
     pub fn run(mut self, out: &mut dyn Write) -> Result<u32> {
         let mut steps = 0;
+        let mut world = WorldState::off();
+        world.reset(&self.world, Some(self.seed), &self.state);
+        let camera_on = !world.conditions().camera_is_ideal();
         for (k, &theta_m) in self.actions.iter().enumerate() {
-            let result = self
-                .state
-                .step(&self.params, theta_m)
+            let result = world
+                .step(&mut self.state, &self.params, theta_m)
                 .with_context(|| format!("step {} (action {k})", k + 1))?;
             steps += 1;
             let s = &self.state;
@@ -205,6 +280,14 @@ impl Scenario {
                 reward: result.reward,
                 terminated: result.terminated,
                 truncated: result.truncated,
+                camera: camera_on.then(|| {
+                    let v = world.camera_view(s);
+                    CameraLine {
+                        positions: v.x.iter().zip(v.y).map(|(&x, &y)| [x, y]).collect(),
+                        orientations: v.phi.to_vec(),
+                        absorbed: v.absorbed.to_vec(),
+                    }
+                }),
             };
             serde_json::to_writer(&mut *out, &line).context("writing a step to stdout")?;
             out.write_all(b"\n").context("writing a step to stdout")?;
@@ -300,6 +383,82 @@ mod tests {
                 assert_eq!(got(&out[k]["orientations"][i]), phi.to_bits());
             }
         }
+    }
+
+    fn run_text(text: &str) -> String {
+        let mut out = Vec::new();
+        Scenario::parse(text).unwrap().run(&mut out).unwrap();
+        String::from_utf8(out).unwrap()
+    }
+
+    #[test]
+    fn world_params_drift_and_camera() {
+        // Drift (2, 0) um/s adds 0.2 um per step on top of v dt = 1 um; no camera
+        // effect, so no camera report.
+        let out = lines(
+            r#"{"swimmers": [[0, 0, 0]], "target": [100, 0, 1], "actions": [0, 0, 0],
+                "params": {"drift": [2, 0]}}"#,
+        );
+        assert_eq!(out[0]["positions"][0][0].as_f64().unwrap() as f32, 1.2f32);
+        assert_eq!(
+            out[1]["positions"][0][0].as_f64().unwrap() as f32,
+            1.2f32 + 1.2
+        );
+        assert!(out[0].get("camera").is_none());
+
+        // A camera 2 steps late with 0.5 um tracking noise: step k shows step k - 2
+        // (the start before that), blurred; seeded by `seed`.
+        let text = |seed: u64| {
+            format!(
+                r#"{{"swimmers": [[0, 0, 0], [6, 0, 0]], "target": [100, 0, 1], "actions": [0, 0, 0, 0, 0],
+                    "params": {{"tracking_noise": 0.5, "latency": 2, "seed": {seed},
+                                "translational_diffusion": 0.25, "rotational_diffusion": 0.05,
+                                "speed_spread": 0.1, "heading_noise": 0.1}}}}"#
+            )
+        };
+        let out = lines(&text(3));
+        assert_eq!(out.len(), 5);
+        for (k, l) in out.iter().enumerate() {
+            let cam = &l["camera"];
+            let shown_x = if k < 2 {
+                [0.0, 6.0]
+            } else {
+                let p = &out[k - 2]["positions"];
+                [p[0][0].as_f64().unwrap(), p[1][0].as_f64().unwrap()]
+            };
+            for (i, &x) in shown_x.iter().enumerate() {
+                let seen = cam["positions"][i][0].as_f64().unwrap();
+                assert!(
+                    (seen - x).abs() < 2.5,
+                    "step {k} swimmer {i}: {seen} vs {x}"
+                );
+                assert_ne!(seen, x);
+            }
+            assert_eq!(cam["absorbed"], serde_json::json!([false, false]));
+        }
+        assert_eq!(run_text(&text(3)), run_text(&text(3)));
+        assert_ne!(run_text(&text(3)), run_text(&text(4)));
+        // Without `seed`, the noise stream is seed 0's.
+        assert_eq!(
+            run_text(&text(0)),
+            run_text(&text(0).replace(r#""seed": 0,"#, ""))
+        );
+    }
+
+    #[test]
+    fn bad_world_params_name_the_problem() {
+        let with = |params: &str| {
+            err(&format!(
+                r#"{{"swimmers": [[0,0,0]], "target": [10, 0, 1], "actions": [0], "params": {params}}}"#
+            ))
+        };
+        assert!(with(r#"{"speed_spread": 1}"#).contains("`speed_spread` = [1, 1] is invalid"));
+        assert!(with(r#"{"translational_diffusion": -0.5}"#).contains("must be non-negative"));
+        assert!(with(r#"{"latency": 9}"#).contains("needs lo <= hi <= 8"));
+        assert!(with(r#"{"drift": [1e39, 0]}"#).contains("params.drift[0]"));
+        assert!(with(r#"{"drift": [1]}"#).contains("invalid length 1"));
+        assert!(with(r#"{"tracking_noise": "a"}"#).contains("invalid type: string"));
+        assert!(with(r#"{"seed": -1}"#).contains("invalid value"));
     }
 
     fn err(text: &str) -> String {
