@@ -529,12 +529,49 @@ impl Noise {
         if let Some(z) = self.spare.take() {
             return z;
         }
+        let (c, s) = self.pair();
+        self.spare = Some(s);
+        c
+    }
+
+    /// Fills `out` with the next `out.len()` values of [`Noise::normal`]'s
+    /// stream, the same values in the same order, a pair at a time (a tight loop
+    /// the CPU overlaps better than draws spread over the physics).
+    pub fn fill(&mut self, out: &mut [f32]) {
+        let mut rest = out;
+        if let Some(z) = self.spare.take() {
+            match rest.split_first_mut() {
+                Some((first, tail)) => {
+                    *first = z;
+                    rest = tail;
+                }
+                None => {
+                    self.spare = Some(z);
+                    return;
+                }
+            }
+        }
+        let mut pairs = rest.chunks_exact_mut(2);
+        for pair in &mut pairs {
+            if let [a, b] = pair {
+                (*a, *b) = self.pair();
+            }
+        }
+        if let [last] = pairs.into_remainder() {
+            let (c, s) = self.pair();
+            *last = c;
+            self.spare = Some(s);
+        }
+    }
+
+    /// One Box-Muller pair `(r cos, r sin)`.
+    #[inline]
+    fn pair(&mut self) -> (f32, f32) {
         let u1 = 1.0 - rng::unit(&mut self.rng);
         let u2 = rng::unit(&mut self.rng);
         let r = libm::sqrtf(-2.0 * libm::logf(u1));
         let (s, c) = libm::sincosf(2.0 * PI * u2);
-        self.spare = Some(r * s);
-        r * c
+        (r * c, r * s)
     }
 }
 
@@ -701,6 +738,12 @@ fn capture(frame: &mut Frame, now: &Conditions, noise: &mut Noise, state: &State
     let (sigma_xy, sigma_phi) = (now.tracking_noise, now.heading_noise);
     // A reading that overflows (absurd noise levels only) is the true value.
     let read = |v: f32, noisy: f32| if noisy.is_finite() { noisy } else { v };
+    let per = 2 * usize::from(sigma_xy > 0.0) + usize::from(sigma_phi > 0.0);
+    let mut z = [0.0f32; 3 * MAX_SWIMMERS];
+    let z = z.get_mut(..per * n).unwrap_or(&mut []);
+    noise.fill(z);
+    let mut z = z.iter().copied();
+    let mut normal = || z.next().unwrap_or(0.0);
     let rows = frame
         .x
         .iter_mut()
@@ -710,11 +753,11 @@ fn capture(frame: &mut Frame, now: &Conditions, noise: &mut Noise, state: &State
     for (((fx, fy), fphi), ((&x, &y), &phi)) in rows {
         (*fx, *fy, *fphi) = (x, y, phi);
         if sigma_xy > 0.0 {
-            *fx = read(x, x + sigma_xy * noise.normal());
-            *fy = read(y, y + sigma_xy * noise.normal());
+            *fx = read(x, x + sigma_xy * normal());
+            *fy = read(y, y + sigma_xy * normal());
         }
         if sigma_phi > 0.0 {
-            let p = angle::wrap(phi + sigma_phi * noise.normal());
+            let p = angle::wrap(phi + sigma_phi * normal());
             *fphi = if p.is_finite() { p } else { phi };
         }
     }
@@ -770,6 +813,14 @@ pub fn step_world(
     let (drift_x, drift_y) = (now.drift.0 * dt, now.drift.1 * dt);
     let drifts = now.drift != (0.0, 0.0);
     let target = state.target;
+    // Every normal of the step in one batch, in the order they are used.
+    let per = usize::from(sigma_r > 0.0) + 2 * usize::from(sigma_t > 0.0);
+    let free = state.absorbed().iter().filter(|&&a| !a).count();
+    let mut z = [0.0f32; 3 * MAX_SWIMMERS];
+    let z = z.get_mut(..per * free).unwrap_or(&mut []);
+    noise.fill(z);
+    let mut z = z.iter().copied();
+    let mut normal = || z.next().unwrap_or(0.0);
     let mut moved = [(0.0f32, 0.0f32, 0.0f32); MAX_SWIMMERS];
     let rows = state
         .x()
@@ -785,7 +836,7 @@ pub fn step_world(
         }
         let mut theta_i = rho_i * theta_hyd + (1.0 - rho_i) * theta_m;
         if sigma_r > 0.0 {
-            theta_i += sigma_r * noise.normal();
+            theta_i += sigma_r * normal();
         }
         let (sin, cos) = libm::sincosf(theta_i);
         let len = s_i * step_len;
@@ -795,8 +846,8 @@ pub fn step_world(
             ny += drift_y;
         }
         if sigma_t > 0.0 {
-            nx += sigma_t * noise.normal();
-            ny += sigma_t * noise.normal();
+            nx += sigma_t * normal();
+            ny += sigma_t * normal();
         }
         *next = (nx, ny, angle::wrap(theta_i));
         if !(next.0.is_finite() && next.1.is_finite() && next.2.is_finite()) {

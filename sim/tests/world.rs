@@ -911,3 +911,28 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn batched_normals_are_the_same_stream() {
+    use sim::world::Noise;
+    for first in 0..3usize {
+        for len in [0usize, 1, 2, 3, 7, 75, 192] {
+            let (mut a, mut b) = (Noise::new(11), Noise::new(11));
+            // Leave a spare normal behind (or not) before the batch.
+            for _ in 0..first {
+                a.normal();
+                b.normal();
+            }
+            let mut batch = vec![0.0f32; len];
+            a.fill(&mut batch);
+            let one_by_one: Vec<f32> = (0..len).map(|_| b.normal()).collect();
+            assert_eq!(batch, one_by_one, "first {first}, len {len}");
+            assert_eq!(a, b, "the generators end in the same state");
+        }
+    }
+    // Box-Muller's values: mean 0, variance 1 (5 standard errors).
+    let mut z = vec![0.0f32; 200_000];
+    Noise::new(1).fill(&mut z);
+    let m = moments(&z.iter().map(|&v| v as f64).collect::<Vec<_>>());
+    assert!(m.mean.abs() <= 5.0 * m.se_mean && (m.var - 1.0).abs() <= 5.0 * m.se_var);
+}
