@@ -106,10 +106,17 @@
 //!
 //! # Cost
 //!
-//! With every effect off: one branch per step and nothing else. Otherwise, per
-//! step, up to three normals per free swimmer and three per swimmer for the
-//! camera (one `logf`, `sqrtf` and `sincosf` per two normals), plus the copy of
-//! one frame. Storage: [`WorldState`] holds [`MAX_LATENCY`]` + 1` frames of
+//! With every effect off: two comparisons per step and nothing else (the ideal
+//! step and reset cost what they did). Otherwise, per step, up to three normals
+//! per free swimmer and three per swimmer for the camera (one `logf`, `sqrtf` and
+//! `sincosf` per two normals), plus the copy of one frame. Measured on the
+//! development host for 25 swimmers with every effect on (`World::LAB`, the best
+//! of 300 runs of 200 steps): 2.1 us against 0.61 us for the ideal step, 3.4
+//! times; criterion's `step/world/n=25` gave 2.8-3.3 times `step/n=25` on the
+//! loaded shared cores. The floor is the 150 normals: a Box-Muller pair costs
+//! about 18 ns there (`logf` 6 ns, `sincosf` 5.6 ns), 1.35 us per step. A
+//! table-driven ziggurat would be about three times cheaper per normal, at the
+//! price of another documented transform. Storage: [`WorldState`] holds [`MAX_LATENCY`]` + 1` frames of
 //! [`crate::MAX_SWIMMERS`] swimmers (about 7.6 KiB) and the speeds. No allocation,
 //! no panic.
 
