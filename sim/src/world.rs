@@ -115,8 +115,8 @@
 //! times; criterion's `step/world/n=25` gave 2.8-3.3 times `step/n=25` on the
 //! loaded shared cores. The floor is the 150 normals: a Box-Muller pair costs
 //! about 18 ns there (`logf` 6 ns, `sincosf` 5.6 ns), 1.35 us per step. A
-//! table-driven ziggurat would be about three times cheaper per normal, at the
-//! price of another documented transform. Storage: [`WorldState`] holds [`MAX_LATENCY`]` + 1` frames of
+//! table-driven ziggurat would be, by estimate, about three times cheaper per
+//! normal, at the price of another documented transform. Storage: [`WorldState`] holds [`MAX_LATENCY`]` + 1` frames of
 //! [`crate::MAX_SWIMMERS`] swimmers (about 7.6 KiB) and the speeds. No allocation,
 //! no panic.
 
@@ -741,7 +741,11 @@ fn capture(frame: &mut Frame, now: &Conditions, noise: &mut Noise, state: &State
     let _ = frame.y.resize(n, 0.0);
     let _ = frame.phi.resize(n, 0.0);
     let _ = frame.absorbed.resize(n, false);
-    frame.absorbed.copy_from_slice(state.absorbed());
+    // zip, not copy_from_slice: no length-mismatch panic path, even for a
+    // deserialized state whose columns disagree.
+    for (f, &a) in frame.absorbed.iter_mut().zip(state.absorbed()) {
+        *f = a;
+    }
     let (sigma_xy, sigma_phi) = (now.tracking_noise, now.heading_noise);
     // A reading that overflows (absurd noise levels only) is the true value.
     let read = |v: f32, noisy: f32| if noisy.is_finite() { noisy } else { v };
