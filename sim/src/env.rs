@@ -6,7 +6,8 @@ use rand_core::SeedableRng;
 
 use crate::obs::{Encoding, Observation};
 use crate::rng::{self, EpisodeRng};
-use crate::{angle, Params, SimError, State, StepResult, Target};
+use crate::world::WorldState;
+use crate::{angle, Params, SimError, State, StepResult, Target, World};
 
 /// Draws of a random target before [`SimError::TargetUnplaceable`].
 const MAX_TARGET_DRAWS: u32 = 10_000;
@@ -141,11 +142,15 @@ pub enum Preset {
     Env2Om,
     /// As `Env2Om` with the target curriculum and 2 parallel envs.
     Env2Omc,
+    /// Not in the paper: `Env2Omc` in the realistic world [`World::LAB`].
+    Env3,
+    /// Not in the paper: `Env2Omc` in the harsh world [`World::HARSH`].
+    Env3Harsh,
 }
 
 impl Preset {
-    /// Every preset, in the order of Table 1.
-    pub const ALL: [Preset; 7] = [
+    /// Every preset, in the order of Table 1, then the realistic ones.
+    pub const ALL: [Preset; 9] = [
         Preset::Env0,
         Preset::Env1a,
         Preset::Env1b,
@@ -153,6 +158,8 @@ impl Preset {
         Preset::Env2,
         Preset::Env2Om,
         Preset::Env2Omc,
+        Preset::Env3,
+        Preset::Env3Harsh,
     ];
 
     /// The name used by the paper and the CLI, e.g. `"env-2-omc"`.
@@ -165,6 +172,8 @@ impl Preset {
             Preset::Env2 => "env-2",
             Preset::Env2Om => "env-2-om",
             Preset::Env2Omc => "env-2-omc",
+            Preset::Env3 => "env-3",
+            Preset::Env3Harsh => "env-3-harsh",
         }
     }
 
@@ -184,7 +193,9 @@ impl Preset {
             Preset::Env1a => Encoding::Positions,
             Preset::Env1b => Encoding::Mean,
             Preset::Env1c => Encoding::MeanFree,
-            Preset::Env2Om | Preset::Env2Omc => Encoding::FullBearing,
+            Preset::Env2Om | Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => {
+                Encoding::FullBearing
+            }
         }
     }
 
@@ -192,7 +203,9 @@ impl Preset {
     pub const fn target_rule(self) -> TargetRule {
         match self {
             Preset::Env0 | Preset::Env1a | Preset::Env1b | Preset::Env1c => TargetRule::PAPER_FIXED,
-            Preset::Env2 | Preset::Env2Om | Preset::Env2Omc => TargetRule::PAPER_RANDOM,
+            Preset::Env2 | Preset::Env2Om | Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => {
+                TargetRule::PAPER_RANDOM
+            }
         }
     }
 
@@ -200,17 +213,17 @@ impl Preset {
     pub const fn num_envs(self) -> usize {
         match self {
             Preset::Env2Om => 4,
-            Preset::Env2Omc => 2,
+            Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => 2,
             Preset::Env0 | Preset::Env1a | Preset::Env1b | Preset::Env1c | Preset::Env2 => 1,
         }
     }
 
     /// The target curriculum with SPEC section 3's defaults (`t_d = 1000` for
-    /// every swarm size), for `env-2-omc` only. [`Preset::curriculum_for`] is the
-    /// paper's curriculum for a given swarm size.
+    /// every swarm size), for `env-2-omc` and `env-3*` only.
+    /// [`Preset::curriculum_for`] is the paper's curriculum for a given swarm size.
     pub fn curriculum(self) -> Option<Curriculum> {
         match self {
-            Preset::Env2Omc => Some(Curriculum::default()),
+            Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => Some(Curriculum::default()),
             Preset::Env0
             | Preset::Env1a
             | Preset::Env1b
@@ -220,8 +233,24 @@ impl Preset {
         }
     }
 
+    /// The world the preset runs in: the paper's ideal one ([`World::OFF`]) for
+    /// the paper's presets; see [`crate::world`] for the levels of the others.
+    pub const fn world(self) -> World {
+        match self {
+            Preset::Env3 => World::LAB,
+            Preset::Env3Harsh => World::HARSH,
+            Preset::Env0
+            | Preset::Env1a
+            | Preset::Env1b
+            | Preset::Env1c
+            | Preset::Env2
+            | Preset::Env2Om
+            | Preset::Env2Omc => World::OFF,
+        }
+    }
+
     /// The target curriculum the paper used with `swimmers` swimmers, for
-    /// `env-2-omc` only: `d_s = 20`, `d_f = 100` um and `t_d = 2000` episodes for
+    /// `env-2-omc` (and `env-3*`, which borrow it): `d_s = 20`, `d_f = 100` um and `t_d = 2000` episodes for
     /// 25 swimmers or more, `t_d = 1000` for fewer. The paper reports `t_d = 1000`
     /// for its 16-swimmer runs and `2000` for its 25-swimmer runs; sizes it did
     /// not train are given the value of the nearest size it did (up to 24: 1000).
@@ -250,6 +279,9 @@ pub struct EnvConfig {
     pub encoding: Encoding,
     /// Target of each episode.
     pub target: TargetRule,
+    /// The realistic world's effects; default all off (the paper's world).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub world: World,
 }
 
 impl EnvConfig {
@@ -268,6 +300,7 @@ impl EnvConfig {
             params: Params::default(),
             encoding: preset.encoding(),
             target,
+            world: preset.world(),
         }
     }
 
@@ -295,6 +328,7 @@ impl EnvConfig {
                 why: "the reset grid, spacing * ceil(sqrt(N)), must be finite",
             });
         }
+        self.world.validate_with(&self.params)?;
         self.target.validate()
     }
 }
@@ -349,6 +383,8 @@ pub struct SwarmEnv {
     rng: EpisodeRng,
     /// True between a reset and the end of its episode.
     running: bool,
+    /// The realistic world of this episode (ideal unless `config.world` is on).
+    world: WorldState,
 }
 
 impl SwarmEnv {
@@ -369,6 +405,7 @@ impl SwarmEnv {
             state,
             rng: EpisodeRng::seed_from_u64(0),
             running: false,
+            world: WorldState::off(),
         })
     }
 
@@ -406,7 +443,11 @@ impl SwarmEnv {
                 r_max,
             } => draw_target(&mut rng, &state, half_width, r_min, r_max)?,
         };
-        let first = Observation::encode(cfg.encoding, &state.view())?;
+        // A grid state always encodes (it has swimmers and equal-length columns),
+        // so nothing below fails once the world is reset.
+        Observation::encode(cfg.encoding, &state.view())?;
+        self.world.reset(&cfg.world, seed, &state);
+        let first = Observation::encode(cfg.encoding, &self.world.camera_view(&state))?;
         self.state = state;
         self.rng = rng;
         self.running = true;
@@ -440,26 +481,42 @@ impl SwarmEnv {
         if !self.running {
             return Err(SimError::EpisodeOver);
         }
-        let result = self.state.step(&self.config.params, theta_m)?;
+        let result = self
+            .world
+            .step(&mut self.state, &self.config.params, theta_m)?;
         self.running = !(result.terminated || result.truncated);
         Ok(result)
     }
 
-    /// The observation of the current state, in the configured encoding.
+    /// The observation of what the camera shows ([`SwarmEnv::camera_view`]), in
+    /// the configured encoding.
     pub fn observation(&self) -> Result<Observation, SimError> {
         Ok(Observation::encode(
             self.config.encoding,
-            &self.state.view(),
+            &self.camera_view(),
         )?)
     }
 
-    /// Writes the configured observation into `out`; returns its length.
+    /// Writes the configured observation of what the camera shows
+    /// ([`SwarmEnv::camera_view`]) into `out`; returns its length.
     pub fn observe(&self, out: &mut [f32]) -> Result<usize, SimError> {
         Ok(crate::obs::encode(
             self.config.encoding,
-            &self.state.view(),
+            &self.camera_view(),
             out,
         )?)
+    }
+
+    /// What the camera shows: the swarm `L` steps late with tracking noise
+    /// ([`crate::world`]), the true state's view when the camera is ideal. A
+    /// policy or the baseline must act on this, not on [`SwarmEnv::state`].
+    pub fn camera_view(&self) -> crate::obs::SwarmView<'_> {
+        self.world.camera_view(&self.state)
+    }
+
+    /// This episode's world: its drawn levels, speeds and camera.
+    pub fn world(&self) -> &WorldState {
+        &self.world
     }
 
     /// The current state.
@@ -565,8 +622,18 @@ mod tests {
             assert_eq!((c.d_s, c.d_f, c.t_d), (20.0, 100.0, t_d), "{n} swimmers");
             assert!(c.validate().is_ok());
         }
-        for p in Preset::ALL.into_iter().filter(|&p| p != Preset::Env2Omc) {
-            assert_eq!(p.curriculum_for(25), None);
+        for p in Preset::ALL {
+            let expected = p.curriculum().map(|c| Curriculum { t_d: 2000.0, ..c });
+            assert_eq!(p.curriculum_for(25), expected, "{}", p.name());
+        }
+        for p in [
+            Preset::Env0,
+            Preset::Env1a,
+            Preset::Env1b,
+            Preset::Env1c,
+            Preset::Env2,
+            Preset::Env2Om,
+        ] {
             assert_eq!(p.curriculum(), None);
         }
         // Only t_d differs, and the first half-width d(0) = d_s does not depend on it.
@@ -611,7 +678,7 @@ mod tests {
 
     #[test]
     fn presets_match_table_1() {
-        assert_eq!(Preset::ALL.len(), 7);
+        assert_eq!(Preset::ALL.len(), 9);
         for p in Preset::ALL {
             assert_eq!(Preset::from_name(p.name()), Some(p));
         }

@@ -32,6 +32,8 @@
 //!   terminated, truncated). [`SwarmEnv::step_state`] and
 //!   [`SwarmEnv::observe`] are the path for callers that encode into their own
 //!   buffer.
+//! - [`world`], [`World`]: the realistic world (thermal noise, speed spread, drift,
+//!   a noisy, late camera), off by default.
 //!
 //! # Example
 //!
@@ -59,12 +61,14 @@ pub mod obs;
 mod params;
 pub mod rng;
 mod state;
+pub mod world;
 
 pub use env::{Curriculum, EnvConfig, Preset, Step, SwarmEnv, TargetRule};
 pub use error::SimError;
 pub use obs::Observation;
 pub use params::{Params, Target};
 pub use state::{rho_i, State, StepResult};
+pub use world::World;
 
 /// Largest swarm a [`State`] holds: storage is fixed-size, nothing is allocated.
 pub const MAX_SWIMMERS: usize = 64;
