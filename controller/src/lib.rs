@@ -108,6 +108,7 @@ mod input;
 mod meta;
 pub mod policies;
 pub mod policy;
+pub mod quant;
 mod rollout;
 mod status;
 pub mod weight;
