@@ -106,12 +106,10 @@ impl Controller for QuantExported {
 }
 
 /// Compile-time failure for a corrupt quantised file (const context only).
-#[allow(dead_code)]
 const fn panic_on(_: QuantError) -> QuantExported {
     panic!("quantised policy fails QuantPolicy::check")
 }
 
-#[allow(unused_macros)]
 macro_rules! quantised {
     ($m:ident) => {
         match QuantExported::new(&$m::POLICY, &$m::META) {
@@ -122,6 +120,12 @@ macro_rules! quantised {
 }
 
 // BEGIN QUANTISED MODULES
+/// [`crate::policies::env_2_omc_n16_rpo_s1`] in int8 (`full-bearing`, 16 swimmers).
+#[rustfmt::skip]
+pub mod env_2_omc_n16_rpo_s1_int8;
+/// [`crate::policies::env_2_omc_n25_rpo_ego_s1`] in int8 (`ego`, 25 swimmers).
+#[rustfmt::skip]
+pub mod env_2_omc_n25_rpo_ego_s1_int8;
 // END QUANTISED MODULES
 
 /// Every quantised policy.
@@ -133,6 +137,8 @@ macro_rules! quantised {
 /// ```
 pub static ALL: &[QuantExported] = &[
     // BEGIN QUANTISED ENTRIES
+    quantised!(env_2_omc_n16_rpo_s1_int8),
+    quantised!(env_2_omc_n25_rpo_ego_s1_int8),
     // END QUANTISED ENTRIES
 ];
 
