@@ -115,10 +115,11 @@ fn reference_forward(p: &QuantRef<'_>, q: &[i32]) -> i32 {
     for j in 0..obs {
         let d = (i64::from(q[j]) - i64::from(p.in_offset[j]))
             .clamp(-i64::from(p.in_range[j]), i64::from(p.in_range[j]));
-        let v = fits(d * i64::from(p.in_mult[j]) + i64::from(p.in_bias[j]));
+        let half = (1i64 << p.in_shift[j]) / 2;
+        let v = fits(d * i64::from(p.in_mult[j]) + i64::from(p.in_bias[j]) + half);
         z[j] = (v >> p.in_shift[j]).clamp(-32767, 32767);
     }
-    let layer = |x: &[i64], w: &[i8], b: &[i32], m: &[i32], s: &[u8]| -> Vec<i64> {
+    let layer = |x: &[i64], w: &[i8], b: &[i32], m: &[i16], s: &[u8]| -> Vec<i64> {
         let n_in = x.len();
         (0..h)
             .map(|i| {

@@ -153,12 +153,13 @@ pub const fn sat_i32(v: i64) -> i32 {
 }
 
 /// Requantisation: `round(acc * mult / 2^shift)`, saturated to `i32`; the
-/// real factor `mult / 2^shift` with a 31-bit `mult`. One 32x32->64 multiply.
+/// real factor `mult / 2^shift` (the quantiser uses 15-bit multipliers,
+/// relative precision 2^-15). One 32x32->64 multiply.
 ///
 /// ```
 /// use controller::quant::fixed::requant;
-/// assert_eq!(requant(1000, 1 << 30, 31), 500); // * 0.5
-/// assert_eq!(requant(-3, 1 << 30, 31), -1);    // -1.5 rounds up to -1
+/// assert_eq!(requant(1000, 1 << 14, 15), 500); // * 0.5
+/// assert_eq!(requant(-3, 1 << 14, 15), -1);    // -1.5 rounds up to -1
 /// ```
 #[inline]
 pub const fn requant(acc: i32, mult: i32, shift: u8) -> i32 {
@@ -301,9 +302,16 @@ pub const fn wrap_q16(a: i32) -> i32 {
     if a > -PI_Q16 && a <= PI_Q16 {
         return a;
     }
-    let mut r = a.rem_euclid(TAU_Q16); // [0, TAU)
-    if r > PI_Q16 {
+    // Turns to take off, by a multiply with 2^40 / TAU (no division routine
+    // on a Cortex-M0); exact after the fix-ups, as k is off by at most one.
+    const RECIP: i64 = (1i64 << 40) / TAU_Q16 as i64;
+    let k = (a as i64 * RECIP) >> 40;
+    let mut r = (a as i64 - k * TAU_Q16 as i64) as i32;
+    while r > PI_Q16 {
         r -= TAU_Q16;
+    }
+    while r <= -PI_Q16 {
+        r += TAU_Q16;
     }
     r
 }

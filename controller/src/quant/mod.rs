@@ -14,12 +14,15 @@
 //! 2. normalises each input with the frozen `(o - mean) / sqrt(var + eps)`
 //!    and the clip to `[-10, 10]` folded into integers by the quantiser:
 //!    `d = clamp(q_j - in_offset_j, -in_range_j, in_range_j)`,
-//!    `z_j = clamp(round(d * in_mult_j / 2^in_shift_j), -32767, 32767)`, where
-//!    `z_j = 32767` stands for `10` (an `i16`-range activation);
+//!    `z_j = clamp((d * in_mult_j + in_bias_j + half) >> in_shift_j, -32767, 32767)`
+//!    with `half = 2^in_shift_j / 2`, where `z_j = 32767` stands for `10` (an
+//!    `i16`-range activation) and `in_bias_j` is the fraction of the mean that
+//!    the integer offset could not hold (for a 0/1 flag with mean 0.45 that is
+//!    most of it), times `in_mult_j`;
 //! 3. `h1_i = tanh_q12(rq(b1_i + sum_j w1[i][j] z_j, rq1_i))`: `w1` int8 with one
 //!    scale per output channel, the sum in `i32` (no overflow: `|sum| <=
 //!    OBS * 127 * 32767 < 2^30`), `rq` the requantisation to the Q12 `tanh`
-//!    input by a 31-bit multiplier and a shift ([`fixed::requant`]), `tanh_q12`
+//!    input by a 15-bit multiplier and a shift ([`fixed::requant`]), `tanh_q12`
 //!    the 257-entry table with interpolation, output Q15;
 //! 4. `h2_i` the same with `w2`, `b2`, `rq2` over `h1`;
 //! 5. `theta = rq(b3 + sum_j w3_j h2_j, rq3)` in Q16 rad, clipped to
@@ -102,10 +105,10 @@ impl QAction {
 /// static P: QuantPolicy<4, 1> = QuantPolicy {
 ///     encoding: Encoding::Relative, swimmers: 1,
 ///     in_offset: [0; 4], in_range: [1 << 16; 4], in_mult: [1 << 14; 4], in_shift: [15; 4],
-///     in_bias: [1 << 14; 4],
-///     w1: [[0; 4]], b1: [0], rq1_mult: [1 << 30], rq1_shift: [31],
-///     w2: [[0]], b2: [0], rq2_mult: [1 << 30], rq2_shift: [31],
-///     w3: [0], b3: 1 << 15, rq3_mult: [1 << 30], rq3_shift: [30],
+///     in_bias: [0; 4],
+///     w1: [[0; 4]], b1: [0], rq1_mult: [1 << 14], rq1_shift: [15],
+///     w2: [[0]], b2: [0], rq2_mult: [1 << 14], rq2_shift: [15],
+///     w3: [0], b3: 1 << 15, rq3_mult: [1 << 14], rq3_shift: [14],
 /// };
 /// assert!(P.check().is_ok());
 /// let view = FixedView { x: &[0], y: &[0], phi: &[0], absorbed: &[false],
@@ -124,18 +127,17 @@ pub struct QuantPolicy<const OBS: usize, const H: usize = 64> {
     /// `|q - offset|` beyond which the normalised input is clipped anyway.
     pub in_range: [i32; OBS],
     /// Normalisation multiplier: `z = (q - offset) * in_mult / 2^in_shift`.
-    pub in_mult: [i32; OBS],
-    /// Normalisation shift (1..=31).
+    pub in_mult: [i16; OBS],
+    /// Normalisation shift (0..=31).
     pub in_shift: [u8; OBS],
-    /// What the rounding of `in_offset` left of the mean, times `in_mult`,
-    /// plus the rounding half `2^(in_shift - 1)`.
-    pub in_bias: [i32; OBS],
+    /// What the rounding of `in_offset` left of the mean, times `in_mult`.
+    pub in_bias: [i16; OBS],
     /// First layer, output-major: `w1[i][j]` from input `j` to unit `i`.
     pub w1: [[i8; OBS]; H],
     /// First layer biases, in each unit's accumulator scale.
     pub b1: [i32; H],
     /// Requantisation of the first layer's sums to the Q12 `tanh` input: multiplier.
-    pub rq1_mult: [i32; H],
+    pub rq1_mult: [i16; H],
     /// ... and shift.
     pub rq1_shift: [u8; H],
     /// Second layer, output-major.
@@ -143,7 +145,7 @@ pub struct QuantPolicy<const OBS: usize, const H: usize = 64> {
     /// Second layer biases.
     pub b2: [i32; H],
     /// Requantisation of the second layer: multiplier.
-    pub rq2_mult: [i32; H],
+    pub rq2_mult: [i16; H],
     /// ... and shift.
     pub rq2_shift: [u8; H],
     /// Output layer.
@@ -152,7 +154,7 @@ pub struct QuantPolicy<const OBS: usize, const H: usize = 64> {
     pub b3: i32,
     /// Requantisation of the output to Q16 rad: multiplier (a one-element
     /// array so that every requantisation is written alike).
-    pub rq3_mult: [i32; 1],
+    pub rq3_mult: [i16; 1],
     /// ... and shift.
     pub rq3_shift: [u8; 1],
 }
@@ -165,15 +167,16 @@ pub enum QuantError {
     BadSizes,
     /// The encoding has no integer encoder (`mean`, `mean-free`).
     UnsupportedEncoding,
-    /// A shift is outside `1..=62`, or a multiplier is not positive.
+    /// A requantisation shift is outside `1..=62`, or its multiplier is not positive.
     BadRequant {
         /// Which array.
         array: &'static str,
         /// Index of the bad entry.
         index: usize,
     },
-    /// An input stage could overflow `i32` (`(range + 1) * mult + |bias|` too
-    /// large) or has a negative range, a shift above 31 or an offset beyond 2^28.
+    /// An input stage could overflow `i32` (`(range + 1) * mult + |bias| +
+    /// 2^shift` too large) or has a negative range, a multiplier that is not
+    /// positive, a shift above 31 or an offset beyond 2^28.
     BadInput {
         /// Index of the input.
         index: usize,
@@ -217,7 +220,7 @@ impl core::error::Error for QuantError {}
 /// Largest bias magnitude: keeps `bias + sum` inside `i32`.
 pub const BIAS_LIMIT: i32 = 1 << 30;
 
-const fn check_rq(array: &'static str, m: &[i32], s: &[u8]) -> Result<(), QuantError> {
+const fn check_rq(array: &'static str, m: &[i16], s: &[u8]) -> Result<(), QuantError> {
     if m.len() != s.len() {
         return Err(QuantError::BadSizes);
     }
@@ -269,17 +272,17 @@ pub struct QuantRef<'a> {
     /// `[OBS]`.
     pub in_range: &'a [i32],
     /// `[OBS]`.
-    pub in_mult: &'a [i32],
+    pub in_mult: &'a [i16],
     /// `[OBS]`.
     pub in_shift: &'a [u8],
     /// `[OBS]`.
-    pub in_bias: &'a [i32],
+    pub in_bias: &'a [i16],
     /// `[H][OBS]` flattened.
     pub w1: &'a [i8],
     /// `[H]`.
     pub b1: &'a [i32],
     /// `[H]`.
-    pub rq1_mult: &'a [i32],
+    pub rq1_mult: &'a [i16],
     /// `[H]`.
     pub rq1_shift: &'a [u8],
     /// `[H][H]` flattened.
@@ -287,7 +290,7 @@ pub struct QuantRef<'a> {
     /// `[H]`.
     pub b2: &'a [i32],
     /// `[H]`.
-    pub rq2_mult: &'a [i32],
+    pub rq2_mult: &'a [i16],
     /// `[H]`.
     pub rq2_shift: &'a [u8],
     /// `[H]`.
@@ -295,7 +298,7 @@ pub struct QuantRef<'a> {
     /// Output bias.
     pub b3: i32,
     /// Output requantisation multiplier.
-    pub rq3_mult: i32,
+    pub rq3_mult: i16,
     /// Output requantisation shift.
     pub rq3_shift: u8,
 }
@@ -343,7 +346,6 @@ impl QuantRef<'_> {
         tri!(check_len(self.rq1_shift.len(), h));
         tri!(check_len(self.rq2_mult.len(), h));
         tri!(check_len(self.rq2_shift.len(), h));
-        tri!(check_rq("in", self.in_mult, self.in_shift));
         tri!(check_rq("rq1", self.rq1_mult, self.rq1_shift));
         tri!(check_rq("rq2", self.rq2_mult, self.rq2_shift));
         tri!(check_rq("rq3", &[self.rq3_mult], &[self.rq3_shift]));
@@ -435,7 +437,7 @@ impl QuantRef<'_> {
         dense_tanh(self.w1, self.b1, self.rq1_mult, self.rq1_shift, z, h1)?;
         dense_tanh(self.w2, self.b2, self.rq2_mult, self.rq2_shift, h1, h2)?;
         let acc = self.b3.wrapping_add(dot(self.w3, h2));
-        let mean = requant(acc, self.rq3_mult, self.rq3_shift);
+        let mean = requant(acc, i32::from(self.rq3_mult), self.rq3_shift);
         let clipped = mean.max(-PI_Q16).min(PI_Q16);
         Some(if clipped == -PI_Q16 { PI_Q16 } else { clipped })
     }
@@ -453,8 +455,14 @@ impl QuantRef<'_> {
             q.iter().zip(z.iter_mut()).zip(stages)
         {
             let d = qj.wrapping_sub(off).max(-range).min(range);
-            // |d * mult + bias| < 2^31 by `check`, which also keeps the shift in 1..=31.
-            let v = d.wrapping_mul(mult).wrapping_add(bias) >> (u32::from(shift) & 31);
+            // |d * mult + bias + half| < 2^31 by `check`, which also keeps the
+            // shift in 0..=31.
+            let s = u32::from(shift) & 31;
+            let half = (1i32 << s) >> 1;
+            let v = d
+                .wrapping_mul(i32::from(mult))
+                .wrapping_add(i32::from(bias) + half)
+                >> s;
             *zj = v.max(-ACT_MAX).min(ACT_MAX);
         }
     }
@@ -588,7 +596,9 @@ impl<const OBS: usize, const H: usize> Controller for QuantPolicy<OBS, H> {
     }
 }
 
-/// `sum_j w_j * x_j` in `i32` (exact: callers bound the terms).
+/// `sum_j w_j * x_j` in `i32` (exact: callers bound the terms). The plain
+/// loop: on a Cortex-M0 it compiles to 7 instructions per term, and a
+/// four-term version with one 32-bit load of the weights was slower (tried).
 #[inline]
 fn dot(w: &[i8], x: &[i32]) -> i32 {
     let mut acc = 0i32;
@@ -604,7 +614,7 @@ fn dot(w: &[i8], x: &[i32]) -> i32 {
 fn dense_tanh(
     w: &[i8],
     b: &[i32],
-    mult: &[i32],
+    mult: &[i16],
     shift: &[u8],
     x: &[i32],
     out: &mut [i32],
@@ -621,7 +631,7 @@ fn dense_tanh(
     let units = w.chunks_exact(x.len()).zip(b).zip(mult).zip(shift);
     for (o, (((row, &bi), &m), &s)) in out.iter_mut().zip(units) {
         let acc = bi.wrapping_add(dot(row, x));
-        *o = tanh_q12(requant(acc, m, s));
+        *o = tanh_q12(requant(acc, i32::from(m), s));
     }
     Some(())
 }

@@ -194,20 +194,20 @@ pub struct QuantOwned {
     pub hidden: usize,
     pub in_offset: Vec<i32>,
     pub in_range: Vec<i32>,
-    pub in_mult: Vec<i32>,
+    pub in_mult: Vec<i16>,
     pub in_shift: Vec<u8>,
-    pub in_bias: Vec<i32>,
+    pub in_bias: Vec<i16>,
     pub w1: Vec<i8>,
     pub b1: Vec<i32>,
-    pub rq1_mult: Vec<i32>,
+    pub rq1_mult: Vec<i16>,
     pub rq1_shift: Vec<u8>,
     pub w2: Vec<i8>,
     pub b2: Vec<i32>,
-    pub rq2_mult: Vec<i32>,
+    pub rq2_mult: Vec<i16>,
     pub rq2_shift: Vec<u8>,
     pub w3: Vec<i8>,
     pub b3: i32,
-    pub rq3_mult: i32,
+    pub rq3_mult: i16,
     pub rq3_shift: u8,
 }
 
@@ -261,7 +261,7 @@ pub struct Calibration {
 pub enum QuantiseError {
     /// The encoding has no integer encoder.
     UnsupportedEncoding(Encoding),
-    /// A real multiplier cannot be written as a 31-bit multiplier and a shift in 1..=62.
+    /// A real multiplier cannot be written as a 15-bit multiplier and a shift in 1..=62.
     Scale(&'static str, usize, f64),
     /// The result fails [`QuantRef::check`].
     Check(QuantError),
@@ -289,26 +289,26 @@ impl core::fmt::Display for QuantiseError {
 
 impl std::error::Error for QuantiseError {}
 
-/// `f = mult / 2^shift` with `mult` in `[2^30, 2^31)`.
-fn mult_shift(what: &'static str, i: usize, f: f64) -> Result<(i32, u8), QuantiseError> {
+/// `f = mult / 2^shift` with `mult` in `[2^14, 2^15)`.
+fn mult_shift(what: &'static str, i: usize, f: f64) -> Result<(i16, u8), QuantiseError> {
     if !(f.is_finite() && f > 0.0) {
         return Err(QuantiseError::Scale(what, i, f));
     }
-    let mut s = 30 - f.log2().floor() as i64;
+    let mut s = 14 - f.log2().floor() as i64;
     let mut m = (f * 2f64.powi(s as i32)).round();
-    if m >= 2_147_483_648.0 {
+    if m >= 32_768.0 {
         m = (m / 2.0).round();
         s -= 1;
     }
     if !(1..=62).contains(&s) {
         return Err(QuantiseError::Scale(what, i, f));
     }
-    Ok((m as i32, s as u8))
+    Ok((m as i16, s as u8))
 }
 
 /// The input stage of one observation value: offset, range, multiplier,
 /// shift, bias.
-fn input_stage(mean: f32, var: f32, quantum: f64) -> (i32, i32, i32, u8, i32) {
+fn input_stage(mean: f32, var: f32, quantum: f64) -> (i32, i32, i16, u8, i16) {
     let sd = f64::from(libm::sqrtf(var + OBS_EPS));
     let s_z = f64::from(OBS_CLIP) / f64::from(ACT_MAX);
     let f = quantum / (sd * s_z);
@@ -317,23 +317,30 @@ fn input_stage(mean: f32, var: f32, quantum: f64) -> (i32, i32, i32, u8, i32) {
     // The true difference is d + (offset - exact): that part goes into the bias.
     let residual = offset - exact;
     let range = ((f64::from(ACT_MAX) / f).ceil() + 1.0).min(f64::from(1 << 29)) as i64;
-    let bias = |m: i64, s: u32| (residual * m as f64).round() as i64 + (1i64 << (s - 1));
-    for s in (1..=30u32).rev() {
+    let bias = |m: i64| (residual * m as f64).round() as i64;
+    for s in (0..=30u32).rev() {
         let m = (f * f64::from(1u32 << s)).round() as i64;
-        if m >= 1 && (range + 1) * m + bias(m, s).abs() < i64::from(i32::MAX) {
+        if (1..32_768).contains(&m)
+            && (range + 1) * m + bias(m).abs() + (1i64 << s) < i64::from(i32::MAX)
+        {
             return (
                 offset as i32,
                 range as i32,
-                m as i32,
+                m as i16,
                 s as u8,
-                bias(m, s) as i32,
+                bias(m) as i16,
             );
         }
     }
-    // Even shift 1 overflows: one step already saturates; keep the largest
-    // multiplier that cannot overflow.
-    let m = ((i64::from(i32::MAX) - 2) / (range + 2)).max(1);
-    (offset as i32, range as i32, m as i32, 1, bias(m, 1) as i32)
+    // One step is 10 standard deviations or more (a constant input): any
+    // difference saturates, as in float.
+    (
+        offset as i32,
+        range as i32,
+        i16::MAX,
+        0,
+        bias(32_767) as i16,
+    )
 }
 
 /// One output channel's int8 weights from its float weights `w` (one per
