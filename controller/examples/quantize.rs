@@ -3,7 +3,10 @@
 //! episodes, records the integer policy's reference rollout, and with
 //! `--write` writes `controller/src/quant/policies/NAME_int8.rs`.
 //!
-//!     cargo run --release -p controller --example quantize [-- --write]
+//!     cargo run --release -p controller --example quantize [-- --write] [--episodes N]
+//!
+//! `--episodes N` also evaluates both policies on `N` episodes (seeds from
+//! the evaluation's first seed), printed only; the files record the 100.
 //!
 //! Calibration: 16 episodes of the float policy, seeds 5_000_000 + k
 //! (disjoint from training's and the evaluation's), at the evaluation's
@@ -21,7 +24,13 @@ const CALIBRATION_EPISODES: u32 = 16;
 const FIRST_ACTIONS: usize = 16;
 
 fn main() {
-    let write = std::env::args().any(|a| a == "--write");
+    let args: Vec<String> = std::env::args().collect();
+    let write = args.iter().any(|a| a == "--write");
+    let more: Option<u32> = args
+        .iter()
+        .position(|a| a == "--episodes")
+        .and_then(|i| args.get(i + 1))
+        .map(|n| n.parse().expect("--episodes N"));
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/quant/policies");
     for e in controller::policies::ALL {
         let m = e.meta;
@@ -53,6 +62,19 @@ fn main() {
         let episodes = m.eval.episodes.max(100);
         let float_eval = evaluate(&float, &mut env(), m.eval.first_seed, episodes).unwrap();
         let int_eval = evaluate(&qr, &mut env(), m.eval.first_seed, episodes).unwrap();
+        if let Some(k) = more {
+            let f = evaluate(&float, &mut env(), m.eval.first_seed, k).unwrap();
+            let i = evaluate(&qr, &mut env(), m.eval.first_seed, k).unwrap();
+            println!(
+                "eval ({k} episodes, seeds {}..): f32 mean absorbed {:.3} (success {:.3}), int {:.3} (success {:.3}), difference {:+.2} %",
+                m.eval.first_seed,
+                f.mean_absorbed,
+                f.success_rate,
+                i.mean_absorbed,
+                i.success_rate,
+                100.0 * (i.mean_absorbed - f.mean_absorbed) / f.mean_absorbed
+            );
+        }
         let mut first = [0u32; FIRST_ACTIONS];
         let reference = rollout(&qr, &mut env(), r.seed, &mut first).unwrap();
         let name = format!("{}_int8", m.name);
