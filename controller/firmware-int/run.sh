@@ -77,7 +77,13 @@ for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
         harness=$((flash - weights - code)) # with the vector table and padding
         n=${policy#env_2_omc_n}; n=${n%%_*}
         ms=$(awk -v i="${instr:-0}" -v f="$([ $target = thumbv6m-none-eabi ] && echo 16 || echo 25)" 'BEGIN { printf "%.1f", i / f / 1000 }')
-        report+=("| Cortex-$(core $target) | $n | $flash ($(kib $flash)) | $weights | $code | $harness | $((data + bss)) | ${stack:-?} | ${instr:-?} | $ms |")
+        echo "== $policy on the Cortex-$(core $target): the integer encoder alone"
+        build $target $policy encoder || { status=1; continue; }
+        out=$(qemu $target "$bin" -icount shift=0,align=off) || { echo "run.sh: encoder image failed: $out" >&2; status=1; }
+        echo "$out"
+        ../scripts/check-no-panic.sh "$bin" llvm-nm-22 encode_only || status=1
+        enc=$(sed -n 's/.*instructions per act \([0-9]*\).*/\1/p' <<<"$out")
+        report+=("| Cortex-$(core $target) | $n | $flash ($(kib $flash)) | $weights | $code | $harness | $((data + bss)) | ${stack:-?} | ${instr:-?} (encoder ${enc:-?}) | $ms |")
 
         {
             echo "== $policy's f32 source policy on the Cortex-$(core $target) (soft-float), for comparison"
@@ -95,7 +101,7 @@ for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
 done
 
 echo
-echo "| core | N | flash (vector table + text + rodata) | policy arrays B | controller code + tables B | harness + vectors B | RAM static B | peak stack B | instructions per act | ms at 16 MHz (M0) / 25 MHz (M3) if 1 instruction = 1 cycle |"
+echo "| core | N | flash (vector table + text + rodata) | policy arrays B | controller code + tables B | harness + vectors B | RAM static B | peak stack B | instructions per act (of which the encoder) | ms at 16 MHz (M0) / 25 MHz (M3) if 1 instruction = 1 cycle |"
 echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 printf '%s\n' "${report[@]}"
 if [ $status -ne 0 ]; then

@@ -123,7 +123,7 @@ fn used(sp: usize, bottom: usize) -> usize {
 }
 
 /// The deployment call, never inlined (its whole frame is measured).
-#[cfg(not(feature = "float"))]
+#[cfg(not(any(feature = "float", feature = "encoder")))]
 #[inline(never)]
 fn act(view: &controller::quant::FixedView<'_>) -> controller::quant::QAction {
     policy::POLICY.act_fixed(view)
@@ -180,7 +180,10 @@ mod footprint {
                 absorbed: ab,
                 target: t,
             };
+            #[cfg(not(feature = "encoder"))]
             let a = act(&view);
+            #[cfg(feature = "encoder")]
+            let a = encode_only(&view);
             (a.theta_m, a.status)
         };
         #[cfg(feature = "float")]
@@ -223,7 +226,9 @@ mod footprint {
         // ticks * (2 LOOP / cal) / REPS, in u32: t < 2^24, 2 LOOP / cal is the
         // board's instructions per tick (40 or 62.5), so scale by 8 first.
         let per_call = t * (16 * LOOP / cal) / (8 * REPS);
-        print(if cfg!(feature = "float") {
+        print(if cfg!(feature = "encoder") {
+            "footprint (integer encoder only): "
+        } else if cfg!(feature = "float") {
             "footprint (f32 policy): theta_m bits "
         } else {
             "footprint: theta_m q16 "
@@ -241,6 +246,22 @@ mod footprint {
         print_u32(cal);
         print(")\n");
         exit(u32::from(!status.is_ok()))
+    }
+
+    /// Only the integer encoder of the deployment call (its frame bearing
+    /// as `theta_m`), never inlined: the encoder's share of the cost.
+    #[cfg(feature = "encoder")]
+    #[inline(never)]
+    fn encode_only(view: &controller::quant::FixedView<'_>) -> controller::quant::QAction {
+        const OBS: usize = policy::POLICY.in_offset.len();
+        let mut q = [0i32; OBS];
+        match controller::quant::encode::encode(policy::POLICY.encoding, view, &mut q) {
+            Some((_, turn)) => controller::quant::QAction {
+                theta_m: turn.wrapping_add(core::hint::black_box(&q)[0]),
+                status: controller::Status::Ok,
+            },
+            None => controller::quant::QAction::failed(controller::Status::InvalidPolicy),
+        }
     }
 
     /// The f32 policy's deployment call, never inlined.
