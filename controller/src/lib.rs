@@ -17,6 +17,8 @@
 //!   [`ActionDigest`] an export records and the tests replay.
 //! - [`Bf16`]: optional `bfloat16` storage of the weight matrices, for the
 //!   largest policies (half the flash; host and firmware still agree bit for bit).
+//! - [`quant`]: the integer-only controller (int8 weights, fixed-point
+//!   encoders) for Cortex-M parts without an FPU; see `controller/INTEGER.md`.
 //! - `ffi` (feature `ffi`): a C ABI, header in `include/swarmnav.h`.
 //! - `export` (feature `std`): writes an exported policy's source file.
 //! - feature `fast-math`: a rational `tanh` instead of `libm::tanhf` (faster,

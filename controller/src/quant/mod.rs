@@ -92,7 +92,7 @@ impl QAction {
 }
 
 /// A quantised policy with compile-time sizes: `OBS` inputs, `H` hidden units.
-/// Plain data, so a quantised file (written by [`quantise`], feature `std`)
+/// Plain data, so a quantised file (written by `quantise`, feature `std`)
 /// declares one `static` of it. Flash: `OBS H + H^2 + H` int8 weights, `2 H + 1`
 /// `i32` biases, `2 H + 1` requantisations (5 B each), `OBS` input stages
 /// (13 B each): 11.2 KiB for `OBS = 76`, `H = 64`.

@@ -3,7 +3,7 @@
 //!
 //! Each is one data-only file `NAME.rs` beside this one, written by
 //! `cargo run --release -p controller --example quantize -- --write` (through
-//! [`super::quantise`]): a `pub static POLICY: QuantPolicy<OBS, 64>` and a
+//! `controller::quant::quantise`): a `pub static POLICY: QuantPolicy<OBS, 64>` and a
 //! `pub const META: QuantMeta<'static>`, registered below by hand (two lines).
 //! Every entry is checked at compile time ([`super::QuantPolicy::check`]).
 
