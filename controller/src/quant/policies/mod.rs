@@ -28,8 +28,9 @@ pub struct QuantMeta<'a> {
     pub calibration_episodes: u32,
     /// Seed of the first calibration episode.
     pub calibration_first_seed: u64,
-    /// Largest `|theta_m|` difference (rad, before the `ego` turn) between the
-    /// integer and the float policy over the calibration observations.
+    /// Largest angular distance (rad) between the integer and the float
+    /// policy's `theta_m` over the calibration states (whole path: encoder,
+    /// network and, for `ego`, the turn).
     pub calibration_max_error: f32,
     /// The same, mean.
     pub calibration_mean_error: f32,
