@@ -1,0 +1,3 @@
+//! The training environments.
+pub mod normalize;
+pub mod vecenv;

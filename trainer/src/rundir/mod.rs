@@ -1,0 +1,2 @@
+//! A run directory on disk.
+pub mod checkpoint;
