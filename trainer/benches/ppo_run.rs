@@ -8,7 +8,8 @@
 use std::time::Instant;
 
 use sim::Preset;
-use trainer::ppo::{Algo, TrainConfig, Trainer};
+use trainer::algo::config::{Algo, TrainConfig};
+use trainer::algo::trainer::Trainer;
 
 /// Nanoseconds this thread has run on a CPU (Linux), to separate the run's own cost from
 /// time lost to other processes on a shared machine.

@@ -2,13 +2,13 @@
 //!
 //! `trainer` with no subcommand is `trainer train` with every default. Every float
 //! option is checked to be finite when parsed; the ranges are checked when the run's
-//! configuration is built ([`crate::run::build_config`]), before anything is written.
+//! configuration is built ([`crate::commands::train::build_config`]), before anything is written.
 
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::ppo::{Algo, PpoConfig, RpoConfig};
+use crate::algo::config::{Algo, PpoConfig, RpoConfig};
 
 /// Parses a finite `f32` (clap accepts `NaN` and `inf` otherwise).
 fn finite_f32(s: &str) -> Result<f32, String> {

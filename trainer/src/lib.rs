@@ -6,9 +6,3 @@ pub mod cli;
 pub mod commands;
 pub mod env;
 pub mod rundir;
-
-pub(crate) use algo::kernels;
-pub use algo::{nn, optim, trainer as ppo};
-pub use commands::{eval, export, plots, render, simulate, table, train as run};
-pub use env::{normalize, vecenv};
-pub use rundir::checkpoint;

@@ -40,17 +40,17 @@ fn run() -> Result<()> {
             }
             train(&args)
         }
-        Some(Command::Simulate(a)) => trainer::simulate::simulate_file(&a.scenario),
+        Some(Command::Simulate(a)) => trainer::commands::simulate::simulate_file(&a.scenario),
         Some(Command::Eval(a)) => {
-            let (report, path) = trainer::eval::eval_run(&a.run, a.episodes, a.seed)?;
+            let (report, path) = trainer::commands::eval::eval_run(&a.run, a.episodes, a.seed)?;
             emit(&format!(
                 "{}wrote {}\n",
-                trainer::eval::table(&report),
+                trainer::commands::eval::table(&report),
                 path.display()
             ))
         }
         Some(Command::Export(a)) => {
-            let s = trainer::export::export_run(&a.run, &a.out, a.eval_episodes, a.seed)?;
+            let s = trainer::commands::export::export_run(&a.run, &a.out, a.eval_episodes, a.seed)?;
             let mut text = format!(
                 "wrote {} (reference rollout: {} steps, {} absorbed, digest {:016x}; eval mean absorbed {:.3}, success {:.3})\n",
                 s.file.display(),
@@ -69,7 +69,7 @@ fn run() -> Result<()> {
             let jobs = a
                 .jobs
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            let opts = trainer::table::TableOptions {
+            let opts = trainer::commands::table::TableOptions {
                 seeds: a.seeds,
                 jobs,
                 out: a.out,
@@ -80,19 +80,19 @@ fn run() -> Result<()> {
                 best_from: a.best_from,
                 report_only: a.report_only,
             };
-            let md = trainer::table::table(&opts)?;
+            let md = trainer::commands::table::table(&opts)?;
             emit(&format!("wrote {}\n", md.display()))
         }
         Some(Command::Render(a)) => {
-            let text = trainer::render::render(&a.run, &a.out, a.episode, a.seed)?;
+            let text = trainer::commands::render::render(&a.run, &a.out, a.episode, a.seed)?;
             emit(&format!("{text}\n"))
         }
     }
 }
 
 fn train(args: &TrainArgs) -> Result<()> {
-    let outcome = trainer::run::train(args)?;
-    emit(&trainer::run::summary(&outcome))
+    let outcome = trainer::commands::train::train(args)?;
+    emit(&trainer::commands::train::summary(&outcome))
 }
 
 /// Prints to stdout; an error (a closed pipe included) is returned, not a panic.

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use trainer::run::{Checkpoint, CHECKPOINT_FILE};
+use trainer::commands::train::{Checkpoint, CHECKPOINT_FILE};
 
 fn trainer(args: &[&str], cwd: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_trainer"))
@@ -77,7 +77,7 @@ fn train_tiny(dir: &Path, out: &str, steps: u64, every: u64, extra: &[&str]) -> 
 }
 
 fn trainer_bytes(ck: &Checkpoint) -> Vec<u8> {
-    trainer::checkpoint::encode(&ck.trainer).unwrap()
+    trainer::rundir::checkpoint::encode(&ck.trainer).unwrap()
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -566,11 +566,11 @@ fn damaged_or_foreign_checkpoints_are_clear_errors() {
     ck.config.swimmers = 9;
     let run = d.join("misfit");
     std::fs::create_dir_all(&run).unwrap();
-    trainer::run::save_checkpoint(&run, &ck).unwrap();
+    trainer::commands::train::save_checkpoint(&run, &ck).unwrap();
     fails_with(&trainer(&["eval", "--run", "misfit"], d), "does not fit");
     let mut ck = Checkpoint::load(&d.join("r")).unwrap();
     ck.config.train.env.encoding = sim::obs::Encoding::Mean;
-    trainer::run::save_checkpoint(&run, &ck).unwrap();
+    trainer::commands::train::save_checkpoint(&run, &ck).unwrap();
     fails_with(
         &trainer(&["export", "--run", "misfit", "--out", "p.rs"], d),
         "inputs",
@@ -578,10 +578,10 @@ fn damaged_or_foreign_checkpoints_are_clear_errors() {
     // A checkpoint whose policy no longer acts as recorded at save time (a trainer build
     // whose state layout changed decodes other weights).
     let (ck, mut probe): (Checkpoint, Vec<u32>) =
-        trainer::checkpoint::load(&d.join("r").join(CHECKPOINT_FILE)).unwrap();
+        trainer::rundir::checkpoint::load(&d.join("r").join(CHECKPOINT_FILE)).unwrap();
     assert_eq!(probe.len(), 8);
     probe[0] ^= 1;
-    trainer::checkpoint::save(&run.join(CHECKPOINT_FILE), &(&ck, probe)).unwrap();
+    trainer::rundir::checkpoint::save(&run.join(CHECKPOINT_FILE), &(&ck, probe)).unwrap();
     fails_with(
         &trainer(&["eval", "--run", "misfit"], d),
         "incompatible trainer build",

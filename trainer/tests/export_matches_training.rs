@@ -2,9 +2,10 @@
 //! the weights land in the controller's layout, with the frozen normalisation.
 
 use sim::{EnvConfig, Preset, SwarmEnv};
-use trainer::export::OwnedPolicy;
-use trainer::ppo::{Algo, TrainConfig, Trainer};
-use trainer::run::{Checkpoint, RunConfig};
+use trainer::algo::config::{Algo, TrainConfig};
+use trainer::algo::trainer::Trainer;
+use trainer::commands::export::OwnedPolicy;
+use trainer::commands::train::{Checkpoint, RunConfig};
 
 #[test]
 fn controller_forward_pass_matches_the_trainers_mean_action() {
@@ -22,7 +23,7 @@ fn controller_forward_pass_matches_the_trainers_mean_action() {
         t.iterate().unwrap();
         let config = RunConfig {
             trainer_version: "test".into(),
-            checkpoint_format: trainer::checkpoint::FORMAT_VERSION,
+            checkpoint_format: trainer::rundir::checkpoint::FORMAT_VERSION,
             name: "t".into(),
             preset: preset.name().into(),
             swimmers,

@@ -46,8 +46,9 @@ macro_rules! multiversion {
 /// never by the vector width of the machine.
 const LANES: usize = 16;
 
-/// Row count [`matvec_bias`] is specialised for (the hidden width of the networks).
-const MATVEC_ROWS: usize = crate::nn::HIDDEN;
+/// Row count [`matvec_bias`] is specialised for: the hidden width of the networks
+/// (`nn::HIDDEN` is this constant, so the kernels do not depend on the networks).
+pub(crate) const MATVEC_ROWS: usize = 64;
 
 /// tanh of one value: a [13/6] minimax rational approximation on [-7.9, 7.9] (the one of
 /// Eigen's `generic_fast_tanh_float`), within 2e-7 of the exact tanh; exact for tiny inputs

@@ -18,10 +18,10 @@ use nalgebra::{DMatrix, DMatrixView, DVectorView};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::kernels;
+use super::kernels;
 
 /// Units in each of the two hidden layers (cleanRL's 64).
-pub const HIDDEN: usize = 64;
+pub const HIDDEN: usize = kernels::MATVEC_ROWS;
 
 /// A `input -> 64 -> 64 -> output` tanh MLP with a linear output layer.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

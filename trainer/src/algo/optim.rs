@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::kernels;
+use super::kernels;
 
 /// Adam's hyperparameters and moment estimates for one flat parameter vector.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

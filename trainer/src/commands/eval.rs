@@ -22,9 +22,9 @@ use controller::{rollout, Baseline, Controller, PolicyRef};
 use serde::Serialize;
 use sim::{EnvConfig, SwarmEnv};
 
-use crate::checkpoint::write_atomic;
-use crate::export::OwnedPolicy;
-use crate::run::{Checkpoint, RunConfig};
+use crate::commands::export::OwnedPolicy;
+use crate::commands::train::{Checkpoint, RunConfig};
+use crate::rundir::checkpoint::write_atomic;
 
 /// File name of the evaluation report in a run directory.
 pub const EVAL_FILE: &str = "eval.json";

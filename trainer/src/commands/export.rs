@@ -8,7 +8,7 @@
 //! constant, so the reference episode runs in the environment the metadata describes:
 //! `EnvConfig::preset(preset, swimmers)` (observations aside: the controller encodes the
 //! swarm itself, with the policy's encoding), the target half-width `d_f` for a curriculum
-//! run, reset with the evaluation's first seed ([`crate::eval::episode_seed`]). The
+//! run, reset with the evaluation's first seed ([`crate::commands::eval::episode_seed`]). The
 //! replay test in `tests` rebuilds exactly that environment. A run trained with other
 //! physics still exports (its evaluation figures use its own environment), with a note.
 //!
@@ -29,10 +29,11 @@ use controller::{
 use sim::obs::Encoding;
 use sim::{EnvConfig, SwarmEnv};
 
-use crate::checkpoint::write_atomic;
-use crate::eval::{episode_seed, evaluate_checkpoint, EvalReport};
-use crate::ppo::{Algo, Trainer};
-use crate::run::{Checkpoint, RunConfig};
+use crate::algo::config::Algo;
+use crate::algo::trainer::Trainer;
+use crate::commands::eval::{episode_seed, evaluate_checkpoint, EvalReport};
+use crate::commands::train::{Checkpoint, RunConfig};
+use crate::rundir::checkpoint::write_atomic;
 
 /// Actions whose bits are written out in full beside the digest, for a readable first
 /// difference when a replay does not match.

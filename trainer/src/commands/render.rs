@@ -8,10 +8,10 @@ use anyhow::{Context, Result};
 use controller::Controller;
 use sim::SwarmEnv;
 
-use crate::eval;
-use crate::export::OwnedPolicy;
-use crate::plots::{self, Trajectory};
-use crate::run::Checkpoint;
+use crate::commands::eval;
+use crate::commands::export::OwnedPolicy;
+use crate::commands::plots::{self, Trajectory};
+use crate::commands::train::Checkpoint;
 
 /// Runs the episode of reset seed `episode_seed` with `controller` in the
 /// evaluation environment of `ck` and records every state.

@@ -20,11 +20,11 @@ use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::write_atomic;
 use crate::cli::{Cli, Command, TrainArgs};
-use crate::eval::{self, EvalReport};
-use crate::plots::{self, Panel, Series};
-use crate::run::{self, Checkpoint};
+use crate::commands::eval::{self, EvalReport};
+use crate::commands::plots::{self, Panel, Series};
+use crate::commands::train::{self as run, Checkpoint};
+use crate::rundir::checkpoint::write_atomic;
 
 /// One cell of Table 1.
 #[derive(Debug, Clone, Copy, PartialEq)]

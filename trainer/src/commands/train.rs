@@ -6,7 +6,7 @@
 //! | file | what |
 //! | --- | --- |
 //! | `config.json` | [`RunConfig`]: everything needed to reproduce the run, with the trainer's version |
-//! | `checkpoint.bin` | [`Checkpoint`] (see [`crate::checkpoint`] for the format): trainer state, config, every metrics row |
+//! | `checkpoint.bin` | [`Checkpoint`] (see [`crate::rundir::checkpoint`] for the format): trainer state, config, every metrics row |
 //! | `metrics.csv` | one row per iteration ([`IterationRow`]) |
 //! | `episodes.csv` | one row per finished training episode ([`EpisodeRow`]) |
 //! | `policy.rs` | the exported controller (written at the end of the run) |
@@ -25,9 +25,11 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
 use sim::{Curriculum, Preset, Target, TargetRule};
 
-use crate::checkpoint::{self, write_atomic, write_replace_fast};
+use crate::algo::config::{Algo, AlgoConfig, RpoConfig, TrainConfig};
+use crate::algo::error::TrainError;
+use crate::algo::trainer::{IterationStats, Trainer};
 use crate::cli::TrainArgs;
-use crate::ppo::{Algo, IterationStats, TrainConfig, TrainError, Trainer};
+use crate::rundir::checkpoint::{self, write_atomic, write_replace_fast};
 
 /// File name of the checkpoint in a run directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
@@ -182,7 +184,8 @@ impl Checkpoint {
     /// state layout changed since (postcard is not self-describing) decodes weights
     /// that act differently, and is refused instead of silently using them.
     pub fn probe(&self) -> Vec<u32> {
-        let Ok(owned) = crate::export::OwnedPolicy::from_trainer(&self.trainer, &self.config)
+        let Ok(owned) =
+            crate::commands::export::OwnedPolicy::from_trainer(&self.trainer, &self.config)
         else {
             return Vec::new();
         };
@@ -298,9 +301,9 @@ pub fn build_config(args: &TrainArgs) -> Result<RunConfig> {
         p.target_kl = h.target_kl;
     }
     match &mut train.algo {
-        crate::ppo::AlgoConfig::Rpo(r) => r.rpo_alpha = h.rpo_alpha,
-        crate::ppo::AlgoConfig::Ppo(_) => {
-            if h.rpo_alpha != crate::ppo::RpoConfig::default().rpo_alpha {
+        AlgoConfig::Rpo(r) => r.rpo_alpha = h.rpo_alpha,
+        AlgoConfig::Ppo(_) => {
+            if h.rpo_alpha != RpoConfig::default().rpo_alpha {
                 bail!("--rpo-alpha applies to --algo rpo only");
             }
         }
@@ -597,7 +600,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainOutcome> {
             // The metrics files may be ahead of the checkpoint if the run was killed
             // between a checkpoint and the metrics rewrite: make them agree.
             write_metrics(dir, &ck)?;
-            crate::checkpoint::remove_stale_temporaries(dir)?;
+            crate::rundir::checkpoint::remove_stale_temporaries(dir)?;
             (dir.clone(), ck)
         }
         None => {
@@ -616,9 +619,9 @@ pub fn train(args: &TrainArgs) -> Result<TrainOutcome> {
             std::fs::create_dir_all(&dir)
                 .with_context(|| format!("cannot create run directory {}", dir.display()))?;
             if args.force {
-                crate::checkpoint::remove_stale_temporaries(&dir)?;
+                crate::rundir::checkpoint::remove_stale_temporaries(&dir)?;
                 // Files of the replaced run that this one would only write at its end.
-                for f in [POLICY_FILE, crate::eval::EVAL_FILE] {
+                for f in [POLICY_FILE, crate::commands::eval::EVAL_FILE] {
                     let p = dir.join(f);
                     if p.exists() {
                         std::fs::remove_file(&p)
@@ -732,7 +735,7 @@ pub fn train(args: &TrainArgs) -> Result<TrainOutcome> {
     let policy_file = if complete {
         let out = dir.join(POLICY_FILE);
         let name = ck.config.name.replace('-', "_");
-        crate::export::export_checkpoint(&ck, &out, &name, ck.config.eval_episodes, None)
+        crate::commands::export::export_checkpoint(&ck, &out, &name, ck.config.eval_episodes, None)
             .context("cannot export the trained controller")?;
         Some(out)
     } else {

@@ -22,7 +22,7 @@ use core::f32::consts::PI;
 use serde::{Deserialize, Serialize};
 use sim::{Curriculum, EnvConfig, SimError, SwarmEnv, TargetRule};
 
-use crate::normalize::{RewardScaler, RunningMeanStd};
+use crate::env::normalize::{RewardScaler, RunningMeanStd};
 
 /// One finished episode, as gymnasium's `RecordEpisodeStatistics` reports it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

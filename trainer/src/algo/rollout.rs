@@ -1,0 +1,77 @@
+//! The rollout: `num_steps` steps of every environment with actions sampled from the
+//! current policy, stored for the update. Sampling is never perturbed (RPO perturbs the
+//! mean only when the update re-evaluates the stored actions).
+
+use super::config::PpoConfig;
+use super::error::TrainError;
+use super::kernels;
+use super::nn::standard_normal;
+use super::trainer::{Buffers, FinishedEpisode, RunState};
+
+/// `ln(sqrt(2 pi))`, the constant of the Gaussian log-density.
+pub(super) const LN_SQRT_2PI: f32 = 0.918_938_5;
+
+/// Collects `num_steps` steps in every environment into the rollout buffers.
+pub(super) fn collect(
+    st: &mut RunState,
+    b: &mut Buffers,
+    ppo: &PpoConfig,
+    iteration: u64,
+) -> Result<Vec<FinishedEpisode>, TrainError> {
+    let ne = ppo.num_envs;
+    let n = st.envs.obs_len();
+    let std = libm::expf(st.log_std);
+    let mut episodes = Vec::new();
+    for step in 0..ppo.num_steps {
+        st.global_step += ne as u64;
+        let base = step * ne;
+        b.obs[base * n..(base + ne) * n].copy_from_slice(&st.next_obs);
+        b.dones[base..base + ne].copy_from_slice(&st.next_done);
+
+        st.actor.forward(&st.next_obs, ne, &mut b.step_actor_ws);
+        st.critic.forward(&st.next_obs, ne, &mut b.step_critic_ws);
+        let mu = b.step_actor_ws.output(ne);
+        let v = b.step_critic_ws.output(ne);
+        for e in 0..ne {
+            let eps = standard_normal(&mut st.rng) as f32;
+            let action = mu[e] + std * eps;
+            b.step_actions[e] = action;
+            b.actions[base + e] = action;
+            b.logprobs[base + e] = gaussian_log_prob(action, mu[e], st.log_std, std);
+            b.values[base + e] = v[e];
+        }
+        if !kernels::all_finite(&b.step_actions) {
+            return Err(TrainError::NonFinite {
+                what: "the sampled action",
+                iteration,
+                epoch: 0,
+                minibatch: 0,
+            });
+        }
+
+        let global_step = st.global_step;
+        st.envs.step(
+            &b.step_actions,
+            &mut st.next_obs,
+            &mut b.step_out,
+            |record| {
+                episodes.push(FinishedEpisode {
+                    record,
+                    global_step,
+                })
+            },
+        )?;
+        for e in 0..ne {
+            b.rewards[base + e] = b.step_out[e].reward;
+            st.next_done[e] = if b.step_out[e].done { 1.0 } else { 0.0 };
+        }
+    }
+    Ok(episodes)
+}
+
+/// `log N(a; mean, std^2)` as torch's `Normal.log_prob`.
+#[inline]
+pub(super) fn gaussian_log_prob(a: f32, mean: f32, log_std: f32, std: f32) -> f32 {
+    let d = a - mean;
+    -(d * d) / (2.0 * std * std) - log_std - LN_SQRT_2PI
+}
