@@ -24,7 +24,7 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 cargo build --release -p trainer
 trainer=target/release/trainer
 "$trainer" table --seeds "$seeds" --jobs "$jobs" --out results
-"$trainer" table --seeds "$seeds" --jobs "$jobs" --out results/best -- --encoding ego
+"$trainer" table --seeds "$seeds" --jobs "$jobs" --out results/best --encoding ego
 "$trainer" table --seeds "$seeds" --jobs "$jobs" --out results --report-only --best-from results/best
 "$trainer" render --run results/best/runs/env-2-omc-n25-rpo-s1 --out results/fig9_episode_n25.png
 "$trainer" render --run results/runs/env-2-omc-n25-rpo-s1 --out results/fig9_episode_n25_paper.png

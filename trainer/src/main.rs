@@ -2,55 +2,43 @@
 
 use std::process::ExitCode;
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use clap::{CommandFactory, FromArgMatches};
-use trainer::cli::{Cli, Command, TrainArgs};
-
-/// Options that may accompany `train --resume` (everything else comes from the run).
-const RESUME_OPTIONS: [&str; 3] = ["resume", "stop_after", "no_progress"];
+use trainer::cli::{Cli, Command};
+use trainer::commands::{eval, export, render, simulate, table, train};
 
 fn run() -> Result<()> {
     let matches = Cli::command().get_matches();
     let cli = Cli::from_arg_matches(&matches)?;
+    let sub = |name: &str| {
+        matches
+            .subcommand_matches(name)
+            .cloned()
+            .unwrap_or_else(|| Cli::command().get_matches_from(["trainer", name]))
+    };
     match cli.command {
-        None => train(&TrainArgs::default()),
-        Some(Command::Train(args)) => {
-            if args.resume.is_some() {
-                if let Some(("train", m)) = matches.subcommand() {
-                    let extra: Vec<String> = m
-                        .ids()
-                        .filter(|id| {
-                            m.value_source(id.as_str())
-                                == Some(clap::parser::ValueSource::CommandLine)
-                        })
-                        .map(|id| id.as_str().to_string())
-                        .filter(|id| !RESUME_OPTIONS.contains(&id.as_str()))
-                        .collect();
-                    if !extra.is_empty() {
-                        let flags: Vec<String> = extra
-                            .iter()
-                            .map(|id| format!("--{}", id.replace('_', "-")))
-                            .collect();
-                        bail!(
-                            "--resume continues a run with its stored configuration; it cannot be combined with {}",
-                            flags.join(", ")
-                        );
-                    }
-                }
-            }
-            train(&args)
+        None => {
+            // `trainer` alone is `trainer train` with every default.
+            let m = Cli::command().get_matches_from(["trainer", "train"]);
+            let args = match Cli::from_arg_matches(&m)?.command {
+                Some(Command::Train(a)) => *a,
+                other => anyhow::bail!("internal: `trainer train` parsed as {other:?}"),
+            };
+            let m = m.subcommand_matches("train").cloned().unwrap_or_default();
+            train_and_report(&args.job(&m)?)
         }
-        Some(Command::Simulate(a)) => trainer::commands::simulate::simulate_file(&a.scenario),
+        Some(Command::Train(args)) => train_and_report(&args.job(&sub("train"))?),
+        Some(Command::Simulate(a)) => simulate::simulate_file(&a.scenario),
         Some(Command::Eval(a)) => {
-            let (report, path) = trainer::commands::eval::eval_run(&a.run, a.episodes, a.seed)?;
+            let (report, path) = eval::eval_run(&a.run, a.episodes, a.seed)?;
             emit(&format!(
                 "{}wrote {}\n",
-                trainer::commands::eval::table(&report),
+                eval::table(&report),
                 path.display()
             ))
         }
         Some(Command::Export(a)) => {
-            let s = trainer::commands::export::export_run(&a.run, &a.out, a.eval_episodes, a.seed)?;
+            let s = export::export_run(&a.run, &a.out, a.eval_episodes, a.seed)?;
             let mut text = format!(
                 "wrote {} (reference rollout: {} steps, {} absorbed, digest {:016x}; eval mean absorbed {:.3}, success {:.3})\n",
                 s.file.display(),
@@ -66,33 +54,19 @@ fn run() -> Result<()> {
             emit(&text)
         }
         Some(Command::Table(a)) => {
-            let jobs = a
-                .jobs
-                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            let opts = trainer::commands::table::TableOptions {
-                seeds: a.seeds,
-                jobs,
-                out: a.out,
-                steps: a.steps,
-                eval_episodes: a.eval_episodes,
-                only: a.only,
-                extra: a.extra,
-                best_from: a.best_from,
-                report_only: a.report_only,
-            };
-            let md = trainer::commands::table::table(&opts)?;
+            let md = table::table(&a.options(&sub("table")))?;
             emit(&format!("wrote {}\n", md.display()))
         }
         Some(Command::Render(a)) => {
-            let text = trainer::commands::render::render(&a.run, &a.out, a.episode, a.seed)?;
+            let text = render::render(&a.run, &a.out, a.episode, a.seed)?;
             emit(&format!("{text}\n"))
         }
     }
 }
 
-fn train(args: &TrainArgs) -> Result<()> {
-    let outcome = trainer::commands::train::train(args)?;
-    emit(&trainer::commands::train::summary(&outcome))
+fn train_and_report(job: &train::TrainJob) -> Result<()> {
+    let outcome = train::train(job)?;
+    emit(&train::summary(&outcome))
 }
 
 /// Prints to stdout; an error (a closed pipe included) is returned, not a panic.

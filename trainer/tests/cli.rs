@@ -4,7 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use trainer::commands::train::{Checkpoint, CHECKPOINT_FILE};
+use trainer::rundir::checkpoint::Checkpoint;
+use trainer::rundir::CHECKPOINT_FILE;
 
 fn trainer(args: &[&str], cwd: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_trainer"))
@@ -566,11 +567,11 @@ fn damaged_or_foreign_checkpoints_are_clear_errors() {
     ck.config.swimmers = 9;
     let run = d.join("misfit");
     std::fs::create_dir_all(&run).unwrap();
-    trainer::commands::train::save_checkpoint(&run, &ck).unwrap();
+    ck.save(&run).unwrap();
     fails_with(&trainer(&["eval", "--run", "misfit"], d), "does not fit");
     let mut ck = Checkpoint::load(&d.join("r")).unwrap();
     ck.config.train.env.encoding = sim::obs::Encoding::Mean;
-    trainer::commands::train::save_checkpoint(&run, &ck).unwrap();
+    ck.save(&run).unwrap();
     fails_with(
         &trainer(&["export", "--run", "misfit", "--out", "p.rs"], d),
         "inputs",
@@ -600,7 +601,10 @@ fn bad_training_options_are_rejected_before_anything_is_written() {
     };
     fails_with(&t(&["--swimmers", "0"]), "--swimmers must be at least 1");
     fails_with(&t(&["--swimmers", "65"]), "at most 64");
-    fails_with(&t(&["--preset", "env-9"]), "unknown preset `env-9`");
+    fails_with(
+        &t(&["--preset", "env-9"]),
+        "invalid value 'env-9' for '--preset <PRESET>'",
+    );
     fails_with(&t(&["--target-r", "-1"]), "--target-r must be positive");
     fails_with(
         &t(&["--preset", "env-2", "--r-min", "-3"]),
@@ -678,8 +682,8 @@ fn non_finite_training_stops_cleanly_and_keeps_a_good_checkpoint() {
 #[test]
 fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
     let dir = tempfile::tempdir().unwrap();
-    // `trainer table` on the one cell, 2 seeds, tiny runs; `flags` before `--`,
-    // `extra` (train options) after the tiny-run ones.
+    // `trainer table` on the one cell, 2 seeds, tiny runs; `flags`, then the tiny-run
+    // options of every run, then `extra` (more train options).
     let table = |flags: &[&str], extra: &[&str]| {
         let mut args = vec![
             "table",
@@ -691,7 +695,6 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
             "1024",
         ];
         args.extend_from_slice(flags);
-        args.push("--");
         args.extend_from_slice(&TINY[..6]);
         args.extend_from_slice(extra);
         trainer(&args, dir.path())
@@ -756,7 +759,7 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
     let empty = dir.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap();
     std::fs::write(empty.join("table1.md"), "kept").unwrap();
-    let mut args = vec!["table", "--out", "empty", "--report-only", "--"];
+    let mut args = vec!["table", "--out", "empty", "--report-only"];
     args.extend_from_slice(&TINY[..6]);
     fails_with(&trainer(&args, dir.path()), "no finished run");
     assert_eq!(

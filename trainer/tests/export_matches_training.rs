@@ -3,9 +3,10 @@
 
 use sim::{EnvConfig, Preset, SwarmEnv};
 use trainer::algo::config::{Algo, TrainConfig};
+use trainer::algo::policy::owned_policy;
 use trainer::algo::trainer::Trainer;
-use trainer::commands::export::OwnedPolicy;
-use trainer::commands::train::{Checkpoint, RunConfig};
+use trainer::rundir::checkpoint::Checkpoint;
+use trainer::rundir::config::RunConfig;
 
 #[test]
 fn controller_forward_pass_matches_the_trainers_mean_action() {
@@ -16,7 +17,7 @@ fn controller_forward_pass_matches_the_trainers_mean_action() {
             p.num_steps = 256;
             p.num_minibatches = 4;
             p.update_epochs = 2;
-            p.total_timesteps = (2 * 256 * p.num_envs) as u64;
+            p.total_timesteps = (2 * 256 * p.num_envs()) as u64;
         }
         let mut t = Trainer::new(train.clone()).unwrap();
         t.iterate().unwrap();
@@ -25,13 +26,13 @@ fn controller_forward_pass_matches_the_trainers_mean_action() {
             trainer_version: "test".into(),
             checkpoint_format: trainer::rundir::checkpoint::FORMAT_VERSION,
             name: "t".into(),
-            preset: preset.name().into(),
+            preset: preset.into(),
             swimmers,
             checkpoint_every: 1,
             eval_episodes: 1,
             train: train.clone(),
         };
-        let owned = OwnedPolicy::from_trainer(&t, &config).unwrap();
+        let owned = owned_policy(&t).unwrap();
         let policy = owned.as_ref().unwrap();
         let mut env = SwarmEnv::new(EnvConfig::preset(preset, swimmers)).unwrap();
         let mut obs = vec![0.0; env.config().obs_len()];

@@ -14,10 +14,10 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use trainer::commands::train::{
-    metrics_csv, Checkpoint, RunConfig, CHECKPOINT_FILE, CONFIG_FILE, EPISODES_FILE, METRICS_FILE,
-    POLICY_FILE,
-};
+use trainer::rundir::checkpoint::Checkpoint;
+use trainer::rundir::config::RunConfig;
+use trainer::rundir::metrics::metrics_csv;
+use trainer::rundir::{CHECKPOINT_FILE, CONFIG_FILE, EPISODES_FILE, METRICS_FILE, POLICY_FILE};
 
 /// Kills per test run (the issue asks for at least 10).
 const KILLS: usize = 20;

@@ -1,71 +1,97 @@
 //! The configuration of a training run: the algorithm's hyperparameters (cleanRL's
 //! defaults), the environment and the curriculum.
 
+use clap::{ArgAction, Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 use sim::{Curriculum, EnvConfig, Preset};
 
 use super::error::TrainError;
+use crate::env::options::{curriculum_for, finite_f32, finite_f64};
 
-/// PPO's hyperparameters, with cleanRL's defaults (SPEC section 4).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// PPO's hyperparameters, with cleanRL's defaults (SPEC section 4): cleanRL's `Args`,
+/// one field per setting, each with its doc and its default ([`PpoConfig::DEFAULT`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Args)]
+#[command(next_help_heading = "Hyperparameters")]
 pub struct PpoConfig {
     /// Total environment steps of the run (summed over the parallel environments).
+    #[arg(long = "steps", value_name = "STEPS", default_value_t = PpoConfig::DEFAULT.total_timesteps)]
     pub total_timesteps: u64,
     /// Adam's learning rate (before annealing).
+    #[arg(long, value_parser = finite_f64, default_value_t = PpoConfig::DEFAULT.learning_rate)]
     pub learning_rate: f64,
-    /// Number of parallel environments (the preset's value, 1 unless it says otherwise).
-    pub num_envs: usize,
+    /// Parallel environments [default: the preset's (1; env-2-om 4, env-2-omc 2)].
+    #[arg(long)]
+    pub num_envs: Option<usize>,
     /// Steps per environment per rollout.
+    #[arg(long, default_value_t = PpoConfig::DEFAULT.num_steps)]
     pub num_steps: usize,
     /// Anneal the learning rate linearly to 0 over the iterations.
+    #[arg(long, action = ArgAction::Set, default_value_t = PpoConfig::DEFAULT.anneal_lr)]
     pub anneal_lr: bool,
     /// Discount factor gamma.
+    #[arg(long, value_parser = finite_f64, default_value_t = PpoConfig::DEFAULT.gamma)]
     pub gamma: f64,
     /// Lambda of generalised advantage estimation.
+    #[arg(long, value_parser = finite_f64, default_value_t = PpoConfig::DEFAULT.gae_lambda)]
     pub gae_lambda: f64,
     /// Minibatches per epoch.
+    #[arg(long, default_value_t = PpoConfig::DEFAULT.num_minibatches)]
     pub num_minibatches: usize,
     /// Epochs of minibatch updates per rollout.
+    #[arg(long, default_value_t = PpoConfig::DEFAULT.update_epochs)]
     pub update_epochs: usize,
     /// Normalise the advantages within each minibatch.
+    #[arg(long, action = ArgAction::Set, default_value_t = PpoConfig::DEFAULT.norm_adv)]
     pub norm_adv: bool,
     /// Surrogate clipping coefficient (also the value clip range).
+    #[arg(long, value_parser = finite_f32, default_value_t = PpoConfig::DEFAULT.clip_coef)]
     pub clip_coef: f32,
     /// Clip the value loss as in the PPO paper's implementation.
+    #[arg(long, action = ArgAction::Set, default_value_t = PpoConfig::DEFAULT.clip_vloss)]
     pub clip_vloss: bool,
     /// Entropy bonus coefficient.
+    #[arg(long, value_parser = finite_f32, default_value_t = PpoConfig::DEFAULT.ent_coef)]
     pub ent_coef: f32,
     /// Value loss coefficient.
+    #[arg(long, value_parser = finite_f32, default_value_t = PpoConfig::DEFAULT.vf_coef)]
     pub vf_coef: f32,
     /// Largest global gradient norm (actor, critic and log-std together).
+    #[arg(long, value_parser = finite_f32, default_value_t = PpoConfig::DEFAULT.max_grad_norm)]
     pub max_grad_norm: f32,
-    /// Stop the epochs of an update early once the approximate KL exceeds this.
+    /// Stop the epochs of an update early once the approximate KL exceeds this [default: none].
+    #[arg(long, value_parser = finite_f32)]
     pub target_kl: Option<f32>,
-    /// Seed of the run.
+    /// Seed of the run (networks, action noise, minibatches; environment i uses seed + i).
+    #[arg(long, default_value_t = PpoConfig::DEFAULT.seed)]
     pub seed: u64,
+}
+
+impl PpoConfig {
+    /// cleanRL's defaults; `num_envs` unset means one environment (a preset sets its own).
+    pub const DEFAULT: PpoConfig = PpoConfig {
+        total_timesteps: 1_000_000,
+        learning_rate: 3e-4,
+        num_envs: None,
+        num_steps: 2048,
+        anneal_lr: true,
+        gamma: 0.99,
+        gae_lambda: 0.95,
+        num_minibatches: 32,
+        update_epochs: 10,
+        norm_adv: true,
+        clip_coef: 0.2,
+        clip_vloss: true,
+        ent_coef: 0.0,
+        vf_coef: 0.5,
+        max_grad_norm: 0.5,
+        target_kl: None,
+        seed: 1,
+    };
 }
 
 impl Default for PpoConfig {
     fn default() -> Self {
-        PpoConfig {
-            total_timesteps: 1_000_000,
-            learning_rate: 3e-4,
-            num_envs: 1,
-            num_steps: 2048,
-            anneal_lr: true,
-            gamma: 0.99,
-            gae_lambda: 0.95,
-            num_minibatches: 32,
-            update_epochs: 10,
-            norm_adv: true,
-            clip_coef: 0.2,
-            clip_vloss: true,
-            ent_coef: 0.0,
-            vf_coef: 0.5,
-            max_grad_norm: 0.5,
-            target_kl: None,
-            seed: 1,
-        }
+        PpoConfig::DEFAULT
     }
 }
 
@@ -73,14 +99,19 @@ impl PpoConfig {
     /// The defaults with the preset's number of parallel environments.
     pub fn for_preset(preset: Preset) -> Self {
         PpoConfig {
-            num_envs: preset.num_envs(),
+            num_envs: Some(preset.num_envs()),
             ..Default::default()
         }
     }
 
+    /// Parallel environments: `num_envs`, 1 when unset.
+    pub fn num_envs(&self) -> usize {
+        self.num_envs.unwrap_or(1)
+    }
+
     /// `num_envs * num_steps`.
     pub fn batch_size(&self) -> usize {
-        self.num_envs * self.num_steps
+        self.num_envs() * self.num_steps
     }
 
     /// `batch_size / num_minibatches` (integer division, as cleanRL).
@@ -96,7 +127,7 @@ impl PpoConfig {
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), TrainError> {
         let bad = |field: &'static str, why: String| Err(TrainError::Config { field, why });
-        if self.num_envs == 0 {
+        if self.num_envs() == 0 {
             return bad("num_envs", "must be at least 1".into());
         }
         if self.num_steps == 0 {
@@ -170,26 +201,34 @@ impl PpoConfig {
 }
 
 /// RPO: PPO whose update perturbs the action mean by `U(-rpo_alpha, rpo_alpha)` noise.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Args)]
 pub struct RpoConfig {
     /// Every PPO hyperparameter (the paper keeps 1M steps for RPO too).
+    #[command(flatten)]
     pub ppo: PpoConfig,
-    /// Half-width of the uniform noise added to the action mean when the update
-    /// re-evaluates stored actions.
+    /// RPO: half-width of the uniform noise added to the action mean when the update
+    /// re-evaluates stored actions (--algo rpo only).
+    #[arg(long, value_parser = finite_f32, default_value_t = RpoConfig::DEFAULT.rpo_alpha,
+          help_heading = "Hyperparameters")]
     pub rpo_alpha: f32,
+}
+
+impl RpoConfig {
+    /// cleanRL's defaults.
+    pub const DEFAULT: RpoConfig = RpoConfig {
+        ppo: PpoConfig::DEFAULT,
+        rpo_alpha: 0.5,
+    };
 }
 
 impl Default for RpoConfig {
     fn default() -> Self {
-        RpoConfig {
-            ppo: PpoConfig::default(),
-            rpo_alpha: 0.5,
-        }
+        RpoConfig::DEFAULT
     }
 }
 
 /// Which algorithm, without its hyperparameters.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
 pub enum Algo {
     /// Proximal policy optimisation.
     Ppo,
@@ -204,6 +243,12 @@ impl Algo {
             Algo::Ppo => "ppo",
             Algo::Rpo => "rpo",
         }
+    }
+}
+
+impl std::fmt::Display for Algo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -278,12 +323,13 @@ pub struct TrainConfig {
 
 impl TrainConfig {
     /// The paper's configuration of `preset` with `swimmers` swimmers: the preset's
-    /// environment, parallel environments and curriculum, and the defaults of `algo`.
+    /// environment, parallel environments and curriculum (for this swarm size), and the
+    /// defaults of `algo`.
     pub fn preset(preset: Preset, swimmers: usize, algo: Algo) -> Self {
         TrainConfig {
             algo: AlgoConfig::defaults(algo, preset),
             env: EnvConfig::preset(preset, swimmers),
-            curriculum: preset.curriculum(),
+            curriculum: curriculum_for(preset, swimmers),
             shaping: 0.0,
         }
     }
@@ -299,7 +345,7 @@ mod tests {
         assert_eq!(c.batch_size(), 2048);
         assert_eq!(c.minibatch_size(), 64);
         assert_eq!(c.num_iterations(), 488);
-        assert_eq!(PpoConfig::for_preset(Preset::Env2Om).num_envs, 4);
+        assert_eq!(PpoConfig::for_preset(Preset::Env2Om).num_envs(), 4);
         assert_eq!(PpoConfig::for_preset(Preset::Env2Om).num_iterations(), 122);
         assert!(c.validate().is_ok());
         let bad = PpoConfig {

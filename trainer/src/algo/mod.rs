@@ -6,6 +6,8 @@ pub mod gae;
 pub(crate) mod kernels;
 pub mod nn;
 pub mod optim;
+pub mod owned_policy;
+pub mod policy;
 mod rollout;
 pub mod trainer;
 mod update;

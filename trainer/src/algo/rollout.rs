@@ -18,7 +18,7 @@ pub(super) fn collect(
     ppo: &PpoConfig,
     iteration: u64,
 ) -> Result<Vec<FinishedEpisode>, TrainError> {
-    let ne = ppo.num_envs;
+    let ne = ppo.num_envs();
     let n = st.envs.obs_len();
     let std = libm::expf(st.log_std);
     let mut episodes = Vec::new();

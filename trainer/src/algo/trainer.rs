@@ -156,7 +156,7 @@ impl Trainer {
                 });
             }
         }
-        let mut envs = VecEnv::new(config.env, ppo.num_envs, ppo.gamma, config.curriculum)?
+        let mut envs = VecEnv::new(config.env, ppo.num_envs(), ppo.gamma, config.curriculum)?
             .with_shaping(config.shaping)?;
         let obs_len = envs.obs_len();
         let mut rng = Pcg64::seed_from_u64(ppo.seed);
@@ -164,7 +164,7 @@ impl Trainer {
         let critic = Mlp::orthogonal(obs_len, 1, 1.0, &mut rng);
         let actor = Mlp::orthogonal(obs_len, 1, 0.01, &mut rng);
         let adam = Adam::new(critic.params().len() + actor.params().len() + 1, 1e-5);
-        let mut next_obs = vec![0.0; obs_len * ppo.num_envs];
+        let mut next_obs = vec![0.0; obs_len * ppo.num_envs()];
         envs.reset(ppo.seed, &mut next_obs)?;
         let state = RunState {
             actor,
@@ -176,7 +176,7 @@ impl Trainer {
             global_step: 0,
             iteration: 0,
             next_obs,
-            next_done: vec![0.0; ppo.num_envs],
+            next_done: vec![0.0; ppo.num_envs()],
         };
         Ok(Trainer {
             config,
@@ -218,10 +218,10 @@ impl Trainer {
         {
             return bad("the optimiser state does not cover the networks");
         }
-        if !st.envs.is_consistent(&self.config.env, ppo.num_envs) {
+        if !st.envs.is_consistent(&self.config.env, ppo.num_envs()) {
             return bad("the environments or their wrappers do not match the configuration");
         }
-        if st.next_obs.len() != obs_len * ppo.num_envs || st.next_done.len() != ppo.num_envs {
+        if st.next_obs.len() != obs_len * ppo.num_envs() || st.next_done.len() != ppo.num_envs() {
             return bad("the current observations do not match the configuration");
         }
         if !st.log_std.is_finite() {
@@ -322,7 +322,7 @@ impl Trainer {
         let n = self.state.envs.obs_len();
         let batch = ppo.batch_size();
         let mb = ppo.minibatch_size().max(1);
-        let ne = ppo.num_envs;
+        let ne = ppo.num_envs();
         self.buf = Buffers {
             ready: true,
             obs: vec![0.0; n * batch],
@@ -404,7 +404,7 @@ impl Trainer {
         // Bootstrap value if not done, then GAE.
         let next_value = {
             let st = &self.state;
-            let ne = ppo.num_envs;
+            let ne = ppo.num_envs();
             st.critic
                 .forward(&st.next_obs, ne, &mut self.buf.step_critic_ws);
             self.buf.step_critic_ws.output(ne).to_vec()
@@ -485,7 +485,7 @@ pub(super) mod tests {
         bad.state.actor = Mlp::zeros(bad.state.actor.input_len() + 1, 1);
         assert!(bad.check_consistency().is_err());
         let mut bad = t;
-        bad.config.algo.ppo_mut().num_envs = 2;
+        bad.config.algo.ppo_mut().num_envs = Some(2);
         assert!(bad.check_consistency().is_err());
     }
 

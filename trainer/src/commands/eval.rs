@@ -22,12 +22,16 @@ use controller::{rollout, Baseline, Controller, PolicyRef};
 use serde::Serialize;
 use sim::{EnvConfig, SwarmEnv};
 
-use crate::commands::export::OwnedPolicy;
-use crate::commands::train::{Checkpoint, RunConfig};
-use crate::rundir::checkpoint::write_atomic;
+use crate::algo::policy::owned_policy;
+use crate::rundir::atomic::write_atomic;
+use crate::rundir::checkpoint::Checkpoint;
+use crate::rundir::config::RunConfig;
+use crate::rundir::EVAL_FILE;
 
-/// File name of the evaluation report in a run directory.
-pub const EVAL_FILE: &str = "eval.json";
+/// The error of a trained policy the controller refuses.
+pub fn not_a_controller_policy(e: controller::PolicyError) -> anyhow::Error {
+    anyhow::anyhow!("the trained policy is not a valid controller policy: {e}")
+}
 
 /// Reset seed of evaluation episode `k` for evaluation seed `seed`.
 pub fn episode_seed(seed: u64, k: u32) -> u64 {
@@ -137,8 +141,8 @@ pub fn evaluate_checkpoint(
     seed: Option<u64>,
 ) -> Result<EvalReport> {
     let cfg = &ck.config;
-    let owned = OwnedPolicy::from_trainer(&ck.trainer, cfg)?;
-    let policy: PolicyRef<'_> = owned.as_ref()?;
+    let owned = owned_policy(&ck.trainer)?;
+    let policy: PolicyRef<'_> = owned.as_ref().map_err(not_a_controller_policy)?;
     let seed = seed.unwrap_or(cfg.seed());
     let (env, half_width) = eval_env(cfg)?;
     let policy_figures = evaluate(&policy, env, half_width, seed, episodes)?;
@@ -146,7 +150,7 @@ pub fn evaluate_checkpoint(
     let baseline_figures = evaluate(&baseline, env, half_width, seed, episodes)?;
     Ok(EvalReport {
         run: cfg.name.clone(),
-        preset: cfg.preset.clone(),
+        preset: cfg.preset.name().to_string(),
         swimmers: cfg.swimmers,
         episodes,
         seed,

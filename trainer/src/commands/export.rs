@@ -23,120 +23,30 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use controller::{
-    rollout, Algorithm, EvalSummary, PolicyMeta, PolicyParts, PolicyRef, ReferenceRollout,
-};
-use sim::obs::Encoding;
+use controller::{rollout, Algorithm, EvalSummary, PolicyMeta, PolicyRef, ReferenceRollout};
 use sim::{EnvConfig, SwarmEnv};
 
+use super::eval::{episode_seed, evaluate_checkpoint, not_a_controller_policy, EvalReport};
 use crate::algo::config::Algo;
-use crate::algo::trainer::Trainer;
-use crate::commands::eval::{episode_seed, evaluate_checkpoint, EvalReport};
-use crate::commands::train::{Checkpoint, RunConfig};
-use crate::rundir::checkpoint::write_atomic;
+use crate::algo::policy::owned_policy;
+use crate::rundir::atomic::write_atomic;
+use crate::rundir::checkpoint::Checkpoint;
 
 /// Actions whose bits are written out in full beside the digest, for a readable first
 /// difference when a replay does not match.
 pub const FIRST_ACTIONS: usize = 16;
 
-/// The actor and its frozen normalisation in the controller's layout
-/// ([`controller::PolicyParts`]), owned.
-#[derive(Debug, Clone, PartialEq)]
-pub struct OwnedPolicy {
-    /// Observation encoding.
-    pub encoding: Encoding,
-    /// Swarm size.
-    pub swimmers: usize,
-    /// Hidden width.
-    pub hidden: usize,
-    /// `[obs][hidden]`: `w1[j * hidden + i]` from input `j` to hidden unit `i`.
-    pub w1: Vec<f32>,
-    /// `[hidden]`.
-    pub b1: Vec<f32>,
-    /// `[hidden][hidden]`: `w2[j * hidden + i]` from `h1_j` to `h2_i`.
-    pub w2: Vec<f32>,
-    /// `[hidden]`.
-    pub b2: Vec<f32>,
-    /// `[hidden]`.
-    pub w3: Vec<f32>,
-    /// Output bias.
-    pub b3: f32,
-    /// Observation mean.
-    pub obs_mean: Vec<f32>,
-    /// Observation variance.
-    pub obs_var: Vec<f32>,
-}
-
-/// The controller's weight layout: `w[j * out + i]` is the weight from input `j` to
-/// unit `i` (an `out x in` matrix stored column by column).
-fn controller_layout(m: nalgebra::DMatrixView<'_, f32>) -> Vec<f32> {
-    (0..m.ncols())
-        .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)]))
-        .collect()
-}
-
-impl OwnedPolicy {
-    /// The trainer's actor mean and merged observation statistics.
-    pub fn from_trainer(trainer: &Trainer, config: &RunConfig) -> Result<OwnedPolicy> {
-        let actor = trainer.actor();
-        let env = &config.train.env;
-        if actor.input_len() != env.obs_len() || actor.output_len() != 1 {
-            bail!(
-                "the policy takes {} inputs, but `{}` observations of {} swimmers have {}",
-                actor.input_len(),
-                env.encoding.name(),
-                env.swimmers,
-                env.obs_len()
-            );
-        }
-        let (obs_mean, obs_var) = trainer.obs_mean_var();
-        let w3 = controller_layout(actor.weight(2));
-        Ok(OwnedPolicy {
-            encoding: env.encoding,
-            swimmers: env.swimmers,
-            hidden: w3.len(),
-            w1: controller_layout(actor.weight(0)),
-            b1: actor.bias(0).iter().copied().collect(),
-            w2: controller_layout(actor.weight(1)),
-            b2: actor.bias(1).iter().copied().collect(),
-            w3,
-            b3: actor.bias(2)[0],
-            obs_mean,
-            obs_var,
-        })
-    }
-
-    /// A checked [`PolicyRef`] over the arrays (the controller's forward pass).
-    pub fn as_ref(&self) -> Result<PolicyRef<'_>> {
-        PolicyRef::new(PolicyParts {
-            encoding: self.encoding,
-            swimmers: self.swimmers,
-            hidden: self.hidden,
-            w1: &self.w1,
-            b1: &self.b1,
-            w2: &self.w2,
-            b2: &self.b2,
-            w3: &self.w3,
-            b3: self.b3,
-            obs_mean: &self.obs_mean,
-            obs_var: &self.obs_var,
-        })
-        .map_err(|e| anyhow::anyhow!("the trained policy is not a valid controller policy: {e}"))
-    }
-}
-
 /// The reference episode the metadata describes, run with `policy`: the preset's
 /// environment, the half-width `half_width` if set, reset with `seed`.
 pub fn reference_rollout(
     policy: &PolicyRef<'_>,
-    preset: &str,
+    preset: sim::Preset,
     swimmers: usize,
     half_width: Option<f32>,
     seed: u64,
     first_actions: &mut [u32],
 ) -> Result<controller::RolloutSummary> {
-    let p = sim::Preset::from_name(preset).with_context(|| format!("unknown preset `{preset}`"))?;
-    let mut env = SwarmEnv::new(EnvConfig::preset(p, swimmers))
+    let mut env = SwarmEnv::new(EnvConfig::preset(preset, swimmers))
         .context("cannot build the reference environment")?;
     if let Some(w) = half_width {
         env.set_target_half_width(w)
@@ -169,8 +79,8 @@ pub fn export_checkpoint(
     controller::export::check_name(name).map_err(|e| anyhow::anyhow!("{e}"))?;
     ck.check_shapes()?;
     let cfg = &ck.config;
-    let owned = OwnedPolicy::from_trainer(&ck.trainer, cfg)?;
-    let policy = owned.as_ref()?;
+    let owned = owned_policy(&ck.trainer)?;
+    let policy = owned.as_ref().map_err(not_a_controller_policy)?;
     let seed = seed.unwrap_or(cfg.seed());
     let eval = evaluate_checkpoint(ck, eval_episodes, Some(seed))?;
     let half_width = cfg.train.curriculum.map(|c| c.d_f);
@@ -178,7 +88,7 @@ pub fn export_checkpoint(
     let ref_seed = episode_seed(seed, 0);
     let r = reference_rollout(
         &policy,
-        &cfg.preset,
+        cfg.preset.preset(),
         cfg.swimmers,
         half_width,
         ref_seed,
@@ -193,8 +103,7 @@ pub fn export_checkpoint(
         digest: r.digest,
         first_actions: &first[..used],
     };
-    let preset = cfg.preset()?;
-    let mut meta_env = EnvConfig::preset(preset, cfg.swimmers);
+    let mut meta_env = EnvConfig::preset(cfg.preset.preset(), cfg.swimmers);
     if let (Some(w), sim::TargetRule::Random { half_width, .. }) =
         (reference.target_half_width, &mut meta_env.target)
     {
@@ -218,7 +127,7 @@ pub fn export_checkpoint(
     let train_return = ck.return_last100();
     let meta = PolicyMeta {
         name,
-        preset: &cfg.preset,
+        preset: cfg.preset.name(),
         swimmers: cfg.swimmers,
         encoding: owned.encoding,
         hidden: owned.hidden,

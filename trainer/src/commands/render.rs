@@ -8,10 +8,10 @@ use anyhow::{Context, Result};
 use controller::Controller;
 use sim::SwarmEnv;
 
-use crate::commands::eval;
-use crate::commands::export::OwnedPolicy;
-use crate::commands::plots::{self, Trajectory};
-use crate::commands::train::Checkpoint;
+use super::eval;
+use super::plots::{self, Trajectory};
+use crate::algo::policy::owned_policy;
+use crate::rundir::checkpoint::Checkpoint;
 
 /// Runs the episode of reset seed `episode_seed` with `controller` in the
 /// evaluation environment of `ck` and records every state.
@@ -63,8 +63,8 @@ pub fn record(
 /// summary.
 pub fn render(run: &Path, out: &Path, episode: u32, seed: Option<u64>) -> Result<String> {
     let ck = Checkpoint::load(run)?;
-    let owned = OwnedPolicy::from_trainer(&ck.trainer, &ck.config)?;
-    let policy = owned.as_ref()?;
+    let owned = owned_policy(&ck.trainer)?;
+    let policy = owned.as_ref().map_err(eval::not_a_controller_policy)?;
     let s = eval::episode_seed(seed.unwrap_or(ck.config.seed()), episode);
     let traj = record(&policy, &ck, s).with_context(|| format!("episode with reset seed {s}"))?;
     let n = traj.positions[0].len();

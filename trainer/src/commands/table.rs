@@ -20,21 +20,24 @@ use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use crate::cli::{Cli, Command, TrainArgs};
-use crate::commands::eval::{self, EvalReport};
-use crate::commands::plots::{self, Panel, Series};
-use crate::commands::train::{self as run, Checkpoint};
-use crate::rundir::checkpoint::write_atomic;
+use super::eval::{self, EvalReport};
+use super::plots::{self, Panel, Series};
+use super::train::{train, Start, TrainJob};
+use crate::algo::config::Algo;
+use crate::env::options::PresetName;
+use crate::rundir::atomic::write_atomic;
+use crate::rundir::checkpoint::Checkpoint;
+use crate::rundir::config::{RunOptions, RunSpec};
 
 /// One cell of Table 1.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cell {
-    /// Preset name, e.g. `"env-1b"`.
-    pub preset: &'static str,
+    /// Preset.
+    pub preset: PresetName,
     /// Swimmer count.
     pub swimmers: usize,
-    /// `"ppo"` or `"rpo"`.
-    pub algo: &'static str,
+    /// Algorithm.
+    pub algo: Algo,
     /// The value the paper reports (smoothed final episodic return), for comparison only.
     pub paper: f64,
 }
@@ -51,12 +54,26 @@ impl Cell {
             "{} n={} {}",
             self.preset,
             self.swimmers,
-            self.algo.to_uppercase()
+            self.algo.name().to_uppercase()
         )
+    }
+
+    /// The run of seed `seed` of this cell with the sweep's `options`: a value, built
+    /// as `trainer train --preset P --swimmers N --algo A --seed S` with the options
+    /// would build it.
+    pub fn spec(&self, seed: u64, options: &RunOptions) -> RunSpec {
+        let mut options = options.clone();
+        options.hyper.ppo.seed = seed;
+        RunSpec {
+            preset: self.preset,
+            swimmers: self.swimmers,
+            algo: self.algo,
+            options,
+        }
     }
 }
 
-const fn cell(preset: &'static str, swimmers: usize, algo: &'static str, paper: f64) -> Cell {
+const fn cell(preset: PresetName, swimmers: usize, algo: Algo, paper: f64) -> Cell {
     Cell {
         preset,
         swimmers,
@@ -65,59 +82,62 @@ const fn cell(preset: &'static str, swimmers: usize, algo: &'static str, paper: 
     }
 }
 
+use PresetName as P;
+
 /// The 33 cells of the paper's Table 1, with the values the paper reports.
 pub const CELLS: [Cell; 33] = [
-    cell("env-0", 4, "ppo", 4.0),
-    cell("env-0", 9, "ppo", 9.0),
-    cell("env-0", 16, "ppo", 16.0),
-    cell("env-0", 4, "rpo", 4.0),
-    cell("env-0", 9, "rpo", 8.9),
-    cell("env-0", 16, "rpo", 13.9),
-    cell("env-1a", 4, "ppo", 3.9),
-    cell("env-1a", 9, "ppo", 8.6),
-    cell("env-1a", 16, "ppo", 15.6),
-    cell("env-1a", 4, "rpo", 3.7),
-    cell("env-1a", 9, "rpo", 8.5),
-    cell("env-1a", 16, "rpo", 15.1),
-    cell("env-1b", 4, "ppo", 4.0),
-    cell("env-1b", 9, "ppo", 7.8),
-    cell("env-1b", 16, "ppo", 11.8),
-    cell("env-1b", 4, "rpo", 3.9),
-    cell("env-1b", 9, "rpo", 8.9),
-    cell("env-1b", 16, "rpo", 15.9),
-    cell("env-1c", 4, "ppo", 4.0),
-    cell("env-1c", 9, "ppo", 9.0),
-    cell("env-1c", 16, "ppo", 11.9),
-    cell("env-1c", 4, "rpo", 4.0),
-    cell("env-1c", 9, "rpo", 8.9),
-    cell("env-1c", 16, "rpo", 11.9),
-    cell("env-2", 4, "ppo", 0.2),
-    cell("env-2", 9, "ppo", 0.9),
-    cell("env-2", 16, "ppo", 2.7),
-    cell("env-2", 4, "rpo", 3.9),
-    cell("env-2", 9, "rpo", 8.5),
-    cell("env-2", 16, "rpo", 14.1),
-    cell("env-2-om", 16, "rpo", 14.6),
-    cell("env-2-omc", 16, "rpo", 15.8),
-    cell("env-2-omc", 25, "rpo", 24.5),
+    cell(P::Env0, 4, Algo::Ppo, 4.0),
+    cell(P::Env0, 9, Algo::Ppo, 9.0),
+    cell(P::Env0, 16, Algo::Ppo, 16.0),
+    cell(P::Env0, 4, Algo::Rpo, 4.0),
+    cell(P::Env0, 9, Algo::Rpo, 8.9),
+    cell(P::Env0, 16, Algo::Rpo, 13.9),
+    cell(P::Env1a, 4, Algo::Ppo, 3.9),
+    cell(P::Env1a, 9, Algo::Ppo, 8.6),
+    cell(P::Env1a, 16, Algo::Ppo, 15.6),
+    cell(P::Env1a, 4, Algo::Rpo, 3.7),
+    cell(P::Env1a, 9, Algo::Rpo, 8.5),
+    cell(P::Env1a, 16, Algo::Rpo, 15.1),
+    cell(P::Env1b, 4, Algo::Ppo, 4.0),
+    cell(P::Env1b, 9, Algo::Ppo, 7.8),
+    cell(P::Env1b, 16, Algo::Ppo, 11.8),
+    cell(P::Env1b, 4, Algo::Rpo, 3.9),
+    cell(P::Env1b, 9, Algo::Rpo, 8.9),
+    cell(P::Env1b, 16, Algo::Rpo, 15.9),
+    cell(P::Env1c, 4, Algo::Ppo, 4.0),
+    cell(P::Env1c, 9, Algo::Ppo, 9.0),
+    cell(P::Env1c, 16, Algo::Ppo, 11.9),
+    cell(P::Env1c, 4, Algo::Rpo, 4.0),
+    cell(P::Env1c, 9, Algo::Rpo, 8.9),
+    cell(P::Env1c, 16, Algo::Rpo, 11.9),
+    cell(P::Env2, 4, Algo::Ppo, 0.2),
+    cell(P::Env2, 9, Algo::Ppo, 0.9),
+    cell(P::Env2, 16, Algo::Ppo, 2.7),
+    cell(P::Env2, 4, Algo::Rpo, 3.9),
+    cell(P::Env2, 9, Algo::Rpo, 8.5),
+    cell(P::Env2, 16, Algo::Rpo, 14.1),
+    cell(P::Env2Om, 16, Algo::Rpo, 14.6),
+    cell(P::Env2Omc, 16, Algo::Rpo, 15.8),
+    cell(P::Env2Omc, 25, Algo::Rpo, 24.5),
 ];
 
-/// What `trainer table` does; built from the CLI.
+/// What `trainer table` does.
 #[derive(Debug, Clone)]
 pub struct TableOptions {
-    /// Seeds per cell (1..=K).
+    /// Seeds per cell: `seed..seed + seeds`, `seed` the options' (1 by default).
     pub seeds: u64,
     /// Runs trained at once.
     pub jobs: usize,
     /// Output folder (`table1.md`, `curves/`, figures, `runs/`).
     pub out: PathBuf,
-    /// Environment steps per run.
-    pub steps: u64,
-    /// Evaluation episodes per run.
-    pub eval_episodes: u32,
     /// Only the cells whose label contains this text (all when `None`).
     pub only: Option<String>,
-    /// Extra `trainer train` options given to every run (the "best" settings).
+    /// The options of every run (steps, evaluation episodes, the "best" settings), the
+    /// seed aside (each cell sets its own).
+    pub options: RunOptions,
+    /// How `options` differ from the defaults, as the command line spells them
+    /// (`--encoding ego`), steps and evaluation episodes aside: recorded in
+    /// `settings.json` and shown in `table1.md`, never parsed.
     pub extra: Vec<String>,
     /// A second sweep's output folder (run with our own settings) whose results
     /// fill the table's "best" columns.
@@ -133,7 +153,7 @@ pub struct SweepSettings {
     pub seeds: u64,
     /// Environment steps per run.
     pub steps: u64,
-    /// Extra `trainer train` options of every run.
+    /// How every run's options differ from the defaults ([`TableOptions::extra`]).
     pub extra: Vec<String>,
     /// Wall time of every invocation that trained, added up (s).
     #[serde(default)]
@@ -190,51 +210,6 @@ pub struct RunResult {
     pub train_seconds: f64,
 }
 
-fn train_args(
-    cell: &Cell,
-    seed: u64,
-    dir: &Path,
-    opts: &TableOptions,
-    resume: bool,
-) -> Result<TrainArgs> {
-    let mut argv: Vec<String> = vec!["trainer".into(), "train".into()];
-    if resume {
-        argv.extend(["--resume".into(), dir.display().to_string()]);
-    } else {
-        argv.extend([
-            "--preset".into(),
-            cell.preset.into(),
-            "--swimmers".into(),
-            cell.swimmers.to_string(),
-            "--algo".into(),
-            cell.algo.into(),
-            "--seed".into(),
-            seed.to_string(),
-            "--steps".into(),
-            opts.steps.to_string(),
-            "--out".into(),
-            dir.display().to_string(),
-            "--force".into(),
-        ]);
-        // The paper used t_d = 2000 for 25 swimmers (SPEC section 3).
-        if cell.preset == "env-2-omc" && cell.swimmers == 25 {
-            argv.extend(["--t-d".into(), "2000".into()]);
-        }
-        argv.extend(opts.extra.iter().cloned());
-    }
-    argv.extend([
-        "--no-progress".into(),
-        "--eval-episodes".into(),
-        opts.eval_episodes.to_string(),
-    ]);
-    let cli = <Cli as clap::Parser>::try_parse_from(&argv)
-        .map_err(|e| anyhow!("bad run options {argv:?}: {e}"))?;
-    match cli.command {
-        Some(Command::Train(a)) => Ok(*a),
-        _ => bail!("internal: table run options did not parse as `train`"),
-    }
-}
-
 /// Trains (or finishes) one run and evaluates it; reuses a finished one.
 /// The run's result, and whether this call trained (false: a finished run reused).
 fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<(RunResult, bool)> {
@@ -248,14 +223,26 @@ fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<(RunResult, bo
     if opts.report_only {
         bail!("not finished (--report-only trains nothing)");
     }
-    let resumable = Checkpoint::load(&dir).is_ok();
-    let args = train_args(cell, seed, &dir, opts, resumable)?;
-    let outcome = run::train(&args).with_context(|| format!("training {}", cell.run_name(seed)))?;
+    let start = if Checkpoint::load(&dir).is_ok() {
+        Start::Resume(dir.clone())
+    } else {
+        Start::New {
+            spec: Box::new(cell.spec(seed, &opts.options)),
+            out: Some(dir.clone()),
+            force: true,
+        }
+    };
+    let job = TrainJob {
+        start,
+        stop_after: None,
+        progress: false,
+    };
+    let outcome = train(&job).with_context(|| format!("training {}", cell.run_name(seed)))?;
     if !outcome.complete {
         bail!("run {} stopped before its last iteration", dir.display());
     }
     let ck = Checkpoint::load(&dir)?;
-    let (report, _): (EvalReport, _) = eval::eval_run(&dir, opts.eval_episodes, None)?;
+    let (report, _): (EvalReport, _) = eval::eval_run(&dir, opts.options.eval_episodes, None)?;
     let r = RunResult {
         run: cell.run_name(seed),
         seed,
@@ -271,6 +258,12 @@ fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<(RunResult, bo
     };
     write_atomic(&done_file, serde_json::to_string_pretty(&r)?.as_bytes())?;
     Ok((r, true))
+}
+
+/// The seeds of every cell.
+fn seeds(opts: &TableOptions) -> std::ops::Range<u64> {
+    let first = opts.options.hyper.ppo.seed;
+    first..first.saturating_add(opts.seeds)
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -294,14 +287,15 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
     let previous: Option<SweepSettings> = std::fs::read_to_string(&settings_path)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
+    let steps = opts.options.hyper.ppo.total_timesteps;
     let mut settings = SweepSettings {
         seeds: opts.seeds,
-        steps: opts.steps,
+        steps,
         extra: opts.extra.clone(),
         wall_seconds: previous.as_ref().map_or(0.0, |p| p.wall_seconds),
     };
     if let Some(p) = &previous {
-        if p.steps != opts.steps || p.extra != opts.extra {
+        if p.steps != steps || p.extra != opts.extra {
             bail!(
                 "{} holds a sweep with other settings ({} steps, options {:?}): use another --out",
                 opts.out.display(),
@@ -337,7 +331,7 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
         bail!("--only {:?} matches no cell", opts.only);
     }
     let jobs: Vec<(usize, u64)> = (0..cells.len())
-        .flat_map(|c| (1..=opts.seeds).map(move |s| (c, s)))
+        .flat_map(|c| seeds(opts).map(move |s| (c, s)))
         .collect();
     let start = Instant::now();
     let bar = ProgressBar::new(jobs.len() as u64);
@@ -451,9 +445,9 @@ fn write_outputs(
          marked `<` where our mean return falls short of the paper's value.\n",
         opts.seeds,
         opts.jobs,
-        opts.steps,
+        opts.options.hyper.ppo.total_timesteps,
         opts.only.as_ref().map(|o| format!(" --only {o}")).unwrap_or_default(),
-        if opts.extra.is_empty() { String::new() } else { format!(" -- {}", opts.extra.join(" ")) },
+        if opts.extra.is_empty() { String::new() } else { format!(" {}", opts.extra.join(" ")) },
         {
             let train: f64 = results.values().map(|r| r.train_seconds).sum();
             let wall_text = if wall > 0.0 { format!(", {:.1} min of wall time", wall / 60.0) } else { String::new() };
@@ -465,7 +459,7 @@ fn write_outputs(
                 std::thread::available_parallelism().map_or(1, |n| n.get()),
             )
         },
-        opts.eval_episodes,
+        opts.options.eval_episodes,
     );
     let best = match &opts.best_from {
         Some(dir) => {
@@ -478,7 +472,7 @@ fn write_outputs(
             let _ = writeln!(
                 md,
                 "Best: the same cells trained with our own settings `{extra}`, {} steps, {} seed(s) per cell \
-                 (`trainer table --out {} --seeds {} --steps {} -- {extra}`); return and deterministic eval as above, \
+                 (`trainer table --out {} --seeds {} --steps {} {extra}`); return and deterministic eval as above, \
                  means over the seeds; episode steps: the mean length of the evaluation episodes, the baseline's in \
                  brackets (an episode ends when every swimmer is in, so fewer is faster delivery).\n",
                 s.steps,
@@ -532,7 +526,7 @@ fn write_outputs(
                 "| {} | {} | {} | {} | (no finished run) | | | | | | |",
                 cell.preset,
                 cell.swimmers,
-                cell.algo.to_uppercase(),
+                cell.algo.name().to_uppercase(),
                 cell.paper
             );
             continue;
@@ -580,7 +574,7 @@ fn write_outputs(
             "| {} | {} | {} | {} | {ret:.2} +- {ret_sd:.2}{short} | {ev:.2} +- {ev_sd:.2} | {:.0}% | {ba:.2} | {:.0}% | {} | {secs:.0} s |{best_cols}",
             cell.preset,
             cell.swimmers,
-            cell.algo.to_uppercase(),
+            cell.algo.name().to_uppercase(),
             cell.paper,
             100.0 * evs,
             100.0 * bas,
@@ -609,7 +603,7 @@ fn write_outputs(
 fn cell_episodes(opts: &TableOptions, cell: &Cell) -> Vec<Vec<(f64, f64, f64)>> {
     // From episodes.csv rather than the checkpoint, so that figures can be drawn
     // again by a later trainer build whose checkpoint format differs.
-    (1..=opts.seeds)
+    seeds(opts)
         .filter_map(|s| {
             std::fs::read_to_string(
                 opts.out
@@ -699,14 +693,14 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
         by_cell.insert(
             cell.run_name(0),
             (
-                averaged_curve(&seeds, 1, opts.steps),
-                averaged_curve(&seeds, 2, opts.steps),
+                averaged_curve(&seeds, 1, opts.options.hyper.ppo.total_timesteps),
+                averaged_curve(&seeds, 2, opts.options.hyper.ppo.total_timesteps),
             ),
         );
     }
     // One panel: a line per swimmer count of `preset` and `algo`, the averaged
     // return (`lengths` false) or episode length (true) against steps.
-    let panel = |title: &str, preset: &str, algo: &str, lengths: bool| Panel {
+    let panel = |title: &str, preset: PresetName, algo: Algo, lengths: bool| Panel {
         title: title.into(),
         x_label: "environment steps".into(),
         y_label: if lengths { "steps" } else { "absorbed" }.into(),
@@ -721,16 +715,16 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
             })
             .collect(),
     };
-    let returns = |title: &str, preset: &str, algo: &str| panel(title, preset, algo, false);
+    let returns = |title: &str, preset: PresetName, algo: Algo| panel(title, preset, algo, false);
     let figs: [(&str, &str, Vec<Panel>, usize); 3] = [
         (
             "fig2_env0.png",
             "env-0: fixed target, full state",
             vec![
-                panel("(a) episodic length, PPO", "env-0", "ppo", true),
-                returns("(b) episodic return, PPO", "env-0", "ppo"),
-                panel("(c) episodic length, RPO", "env-0", "rpo", true),
-                returns("(d) episodic return, RPO", "env-0", "rpo"),
+                panel("(a) episodic length, PPO", P::Env0, Algo::Ppo, true),
+                returns("(b) episodic return, PPO", P::Env0, Algo::Ppo),
+                panel("(c) episodic length, RPO", P::Env0, Algo::Rpo, true),
+                returns("(d) episodic return, RPO", P::Env0, Algo::Rpo),
             ],
             2,
         ),
@@ -738,12 +732,12 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
             "fig3_env1.png",
             "state modification: episodic return",
             vec![
-                returns("(a) PPO, env-1a", "env-1a", "ppo"),
-                returns("(b) PPO, env-1b", "env-1b", "ppo"),
-                returns("(c) PPO, env-1c", "env-1c", "ppo"),
-                returns("(d) RPO, env-1a", "env-1a", "rpo"),
-                returns("(e) RPO, env-1b", "env-1b", "rpo"),
-                returns("(f) RPO, env-1c", "env-1c", "rpo"),
+                returns("(a) PPO, env-1a", P::Env1a, Algo::Ppo),
+                returns("(b) PPO, env-1b", P::Env1b, Algo::Ppo),
+                returns("(c) PPO, env-1c", P::Env1c, Algo::Ppo),
+                returns("(d) RPO, env-1a", P::Env1a, Algo::Rpo),
+                returns("(e) RPO, env-1b", P::Env1b, Algo::Rpo),
+                returns("(f) RPO, env-1c", P::Env1c, Algo::Rpo),
             ],
             3,
         ),
@@ -751,8 +745,8 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
             "fig4_env2.png",
             "env-2: random target, episodic return",
             vec![
-                returns("(a) PPO", "env-2", "ppo"),
-                returns("(b) RPO", "env-2", "rpo"),
+                returns("(a) PPO", P::Env2, Algo::Ppo),
+                returns("(b) RPO", P::Env2, Algo::Rpo),
             ],
             2,
         ),
@@ -763,16 +757,16 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
         }
     }
     let variants: Vec<Series> = [
-        ("env-2", 16, "rpo_16"),
-        ("env-2-om", 16, "rpo_16_om"),
-        ("env-2-omc", 16, "rpo_16_omc"),
-        ("env-2-omc", 25, "rpo_25_omc"),
+        (P::Env2, 16, "rpo_16"),
+        (P::Env2Om, 16, "rpo_16_om"),
+        (P::Env2Omc, 16, "rpo_16_omc"),
+        (P::Env2Omc, 25, "rpo_25_omc"),
     ]
     .iter()
     .filter_map(|&(p, n, label)| {
         let c = cells
             .iter()
-            .find(|c| c.preset == p && c.swimmers == n && c.algo == "rpo")?;
+            .find(|c| c.preset == p && c.swimmers == n && c.algo == Algo::Rpo)?;
         by_cell.get(&c.run_name(0)).map(|(ret, _)| Series {
             label: label.into(),
             points: ret.clone(),
@@ -805,10 +799,10 @@ mod tests {
         let mut seen = std::collections::HashSet::new();
         for c in CELLS {
             assert!(seen.insert(c.run_name(1)), "duplicate {}", c.label());
-            assert!(sim::Preset::from_name(c.preset).is_some());
+
             assert!(c.paper <= c.swimmers as f64);
         }
-        assert_eq!(CELLS.iter().filter(|c| c.preset == "env-2-omc").count(), 2);
+        assert_eq!(CELLS.iter().filter(|c| c.preset == P::Env2Omc).count(), 2);
     }
 
     #[test]

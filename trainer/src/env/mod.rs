@@ -1,3 +1,4 @@
 //! The training environments.
 pub mod normalize;
+pub mod options;
 pub mod vecenv;

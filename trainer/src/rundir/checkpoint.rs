@@ -1,9 +1,6 @@
-//! Atomic files and the checkpoint container.
-//!
-//! Every file the CLI writes goes through [`write_atomic`]: a temporary file in the
-//! destination's folder, `fsync`, rename over the destination, `fsync` of the folder.
-//! A reader (or a run killed at any instant) sees the old file or the new one, never
-//! half of one.
+//! The checkpoint: the whole state of a run ([`Checkpoint`]: its configuration, the
+//! trainer, every metrics row), so that a stopped or killed run continues bit for bit,
+//! in a container that turns a damaged or foreign file into a clear error.
 //!
 //! # Checkpoint format
 //!
@@ -20,20 +17,28 @@
 //! restores every float bit for bit (NaN payloads included); the CRC turns a corrupt
 //! or truncated file into a clear error instead of a confusing decode failure.
 
-use std::fs::File;
-use std::io::Write;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use serde::de::DeserializeOwned;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+
+use super::atomic::write_atomic;
+use super::config::RunConfig;
+use super::metrics::{last_mean, write_metrics, EpisodeRow, IterationRow};
+use super::CHECKPOINT_FILE;
+use crate::algo::policy::owned_policy;
+use crate::algo::trainer::Trainer;
 
 /// First bytes of every checkpoint.
 pub const MAGIC: [u8; 8] = *b"SWNVCKPT";
 
 /// Version of the checkpoint layout this trainer writes and reads. Bump it whenever
 /// a serialized type changes shape.
-pub const FORMAT_VERSION: u32 = 3;
+///
+/// 4: `num_envs` became optional (`--num-envs` unset: the preset's), and the run's
+/// preset an enum.
+pub const FORMAT_VERSION: u32 = 4;
 
 const HEADER: usize = 24;
 
@@ -135,81 +140,6 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CheckpointError> {
     postcard::from_bytes(payload).map_err(|e| CheckpointError::Decode(e.to_string()))
 }
 
-/// Writes `contents` to `path` atomically: temporary file in the same folder, fsync,
-/// rename, fsync of the folder. Durable against power loss.
-pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
-    write_replace(path, contents, true)
-}
-
-/// Writes `contents` to `path` atomically (temporary file, rename) without `fsync`:
-/// a killed process still leaves the old or the new file, never half of one, but a
-/// power cut may lose the update. For files rebuilt from a durable one (the metrics
-/// files, rebuilt from the checkpoint), where an fsync each would double the cost of
-/// a checkpoint.
-pub fn write_replace_fast(path: &Path, contents: &[u8]) -> Result<()> {
-    write_replace(path, contents, false)
-}
-
-/// Removes the temporary files (`.NAME.PID.tmp`) that writers killed between create
-/// and rename left in `dir`; returns how many. Called when a run directory is
-/// taken over (resume, `--force`), so that no one else is writing into it.
-pub fn remove_stale_temporaries(dir: &Path) -> Result<usize> {
-    let entries =
-        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
-    let mut removed = 0;
-    for entry in entries {
-        let entry = entry.with_context(|| format!("cannot list {}", dir.display()))?;
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
-        let pid = name
-            .strip_prefix('.')
-            .and_then(|n| n.strip_suffix(".tmp"))
-            .and_then(|n| n.rsplit_once('.'))
-            .map(|(_, pid)| pid);
-        if pid.is_some_and(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit())) {
-            let path = entry.path();
-            std::fs::remove_file(&path).with_context(|| {
-                format!("cannot remove stale temporary file {}", path.display())
-            })?;
-            removed += 1;
-        }
-    }
-    Ok(removed)
-}
-
-fn write_replace(path: &Path, contents: &[u8], durable: bool) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let name = path
-        .file_name()
-        .with_context(|| format!("{} is not a file path", path.display()))?
-        .to_string_lossy();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| -> std::io::Result<()> {
-        let mut f = File::create(&tmp)?;
-        f.write_all(contents)?;
-        if durable {
-            f.sync_all()?;
-        }
-        drop(f);
-        std::fs::rename(&tmp, path)?;
-        // The rename itself is durable only once the folder is synced; not every
-        // platform can open a folder, and the data is already safe, so skip on error.
-        if durable {
-            if let Ok(d) = File::open(dir) {
-                let _ = d.sync_all();
-            }
-        }
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.with_context(|| format!("cannot write {}", path.display()))
-}
-
 /// Writes a checkpoint holding `value` to `path` atomically.
 pub fn save<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     write_atomic(path, &encode(value)?)
@@ -220,6 +150,108 @@ pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T> {
     let bytes = std::fs::read(path)
         .with_context(|| format!("cannot read checkpoint {}", path.display()))?;
     decode(&bytes).with_context(|| format!("bad checkpoint {}", path.display()))
+}
+
+/// The state of a run, as stored in `checkpoint.bin`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// The run's configuration.
+    pub config: RunConfig,
+    /// The whole trainer state.
+    pub trainer: Trainer,
+    /// Every iteration row so far.
+    pub iterations: Vec<IterationRow>,
+    /// Every finished episode so far.
+    pub episodes: Vec<EpisodeRow>,
+    /// Wall-clock seconds of training so far, over every invocation.
+    pub train_seconds: f64,
+}
+
+impl Checkpoint {
+    /// Mean return of the last [`super::RETURN_WINDOW`] finished episodes (NaN before any).
+    pub fn return_last100(&self) -> f32 {
+        last_mean(&self.episodes)
+    }
+
+    /// Loads `dir/checkpoint.bin` and checks that the policy fits the configuration and
+    /// acts as it did when saved ([`Checkpoint::probe`]).
+    pub fn load(dir: &Path) -> Result<Checkpoint> {
+        let path = dir.join(CHECKPOINT_FILE);
+        let (ck, probe): (Checkpoint, Vec<u32>) = load(&path)?;
+        ck.trainer
+            .check_consistency()
+            .with_context(|| format!("{} holds an inconsistent trainer state", path.display()))?;
+        ck.check_shapes()?;
+        if probe.is_empty() || ck.probe() != probe {
+            bail!(
+                "{} was written by an incompatible trainer build: its policy no longer gives the actions \
+                 recorded at save time (the trainer's state layout or the controller's forward pass changed \
+                 since); retrain, or use the trainer that wrote it",
+                path.display()
+            );
+        }
+        Ok(ck)
+    }
+
+    /// Writes the checkpoint, then the metrics files from its rows, each atomically.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        save(&dir.join(CHECKPOINT_FILE), &(self, self.probe()))?;
+        write_metrics(dir, self)
+    }
+
+    /// Bits of the policy's raw mean (the controller's forward pass) on a few fixed
+    /// observations. Saved with every checkpoint and recomputed on load: a trainer whose
+    /// state layout changed since (postcard is not self-describing) decodes weights
+    /// that act differently, and is refused instead of silently using them.
+    pub fn probe(&self) -> Vec<u32> {
+        let Ok(owned) = owned_policy(&self.trainer) else {
+            return Vec::new();
+        };
+        let Ok(policy) = owned.as_ref() else {
+            return Vec::new();
+        };
+        let n = policy.obs_len();
+        let mut lcg = 0x9e37_79b9_7f4a_7c15u64;
+        let mut obs = vec![0.0f32; n];
+        (0..8)
+            .map(|_| {
+                for o in obs.iter_mut() {
+                    lcg = lcg
+                        .wrapping_mul(6_364_136_223_846_793_005)
+                        .wrapping_add(1_442_695_040_888_963_407);
+                    *o = ((lcg >> 40) as f32 / (1u64 << 24) as f32) * 200.0 - 100.0;
+                }
+                policy.mean(&obs).map_or(u32::MAX, f32::to_bits)
+            })
+            .collect()
+    }
+
+    /// The policy's input and the configuration agree (preset encoding, swimmers).
+    pub fn check_shapes(&self) -> Result<()> {
+        let cfg = &self.config;
+        let env = &cfg.train.env;
+        if env.swimmers != cfg.swimmers {
+            bail!(
+                "run config says {} swimmers but its environment has {}: the checkpoint does not fit its preset",
+                cfg.swimmers,
+                env.swimmers
+            );
+        }
+        // The run's own encoding: the preset's, or the one given with --encoding.
+        let obs = env.encoding.len(cfg.swimmers);
+        let actor = self.trainer.actor();
+        if actor.input_len() != obs || actor.output_len() != 1 {
+            bail!(
+                "the policy takes {} inputs and gives {} outputs, but {} with {} swimmers needs {} inputs and 1 output",
+                actor.input_len(),
+                actor.output_len(),
+                cfg.preset,
+                cfg.swimmers,
+                obs
+            );
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -318,19 +350,5 @@ mod tests {
             decode::<Sample>(&wrong),
             Err(CheckpointError::Decode(_))
         ));
-    }
-
-    #[test]
-    fn atomic_write_replaces_and_leaves_no_temporary() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("f.bin");
-        write_atomic(&p, b"one").unwrap();
-        write_atomic(&p, b"two").unwrap();
-        assert_eq!(std::fs::read(&p).unwrap(), b"two");
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
-        save(&p, &sample()).unwrap();
-        assert_eq!(load::<Sample>(&p).unwrap(), sample());
-        let e = write_atomic(&dir.path().join("missing/f.bin"), b"x").unwrap_err();
-        assert!(format!("{e:#}").contains("cannot write"));
     }
 }

@@ -1,0 +1,58 @@
+//! A trainer's actor as the controller's arrays ([`OwnedPolicy`]): the weights
+//! transposed into the controller's input-major layout, with the observation statistics
+//! of all environments merged and frozen.
+
+use super::owned_policy::OwnedPolicy;
+use super::trainer::Trainer;
+
+/// The actor does not take the observations its configuration produces.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("the policy takes {inputs} inputs, but `{encoding}` observations of {swimmers} swimmers have {obs_len}")]
+pub struct PolicyShapeError {
+    /// Inputs of the actor.
+    pub inputs: usize,
+    /// The configured encoding.
+    pub encoding: &'static str,
+    /// The configured swarm size.
+    pub swimmers: usize,
+    /// Length of the configured observation.
+    pub obs_len: usize,
+}
+
+/// The controller's weight layout: `w[j * out + i]` is the weight from input `j` to
+/// unit `i` (an `out x in` matrix stored column by column).
+fn controller_layout(m: nalgebra::DMatrixView<'_, f32>) -> Vec<f32> {
+    (0..m.ncols())
+        .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)]))
+        .collect()
+}
+
+/// The trainer's actor mean and merged observation statistics, in the controller's
+/// layout.
+pub fn owned_policy(trainer: &Trainer) -> Result<OwnedPolicy, PolicyShapeError> {
+    let actor = trainer.actor();
+    let env = &trainer.config().env;
+    if actor.input_len() != env.obs_len() || actor.output_len() != 1 {
+        return Err(PolicyShapeError {
+            inputs: actor.input_len(),
+            encoding: env.encoding.name(),
+            swimmers: env.swimmers,
+            obs_len: env.obs_len(),
+        });
+    }
+    let (obs_mean, obs_var) = trainer.obs_mean_var();
+    let w3 = controller_layout(actor.weight(2));
+    Ok(OwnedPolicy {
+        encoding: env.encoding,
+        swimmers: env.swimmers,
+        hidden: w3.len(),
+        w1: controller_layout(actor.weight(0)),
+        b1: actor.bias(0).iter().copied().collect(),
+        w2: controller_layout(actor.weight(1)),
+        b2: actor.bias(1).iter().copied().collect(),
+        w3,
+        b3: actor.bias(2)[0],
+        obs_mean,
+        obs_var,
+    })
+}

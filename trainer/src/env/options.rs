@@ -1,0 +1,458 @@
+//! The options of a run's environments, each declared once with its default and doc,
+//! and the one function that turns them and a preset into a `sim::EnvConfig`.
+//!
+//! Why here and not in `sim`: `sim` is `no_std` and has no command line, so the
+//! trainer-side types below wrap its presets and encodings for clap ([`PresetName`],
+//! [`EncodingName`]) and mirror [`sim::Params`] ([`PhysicsOptions`], whose defaults come
+//! from `sim::Params::default()`). The same values configure `trainer train` and every
+//! run of `trainer table`.
+
+use clap::{Args, ValueEnum};
+use serde::{Deserialize, Serialize};
+use sim::obs::Encoding;
+use sim::{Curriculum, EnvConfig, Params, Preset, SimError, Target, TargetRule};
+
+/// Parses a finite `f32` (clap accepts `NaN` and `inf` otherwise).
+pub fn finite_f32(s: &str) -> Result<f32, String> {
+    let v: f32 = s.trim().parse().map_err(|e| format!("not a number: {e}"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("must be a finite number, got {s}"))
+    }
+}
+
+/// Parses a finite `f64`.
+pub fn finite_f64(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|e| format!("not a number: {e}"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("must be a finite number, got {s}"))
+    }
+}
+
+/// A row of the paper's Table 1 ([`sim::Preset`]), as the command line and the run
+/// files spell it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, ValueEnum, Serialize, Deserialize)]
+pub enum PresetName {
+    /// Fixed target, full state.
+    #[value(name = "env-0")]
+    #[serde(rename = "env-0")]
+    Env0,
+    /// Fixed target, positions only.
+    #[value(name = "env-1a")]
+    #[serde(rename = "env-1a")]
+    Env1a,
+    /// Fixed target, mean of all swimmers.
+    #[value(name = "env-1b")]
+    #[serde(rename = "env-1b")]
+    Env1b,
+    /// Fixed target, mean of the swimmers not yet absorbed.
+    #[value(name = "env-1c")]
+    #[serde(rename = "env-1c")]
+    Env1c,
+    /// Random target, full state.
+    #[value(name = "env-2")]
+    #[serde(rename = "env-2")]
+    Env2,
+    /// Random target, full state and bearing, 4 parallel envs.
+    #[value(name = "env-2-om")]
+    #[serde(rename = "env-2-om")]
+    Env2Om,
+    /// As env-2-om with the target curriculum and 2 parallel envs.
+    #[value(name = "env-2-omc")]
+    #[serde(rename = "env-2-omc")]
+    Env2Omc,
+}
+
+impl PresetName {
+    /// The `sim` preset.
+    pub const fn preset(self) -> Preset {
+        match self {
+            PresetName::Env0 => Preset::Env0,
+            PresetName::Env1a => Preset::Env1a,
+            PresetName::Env1b => Preset::Env1b,
+            PresetName::Env1c => Preset::Env1c,
+            PresetName::Env2 => Preset::Env2,
+            PresetName::Env2Om => Preset::Env2Om,
+            PresetName::Env2Omc => Preset::Env2Omc,
+        }
+    }
+
+    /// The name, e.g. `"env-2-omc"` ([`sim::Preset::name`]).
+    pub const fn name(self) -> &'static str {
+        self.preset().name()
+    }
+}
+
+impl From<Preset> for PresetName {
+    fn from(p: Preset) -> Self {
+        match p {
+            Preset::Env0 => PresetName::Env0,
+            Preset::Env1a => PresetName::Env1a,
+            Preset::Env1b => PresetName::Env1b,
+            Preset::Env1c => PresetName::Env1c,
+            Preset::Env2 => PresetName::Env2,
+            Preset::Env2Om => PresetName::Env2Om,
+            Preset::Env2Omc => PresetName::Env2Omc,
+        }
+    }
+}
+
+impl std::fmt::Display for PresetName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// An observation encoding ([`sim::obs::Encoding`]) on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[value(rename_all = "kebab-case")]
+#[serde(rename_all = "kebab-case")]
+pub enum EncodingName {
+    /// Positions, orientations and the target.
+    Full,
+    /// Positions and the target.
+    Positions,
+    /// Mean position and circular mean orientation of all swimmers, and the target.
+    Mean,
+    /// The same over the swimmers not yet absorbed.
+    MeanFree,
+    /// full, then the bearing from the swarm's mean to the target.
+    FullBearing,
+    /// Target-relative positions and absorbed flags (ours).
+    Relative,
+    /// relative, turned so that the target lies along +x, with the action read as an
+    /// angle from that bearing (ours).
+    Ego,
+}
+
+impl From<EncodingName> for Encoding {
+    fn from(e: EncodingName) -> Encoding {
+        match e {
+            EncodingName::Full => Encoding::Full,
+            EncodingName::Positions => Encoding::Positions,
+            EncodingName::Mean => Encoding::Mean,
+            EncodingName::MeanFree => Encoding::MeanFree,
+            EncodingName::FullBearing => Encoding::FullBearing,
+            EncodingName::Relative => Encoding::Relative,
+            EncodingName::Ego => Encoding::Ego,
+        }
+    }
+}
+
+/// The target curriculum of `preset` for a swarm of `swimmers`: the paper used
+/// `t_d = 1000` episodes for 16 swimmers and 2000 for 25 (SPEC section 3).
+// moves to sim::Preset::curriculum_for at merge
+pub fn curriculum_for(preset: Preset, swimmers: usize) -> Option<Curriculum> {
+    preset.curriculum().map(|c| Curriculum {
+        t_d: if swimmers >= 25 { 2000.0 } else { 1000.0 },
+        ..c
+    })
+}
+
+/// The physical constants of [`sim::Params`]; the defaults are the paper's, from
+/// `sim::Params::default()`.
+#[derive(Debug, Clone, Copy, PartialEq, Args, Serialize, Deserialize)]
+#[command(next_help_heading = "Physics")]
+pub struct PhysicsOptions {
+    /// Grid spacing of the swimmers at reset (um).
+    #[arg(long, value_parser = finite_f32, default_value_t = Params::default().spacing)]
+    pub spacing: f32,
+    /// Swimming speed v (um/s).
+    #[arg(long, value_parser = finite_f32, default_value_t = Params::default().speed)]
+    pub speed: f32,
+    /// Time step dt (s).
+    #[arg(long, value_parser = finite_f32, default_value_t = Params::default().dt)]
+    pub dt: f32,
+    /// Hydrodynamic coefficient in rho_i = min(cap, sum c / r_ij^2) (um^2).
+    #[arg(long, value_parser = finite_f32, default_value_t = Params::default().hyd_coeff)]
+    pub hyd_coeff: f32,
+    /// Cap of the hydrodynamic weight rho_i.
+    #[arg(long, value_parser = finite_f32, default_value_t = Params::default().rho_cap)]
+    pub rho_cap: f32,
+    /// Terminate when the swarm's mean is farther than this from the target (um).
+    #[arg(long, value_parser = finite_f32, default_value_t = Params::default().max_distance)]
+    pub max_distance: f32,
+    /// Truncate episodes after this many steps.
+    #[arg(long, default_value_t = Params::default().max_steps)]
+    pub max_steps: u32,
+}
+
+impl Default for PhysicsOptions {
+    fn default() -> Self {
+        Params::default().into()
+    }
+}
+
+impl From<Params> for PhysicsOptions {
+    fn from(p: Params) -> Self {
+        let Params {
+            spacing,
+            speed,
+            dt,
+            hyd_coeff,
+            rho_cap,
+            max_distance,
+            max_steps,
+        } = p;
+        PhysicsOptions {
+            spacing,
+            speed,
+            dt,
+            hyd_coeff,
+            rho_cap,
+            max_distance,
+            max_steps,
+        }
+    }
+}
+
+impl From<PhysicsOptions> for Params {
+    fn from(p: PhysicsOptions) -> Self {
+        let PhysicsOptions {
+            spacing,
+            speed,
+            dt,
+            hyd_coeff,
+            rho_cap,
+            max_distance,
+            max_steps,
+        } = p;
+        Params {
+            spacing,
+            speed,
+            dt,
+            hyd_coeff,
+            rho_cap,
+            max_distance,
+            max_steps,
+        }
+    }
+}
+
+/// The target rule and the curriculum. Unset options keep the preset's values; options
+/// of the other kind of target (fixed vs random) are an error.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Args, Serialize, Deserialize)]
+#[command(next_help_heading = "Target and curriculum")]
+pub struct TargetOptions {
+    /// Fixed target centre x (um) [default: the preset's, 10.56; fixed-target presets only].
+    #[arg(long, value_parser = finite_f32)]
+    pub target_x: Option<f32>,
+    /// Fixed target centre y (um) [default: the preset's, 41.63; fixed-target presets only].
+    #[arg(long, value_parser = finite_f32)]
+    pub target_y: Option<f32>,
+    /// Fixed target radius (um) [default: the preset's, 9.36; fixed-target presets only].
+    #[arg(long, value_parser = finite_f32)]
+    pub target_r: Option<f32>,
+    /// Random target: half-width of the square the centre is drawn from (um) [default: 100;
+    /// random-target presets without curriculum only].
+    #[arg(long, value_parser = finite_f32)]
+    pub half_width: Option<f32>,
+    /// Random target: smallest radius (um) [default: 5].
+    #[arg(long, value_parser = finite_f32)]
+    pub r_min: Option<f32>,
+    /// Random target: largest radius (um) [default: 20].
+    #[arg(long, value_parser = finite_f32)]
+    pub r_max: Option<f32>,
+    /// Curriculum: starting half-width d_s (um) [default: 20; env-2-omc only].
+    #[arg(long, value_parser = finite_f32)]
+    pub d_s: Option<f32>,
+    /// Curriculum: final half-width d_f (um) [default: 100; env-2-omc only].
+    #[arg(long, value_parser = finite_f32)]
+    pub d_f: Option<f32>,
+    /// Curriculum: decay constant t_d in episodes [default: the preset's, 1000, or 2000 for
+    /// 25 swimmers and more; env-2-omc only].
+    #[arg(long, value_parser = finite_f32)]
+    pub t_d: Option<f32>,
+}
+
+/// Everything about a run's environments that is not the preset or the swarm size.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Args, Serialize, Deserialize)]
+pub struct EnvOptions {
+    /// Observation encoding instead of the preset's.
+    #[arg(long, value_enum, help_heading = "Environment")]
+    pub encoding: Option<EncodingName>,
+    /// Distance-based reward shaping coefficient c (0 = the paper's reward): the learner
+    /// also gets c * (Phi(s') - Phi(s)), Phi = minus the mean distance (um) of the free
+    /// swimmers to the target disc. Episodic returns stay swimmers absorbed.
+    #[arg(long, value_parser = finite_f32, default_value_t = 0.0, help_heading = "Environment")]
+    pub shaping: f32,
+    /// Physical constants.
+    #[command(flatten)]
+    pub physics: PhysicsOptions,
+    /// Target and curriculum.
+    #[command(flatten)]
+    pub target: TargetOptions,
+}
+
+/// An environment option that does not fit the preset, or is out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OptionError {
+    /// The option is out of range or does not apply.
+    #[error("{option} {why}")]
+    Invalid {
+        /// The option, as spelt on the command line.
+        option: &'static str,
+        /// What is wrong with it.
+        why: String,
+    },
+    /// The curriculum's constants are out of range.
+    #[error("bad curriculum: {0}")]
+    Curriculum(SimError),
+    /// The simulator rejects the environment.
+    #[error("bad environment configuration: {0}")]
+    Env(SimError),
+}
+
+fn invalid(option: &'static str, why: String) -> OptionError {
+    OptionError::Invalid { option, why }
+}
+
+/// The environment and curriculum of `preset` with `swimmers` swimmers and `options`,
+/// checked: every range here, and the simulator's own checks.
+pub fn env_config(
+    preset: Preset,
+    swimmers: usize,
+    options: &EnvOptions,
+) -> Result<(EnvConfig, Option<Curriculum>), OptionError> {
+    let mut env = EnvConfig::preset(preset, swimmers);
+    let mut curriculum = curriculum_for(preset, swimmers);
+    if !(options.shaping >= 0.0) {
+        return Err(invalid(
+            "--shaping",
+            format!("must be non-negative, got {}", options.shaping),
+        ));
+    }
+    if let Some(e) = options.encoding {
+        env.encoding = e.into();
+    }
+    env.params = options.physics.into();
+    let t = &options.target;
+    match &mut env.target {
+        TargetRule::Fixed(target) => {
+            let random = [
+                ("--half-width", t.half_width),
+                ("--r-min", t.r_min),
+                ("--r-max", t.r_max),
+            ];
+            if let Some((flag, _)) = random.iter().find(|(_, v)| v.is_some()) {
+                return Err(invalid(
+                    flag,
+                    format!(
+                        "applies to random-target presets; {} has a fixed target (use --target-x/-y/-r)",
+                        preset.name()
+                    ),
+                ));
+            }
+            *target = Target {
+                x: t.target_x.unwrap_or(target.x),
+                y: t.target_y.unwrap_or(target.y),
+                r: t.target_r.unwrap_or(target.r),
+            };
+            if target.r <= 0.0 {
+                return Err(invalid(
+                    "--target-r",
+                    format!("must be positive, got {}", target.r),
+                ));
+            }
+        }
+        TargetRule::Random {
+            half_width,
+            r_min,
+            r_max,
+        } => {
+            let fixed = [
+                ("--target-x", t.target_x),
+                ("--target-y", t.target_y),
+                ("--target-r", t.target_r),
+            ];
+            if let Some((flag, _)) = fixed.iter().find(|(_, v)| v.is_some()) {
+                return Err(invalid(
+                    flag,
+                    format!(
+                        "applies to fixed-target presets; {} draws a random target (use --half-width/--r-min/--r-max)",
+                        preset.name()
+                    ),
+                ));
+            }
+            *r_min = t.r_min.unwrap_or(*r_min);
+            *r_max = t.r_max.unwrap_or(*r_max);
+            if *r_min <= 0.0 {
+                return Err(invalid("--r-min", format!("must be positive, got {r_min}")));
+            }
+            if *r_max < *r_min {
+                return Err(invalid(
+                    "--r-max",
+                    format!("({r_max}) must be at least --r-min ({r_min})"),
+                ));
+            }
+            if let Some(w) = t.half_width {
+                if curriculum.is_some() {
+                    return Err(invalid(
+                        "--half-width",
+                        format!(
+                            "is set by the curriculum in {}; use --d-s/--d-f/--t-d",
+                            preset.name()
+                        ),
+                    ));
+                }
+                *half_width = w;
+            }
+        }
+    }
+    match &mut curriculum {
+        Some(c) => {
+            *c = Curriculum {
+                d_s: t.d_s.unwrap_or(c.d_s),
+                d_f: t.d_f.unwrap_or(c.d_f),
+                t_d: t.t_d.unwrap_or(c.t_d),
+            };
+            c.validate().map_err(OptionError::Curriculum)?;
+            if let TargetRule::Random { half_width, .. } = &mut env.target {
+                *half_width = c.half_width(0);
+            }
+        }
+        None => {
+            let cur = [("--d-s", t.d_s), ("--d-f", t.d_f), ("--t-d", t.t_d)];
+            if let Some((flag, _)) = cur.iter().find(|(_, v)| v.is_some()) {
+                return Err(invalid(
+                    flag,
+                    "applies to the curriculum preset env-2-omc only".into(),
+                ));
+            }
+        }
+    }
+    env.validate().map_err(OptionError::Env)?;
+    Ok((env, curriculum))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_match_sim() {
+        for p in Preset::ALL {
+            assert_eq!(PresetName::from(p).preset(), p);
+            let v = PresetName::from(p).to_possible_value().unwrap();
+            assert_eq!(v.get_name(), p.name());
+        }
+        for e in EncodingName::value_variants() {
+            let v = e.to_possible_value().unwrap();
+            assert_eq!(v.get_name(), Encoding::from(*e).name());
+        }
+        assert_eq!(PhysicsOptions::default(), Params::default().into());
+    }
+
+    #[test]
+    fn the_curriculum_follows_the_swarm_size() {
+        let t_d = |n| curriculum_for(Preset::Env2Omc, n).map(|c| c.t_d);
+        assert_eq!(t_d(16), Some(1000.0));
+        assert_eq!(t_d(25), Some(2000.0));
+        assert_eq!(curriculum_for(Preset::Env2, 25), None);
+        let (_, c) = env_config(Preset::Env2Omc, 25, &EnvOptions::default()).unwrap();
+        assert_eq!(c.map(|c| c.t_d), Some(2000.0));
+    }
+}

@@ -1,0 +1,169 @@
+//! What a run is configured with, as values: [`RunSpec`] (the cell: preset, swarm size,
+//! algorithm, and every option in [`RunOptions`]) becomes the stored [`RunConfig`] in
+//! one checked step, [`RunConfig::new`].
+//!
+//! Why values and not the command line: `trainer train` parses a [`RunSpec`] (every
+//! type here derives `clap::Args`, each setting declared once with its default and its
+//! doc), and `trainer table` builds one per cell from the sweep-wide [`RunOptions`];
+//! neither re-parses argv, and the core never sees it.
+
+use clap::Args;
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::FORMAT_VERSION;
+use crate::algo::config::{Algo, AlgoConfig, RpoConfig, TrainConfig};
+use crate::algo::error::TrainError;
+use crate::algo::trainer::Trainer;
+use crate::env::options::{env_config, EnvOptions, OptionError, PresetName};
+
+/// Everything that defines a run, stored in `config.json` and in every checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// Version of the trainer that started the run.
+    pub trainer_version: String,
+    /// Checkpoint format version ([`FORMAT_VERSION`]).
+    pub checkpoint_format: u32,
+    /// Run name (the default directory name).
+    pub name: String,
+    /// The preset the run started from.
+    pub preset: PresetName,
+    /// Number of swimmers.
+    pub swimmers: usize,
+    /// Checkpoint every this many iterations.
+    pub checkpoint_every: u64,
+    /// Evaluation episodes for the exported controller at the end.
+    pub eval_episodes: u32,
+    /// Algorithm, hyperparameters (seed included), environment and curriculum.
+    pub train: TrainConfig,
+}
+
+/// Every option of a run besides its cell: what `trainer train` takes after the preset,
+/// swarm size and algorithm, and what `trainer table` gives every run of a sweep.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+pub struct RunOptions {
+    /// Hyperparameters (RPO's alpha applies to --algo rpo only).
+    #[command(flatten)]
+    pub hyper: RpoConfig,
+    /// Observations, reward shaping, physics, target and curriculum.
+    #[command(flatten)]
+    pub env: EnvOptions,
+    /// Write a checkpoint (and refresh the metrics files) every this many iterations, and at the end
+    /// (one checkpoint of a 1M-step env-0 run costs ~20 ms, mostly fsync and the metrics rewrite;
+    /// every 50 iterations keeps that near 1% of the run).
+    #[arg(long, default_value_t = 50, help_heading = "Run")]
+    pub checkpoint_every: u64,
+    /// Deterministic evaluation episodes at the end (the exported controller's metadata; and
+    /// `trainer table`'s evaluation of each run).
+    #[arg(long, default_value_t = 100, help_heading = "Run")]
+    pub eval_episodes: u32,
+}
+
+/// A run to start: its cell and its options.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// Environment preset (a row of the paper's Table 1).
+    #[arg(long, value_enum, default_value_t = PresetName::Env0)]
+    pub preset: PresetName,
+    /// Number of swimmers (1..=64).
+    #[arg(long, default_value_t = 4)]
+    pub swimmers: usize,
+    /// Learning algorithm.
+    #[arg(long, value_enum, default_value_t = Algo::Ppo)]
+    pub algo: Algo,
+    /// Everything else.
+    #[command(flatten)]
+    pub options: RunOptions,
+}
+
+/// Why a run's configuration is not usable; each names the option at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// An option is out of range or does not apply.
+    #[error("{option} {why}")]
+    Invalid {
+        /// The option, as spelt on the command line.
+        option: &'static str,
+        /// What is wrong with it.
+        why: String,
+    },
+    /// An environment option.
+    #[error(transparent)]
+    Env(#[from] OptionError),
+    /// The trainer rejects the configuration (hyperparameter ranges, a fixed target
+    /// over a swimmer).
+    #[error("bad training configuration: {0}")]
+    Train(#[from] TrainError),
+}
+
+impl RunConfig {
+    /// Builds and validates the configuration of `spec`. Every range is checked here (the
+    /// trainer and the simulator are asked too), before any file is written.
+    pub fn new(spec: &RunSpec) -> Result<RunConfig, ConfigError> {
+        let RunSpec {
+            preset,
+            swimmers,
+            algo,
+            options,
+        } = spec;
+        let invalid = |option, why: String| Err(ConfigError::Invalid { option, why });
+        if *swimmers == 0 {
+            return invalid("--swimmers", "must be at least 1, got 0".into());
+        }
+        if *swimmers > sim::MAX_SWIMMERS {
+            return invalid(
+                "--swimmers",
+                format!("must be at most {}, got {swimmers}", sim::MAX_SWIMMERS),
+            );
+        }
+        if options.checkpoint_every == 0 {
+            return invalid("--checkpoint-every", "must be at least 1".into());
+        }
+        let mut hyper = options.hyper.clone();
+        if hyper.ppo.num_envs.is_none() {
+            hyper.ppo.num_envs = Some(preset.preset().num_envs());
+        }
+        let algo_config = match algo {
+            Algo::Rpo => AlgoConfig::Rpo(hyper),
+            Algo::Ppo => {
+                if hyper.rpo_alpha != RpoConfig::DEFAULT.rpo_alpha {
+                    return invalid("--rpo-alpha", "applies to --algo rpo only".into());
+                }
+                AlgoConfig::Ppo(hyper.ppo)
+            }
+        };
+        let (env, curriculum) = env_config(preset.preset(), *swimmers, &options.env)?;
+        let train = TrainConfig {
+            algo: algo_config,
+            env,
+            curriculum,
+            shaping: options.env.shaping,
+        };
+        // The trainer's own checks (hyperparameter ranges, a fixed target over a swimmer).
+        Trainer::new(train.clone())?;
+        Ok(RunConfig {
+            trainer_version: env!("CARGO_PKG_VERSION").to_string(),
+            checkpoint_format: FORMAT_VERSION,
+            name: run_name(*preset, *swimmers, *algo, train.algo.ppo().seed),
+            preset: *preset,
+            swimmers: *swimmers,
+            checkpoint_every: options.checkpoint_every,
+            eval_episodes: options.eval_episodes,
+            train,
+        })
+    }
+
+    /// The algorithm.
+    pub fn algo(&self) -> Algo {
+        self.train.algo.algo()
+    }
+
+    /// The run's seed.
+    pub fn seed(&self) -> u64 {
+        self.train.algo.ppo().seed
+    }
+}
+
+/// The default run name: `<preset>-n<swimmers>-<algo>-s<seed>`.
+pub fn run_name(preset: PresetName, swimmers: usize, algo: Algo, seed: u64) -> String {
+    format!("{}-n{swimmers}-{}-s{seed}", preset.name(), algo.name())
+}
