@@ -52,10 +52,9 @@ fn main() {
             last_returns.extend(s.episodes.iter().map(|e| e.record.ret));
         }
         let secs = t0.elapsed().as_secs_f64();
-        let cpu = match (c0, cpu_ns()) {
-            (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
-            _ => secs,
-        };
+        let cpu = c0
+            .zip(cpu_ns())
+            .map_or(secs, |(a, b)| (b - a) as f64 * 1e-9);
         let rate = trainer.global_step() as f64 / secs;
         let cpu_rate = trainer.global_step() as f64 / cpu;
         let tail = &last_returns[last_returns.len().saturating_sub(100)..];

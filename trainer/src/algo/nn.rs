@@ -300,11 +300,7 @@ fn transpose_into(m: &[f32], rows: usize, cols: usize, out: &mut Vec<f32>) {
 static ZERO_BIAS: [f32; HIDDEN] = [0.0; HIDDEN];
 
 fn slot(input: usize, output: usize, layer: usize) -> LayerSlot {
-    let (rows, cols) = match layer {
-        0 => (HIDDEN, input),
-        1 => (HIDDEN, HIDDEN),
-        _ => (output, HIDDEN),
-    };
+    let (rows, cols) = slot_shape(input, output, layer);
     let mut w = 0;
     for l in 0..layer {
         let prev = slot_shape(input, output, l);
@@ -318,11 +314,15 @@ fn slot(input: usize, output: usize, layer: usize) -> LayerSlot {
     }
 }
 
+/// `(rows, cols)` of layer 0 (input to hidden), 1 (hidden to hidden) or 2 and above
+/// (hidden to output).
 fn slot_shape(input: usize, output: usize, layer: usize) -> (usize, usize) {
-    match layer {
-        0 => (HIDDEN, input),
-        1 => (HIDDEN, HIDDEN),
-        _ => (output, HIDDEN),
+    if layer == 0 {
+        (HIDDEN, input)
+    } else if layer == 1 {
+        (HIDDEN, HIDDEN)
+    } else {
+        (output, HIDDEN)
     }
 }
 

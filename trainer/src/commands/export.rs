@@ -164,10 +164,10 @@ pub fn export_checkpoint(
 
 /// Registers the policy in the `mod.rs` beside `out`, if there is one; idempotent.
 fn register(out: &Path, meta: &PolicyMeta<'_>) -> Result<Option<PathBuf>> {
-    let dir = match out.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
+    let dir = out
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let mod_path = dir.join("mod.rs");
     if !mod_path.exists() {
         return Ok(None);

@@ -52,10 +52,10 @@ pub fn remove_stale_temporaries(dir: &Path) -> Result<usize> {
 }
 
 fn write_replace(path: &Path, contents: &[u8], durable: bool) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let name = path
         .file_name()
         .with_context(|| format!("{} is not a file path", path.display()))?
