@@ -158,7 +158,7 @@ fn check_files_whole(dir: &Path, kill: usize) -> u64 {
         lines
     };
     let metrics = whole_csv(METRICS_FILE);
-    let expected = metrics_csv(&ck.iterations);
+    let expected = metrics_csv(&ck.iterations).unwrap();
     let expected: Vec<&str> = expected.lines().collect();
     let rows = metrics.len() - 1;
     let done = ck.iterations.len();

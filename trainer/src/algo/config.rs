@@ -228,9 +228,11 @@ impl Default for RpoConfig {
 }
 
 /// Which algorithm, without its hyperparameters.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "lowercase")]
 pub enum Algo {
     /// Proximal policy optimisation.
+    #[default]
     Ppo,
     /// Robust policy optimisation.
     Rpo,

@@ -106,10 +106,10 @@ impl Scenario {
     /// Parses and validates a scenario from JSON text.
     ///
     /// ```
-    /// let s = trainer::simulate::Scenario::parse(
+    /// let s = trainer::commands::simulate::Scenario::parse(
     ///     r#"{"swimmers": [[0, 0, 0]], "target": [5, 0, 1], "actions": [0]}"#).unwrap();
     /// assert_eq!(s.state.len(), 1);
-    /// assert!(trainer::simulate::Scenario::parse(r#"{"swimmers": []}"#).is_err());
+    /// assert!(trainer::commands::simulate::Scenario::parse(r#"{"swimmers": []}"#).is_err());
     /// ```
     pub fn parse(text: &str) -> Result<Scenario> {
         let raw: RawScenario = serde_json::from_str(text).context("malformed scenario JSON")?;

@@ -28,6 +28,7 @@ use crate::env::options::PresetName;
 use crate::rundir::atomic::write_atomic;
 use crate::rundir::checkpoint::Checkpoint;
 use crate::rundir::config::{RunOptions, RunSpec};
+use crate::rundir::metrics::{csv_float, csv_one_decimal, from_csv, to_csv};
 
 /// One cell of Table 1.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -158,6 +159,45 @@ pub struct SweepSettings {
     /// Wall time of every invocation that trained, added up (s).
     #[serde(default)]
     pub wall_seconds: f64,
+}
+
+/// One row of `runs.csv`: a finished run of a cell.
+#[derive(Debug, Clone, Default, Serialize)]
+struct RunsRow {
+    preset: PresetName,
+    swimmers: usize,
+    algo: Algo,
+    seed: u64,
+    #[serde(with = "csv_float")]
+    paper: f64,
+    #[serde(with = "csv_float")]
+    return_last100: f64,
+    #[serde(with = "csv_float")]
+    eval_absorbed: f64,
+    #[serde(with = "csv_float")]
+    eval_success: f64,
+    #[serde(with = "csv_float")]
+    baseline_absorbed: f64,
+    #[serde(with = "csv_float")]
+    baseline_success: f64,
+    steps: u64,
+    #[serde(with = "csv_one_decimal")]
+    train_seconds: f64,
+}
+
+/// One point of a learning curve: a row of `curves/<cell>.csv` (with the seed's rank),
+/// or the columns of an `episodes.csv` row it is read from (without).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+struct CurveRow {
+    /// 1 for the cell's first seed with episodes, 2 for the next...
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    seed: Option<usize>,
+    #[serde(with = "csv_float")]
+    global_step: f64,
+    #[serde(rename = "return", with = "csv_float")]
+    ret: f64,
+    #[serde(with = "csv_float")]
+    length: f64,
 }
 
 /// The finished runs of `cell` in the sweep folder `out`.
@@ -499,27 +539,23 @@ fn write_outputs(
         md,
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |{best_rule}"
     );
-    let mut csv = String::from("preset,swimmers,algo,seed,paper,return_last100,eval_absorbed,eval_success,baseline_absorbed,baseline_success,steps,train_seconds\n");
+    let mut csv_rows: Vec<RunsRow> = Vec::new();
     for (c, cell) in cells.iter().enumerate() {
         let runs: Vec<&RunResult> = results.range((c, 0)..(c + 1, 0)).map(|(_, r)| r).collect();
-        for r in &runs {
-            let _ = writeln!(
-                csv,
-                "{},{},{},{},{},{},{},{},{},{},{},{:.1}",
-                cell.preset,
-                cell.swimmers,
-                cell.algo,
-                r.seed,
-                cell.paper,
-                r.return_last100,
-                r.eval_absorbed,
-                r.eval_success,
-                r.baseline_absorbed,
-                r.baseline_success,
-                r.steps,
-                r.train_seconds
-            );
-        }
+        csv_rows.extend(runs.iter().map(|r| RunsRow {
+            preset: cell.preset,
+            swimmers: cell.swimmers,
+            algo: cell.algo,
+            seed: r.seed,
+            paper: cell.paper,
+            return_last100: r.return_last100,
+            eval_absorbed: r.eval_absorbed,
+            eval_success: r.eval_success,
+            baseline_absorbed: r.baseline_absorbed,
+            baseline_success: r.baseline_success,
+            steps: r.steps,
+            train_seconds: r.train_seconds,
+        }));
         if runs.is_empty() {
             let _ = writeln!(
                 md,
@@ -593,6 +629,7 @@ fn write_outputs(
         }
     }
     let md_path = opts.out.join("table1.md");
+    let csv = to_csv(&csv_rows).context("cannot encode runs.csv")?;
     write_atomic(&opts.out.join("runs.csv"), csv.as_bytes())?;
     write_atomic(&md_path, md.as_bytes())?;
     Ok(md_path)
@@ -618,21 +655,12 @@ fn cell_episodes(opts: &TableOptions, cell: &Cell) -> Vec<Vec<(f64, f64, f64)>> 
         .collect()
 }
 
-/// `(global_step, return, length)` of every row of an `episodes.csv`
-/// (columns `episode,global_step,iteration,env,return,length`); rows that do
-/// not parse are skipped.
+/// `(global_step, return, length)` of every row of an `episodes.csv`, read by column
+/// name ([`crate::rundir::metrics::EpisodeRow`]'s); rows that do not parse are skipped.
 fn parse_episodes_csv(text: &str) -> Vec<(f64, f64, f64)> {
-    text.lines()
-        .skip(1)
-        .filter_map(|line| {
-            let f: Vec<&str> = line.split(',').collect();
-            match (f.get(1), f.get(4), f.get(5)) {
-                (Some(g), Some(r), Some(l)) => {
-                    Some((g.parse().ok()?, r.parse().ok()?, l.parse().ok()?))
-                }
-                _ => None,
-            }
-        })
+    from_csv::<CurveRow>(text)
+        .into_iter()
+        .map(|r| (r.global_step, r.ret, r.length))
         .collect()
 }
 
@@ -680,12 +708,19 @@ fn write_curves_and_figures(opts: &TableOptions, cells: &[Cell]) -> Result<()> {
         if seeds.is_empty() {
             continue;
         }
-        let mut csv = String::from("seed,global_step,return,length\n");
-        for (k, eps) in seeds.iter().enumerate() {
-            for e in eps {
-                let _ = writeln!(csv, "{},{},{},{}", k + 1, e.0, e.1, e.2);
-            }
-        }
+        let rows: Vec<CurveRow> = seeds
+            .iter()
+            .enumerate()
+            .flat_map(|(k, eps)| {
+                eps.iter().map(move |e| CurveRow {
+                    seed: Some(k + 1),
+                    global_step: e.0,
+                    ret: e.1,
+                    length: e.2,
+                })
+            })
+            .collect();
+        let csv = to_csv(&rows).context("cannot encode a learning curve")?;
         write_atomic(
             &curves_dir.join(format!("{}.csv", cell.run_name(0).trim_end_matches("-s0"))),
             csv.as_bytes(),

@@ -34,9 +34,10 @@ pub fn finite_f64(s: &str) -> Result<f64, String> {
 
 /// A row of the paper's Table 1 ([`sim::Preset`]), as the command line and the run
 /// files spell it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, ValueEnum, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, ValueEnum, Serialize, Deserialize)]
 pub enum PresetName {
     /// Fixed target, full state.
+    #[default]
     #[value(name = "env-0")]
     #[serde(rename = "env-0")]
     Env0,

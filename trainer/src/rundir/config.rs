@@ -62,13 +62,13 @@ pub struct RunOptions {
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
 pub struct RunSpec {
     /// Environment preset (a row of the paper's Table 1).
-    #[arg(long, value_enum, default_value_t = PresetName::Env0)]
+    #[arg(long, value_enum, default_value_t)]
     pub preset: PresetName,
     /// Number of swimmers (1..=64).
     #[arg(long, default_value_t = 4)]
     pub swimmers: usize,
     /// Learning algorithm.
-    #[arg(long, value_enum, default_value_t = Algo::Ppo)]
+    #[arg(long, value_enum, default_value_t)]
     pub algo: Algo,
     /// Everything else.
     #[command(flatten)]

@@ -2,10 +2,9 @@
 //! training episode (`episodes.csv`). The checkpoint holds every row; the CSV files are
 //! rebuilt from it at each checkpoint, so they always agree with it.
 
-use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::atomic::write_replace_fast;
@@ -13,8 +12,9 @@ use super::checkpoint::Checkpoint;
 use super::{EPISODES_FILE, METRICS_FILE, RETURN_WINDOW};
 use crate::algo::trainer::IterationStats;
 
-/// One row of `metrics.csv`: what one iteration did.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One row of `metrics.csv`: what one iteration did. The CSV header is the field names;
+/// non-finite floats are written as empty fields.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct IterationRow {
     /// Iteration (from 1).
     pub iteration: u64,
@@ -25,33 +25,45 @@ pub struct IterationRow {
     /// Episodes finished in this iteration.
     pub episodes: u32,
     /// Mean return of the episodes of this iteration (NaN when none; written empty).
+    #[serde(with = "csv_float")]
     pub mean_return: f32,
     /// Mean length of the episodes of this iteration (NaN when none).
+    #[serde(with = "csv_float")]
     pub mean_length: f32,
     /// Mean return of the last 100 finished episodes (NaN before the first).
+    #[serde(with = "csv_float")]
     pub return_last100: f32,
     /// Learning rate used.
+    #[serde(with = "csv_float")]
     pub learning_rate: f64,
     /// Clipped surrogate loss (last minibatch).
+    #[serde(with = "csv_float")]
     pub policy_loss: f32,
     /// Value loss (last minibatch).
+    #[serde(with = "csv_float")]
     pub value_loss: f32,
     /// Entropy.
+    #[serde(with = "csv_float")]
     pub entropy: f32,
     /// `mean(-log ratio)`.
+    #[serde(with = "csv_float")]
     pub old_approx_kl: f32,
     /// `mean((ratio - 1) - log ratio)`.
+    #[serde(with = "csv_float")]
     pub approx_kl: f32,
     /// Clip fraction.
+    #[serde(with = "csv_float")]
     pub clipfrac: f32,
     /// Explained variance of the value function.
+    #[serde(with = "csv_float")]
     pub explained_variance: f64,
-    /// Steps per second of the iteration.
+    /// Steps per second of the iteration (one decimal in the CSV).
+    #[serde(with = "csv_one_decimal")]
     pub steps_per_second: f64,
 }
 
 /// One row of `episodes.csv`: a finished training episode.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRow {
     /// Episodes finished before this one (from 0).
     pub episode: u64,
@@ -62,9 +74,108 @@ pub struct EpisodeRow {
     /// Parallel environment that ran it.
     pub env: usize,
     /// Undiscounted return: swimmers absorbed.
+    #[serde(rename = "return", with = "csv_float")]
     pub ret: f32,
     /// Steps.
     pub length: u32,
+}
+
+/// Floats in a CSV file as their shortest decimal (`Display`, as the files have always
+/// been written: `3`, not `3.0`), a non-finite value as an empty field, which reads
+/// back as NaN. Formats that are not human-readable (postcard, in the checkpoint) get
+/// the raw value, every bit kept.
+pub mod csv_float {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// A float the CSV way (see the module).
+    pub trait Float:
+        Copy + std::fmt::Display + serde::Serialize + for<'de> Deserialize<'de>
+    {
+        /// NaN, for an empty field.
+        const NAN: Self;
+        /// Not NaN or infinite.
+        fn finite(self) -> bool;
+    }
+    impl Float for f32 {
+        const NAN: Self = f32::NAN;
+        fn finite(self) -> bool {
+            self.is_finite()
+        }
+    }
+    impl Float for f64 {
+        const NAN: Self = f64::NAN;
+        fn finite(self) -> bool {
+            self.is_finite()
+        }
+    }
+
+    /// Writes `v`.
+    pub fn serialize<T: Float, S: Serializer>(v: &T, s: S) -> Result<S::Ok, S::Error> {
+        if !s.is_human_readable() {
+            v.serialize(s)
+        } else if v.finite() {
+            s.collect_str(v)
+        } else {
+            s.serialize_str("")
+        }
+    }
+
+    /// Reads a value written by [`serialize`].
+    pub fn deserialize<'de, T: Float, D: Deserializer<'de>>(d: D) -> Result<T, D::Error> {
+        if d.is_human_readable() {
+            Ok(Option::<T>::deserialize(d)?.unwrap_or(T::NAN))
+        } else {
+            T::deserialize(d)
+        }
+    }
+}
+
+/// A float in a CSV file with one decimal (`{:.1}`); the raw value elsewhere.
+pub mod csv_one_decimal {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Writes `v`.
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if s.is_human_readable() {
+            s.collect_str(&format_args!("{v:.1}"))
+        } else {
+            s.serialize_f64(*v)
+        }
+    }
+
+    /// Reads a value written by [`serialize`].
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        f64::deserialize(d)
+    }
+}
+
+/// The CSV text of `rows`, the header from the row type's field names (written even
+/// when there is no row).
+pub fn to_csv<T: Serialize + Default>(rows: &[T]) -> Result<String, csv::Error> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    if rows.is_empty() {
+        // The header alone: the field names of a row, without the row.
+        let mut probe = csv::Writer::from_writer(Vec::new());
+        probe.serialize(T::default())?;
+        let bytes = probe.into_inner().map_err(|e| e.into_error())?;
+        let header = bytes.split_inclusive(|&b| b == b'\n').next().unwrap_or(&[]);
+        return Ok(String::from_utf8_lossy(header).into_owned());
+    }
+    for r in rows {
+        w.serialize(r)?;
+    }
+    let bytes = w.into_inner().map_err(|e| e.into_error())?;
+    Ok(String::from_utf8_lossy(&bytes).into_owned())
+}
+
+/// The rows of a CSV text, read by column name; rows that do not parse are skipped.
+pub fn from_csv<T: serde::de::DeserializeOwned>(text: &str) -> Vec<T> {
+    csv::ReaderBuilder::new()
+        .flexible(true)
+        .from_reader(text.as_bytes())
+        .into_deserialize()
+        .filter_map(Result::ok)
+        .collect()
 }
 
 /// Mean return of the last [`RETURN_WINDOW`] episodes (NaN before any).
@@ -77,78 +188,22 @@ pub fn last_mean(episodes: &[EpisodeRow]) -> f32 {
     (tail.iter().map(|e| e.ret as f64).sum::<f64>() / tail.len() as f64) as f32
 }
 
-fn csv_f32(out: &mut String, v: f32) {
-    if v.is_finite() {
-        let _ = write!(out, "{v}");
-    }
-}
-
-fn csv_f64(out: &mut String, v: f64) {
-    if v.is_finite() {
-        let _ = write!(out, "{v}");
-    }
-}
-
 /// The text of `metrics.csv`.
-pub fn metrics_csv(rows: &[IterationRow]) -> String {
-    let mut s = String::from(
-        "iteration,global_step,episodes_total,episodes,mean_return,mean_length,return_last100,\
-         learning_rate,policy_loss,value_loss,entropy,old_approx_kl,approx_kl,clipfrac,\
-         explained_variance,steps_per_second\n",
-    );
-    for r in rows {
-        let _ = write!(
-            s,
-            "{},{},{},{},",
-            r.iteration, r.global_step, r.episodes_total, r.episodes
-        );
-        for v in [r.mean_return, r.mean_length, r.return_last100] {
-            csv_f32(&mut s, v);
-            s.push(',');
-        }
-        csv_f64(&mut s, r.learning_rate);
-        s.push(',');
-        for v in [
-            r.policy_loss,
-            r.value_loss,
-            r.entropy,
-            r.old_approx_kl,
-            r.approx_kl,
-            r.clipfrac,
-        ] {
-            csv_f32(&mut s, v);
-            s.push(',');
-        }
-        csv_f64(&mut s, r.explained_variance);
-        s.push(',');
-        let _ = writeln!(s, "{:.1}", r.steps_per_second);
-    }
-    s
+pub fn metrics_csv(rows: &[IterationRow]) -> Result<String, csv::Error> {
+    to_csv(rows)
 }
 
 /// The text of `episodes.csv`.
-pub fn episodes_csv(rows: &[EpisodeRow]) -> String {
-    let mut s = String::from("episode,global_step,iteration,env,return,length\n");
-    for e in rows {
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{}",
-            e.episode, e.global_step, e.iteration, e.env, e.ret, e.length
-        );
-    }
-    s
+pub fn episodes_csv(rows: &[EpisodeRow]) -> Result<String, csv::Error> {
+    to_csv(rows)
 }
 
 /// Rewrites `metrics.csv` and `episodes.csv` from the checkpoint's rows.
 pub fn write_metrics(dir: &Path, ck: &Checkpoint) -> Result<()> {
-    write_replace_fast(
-        &dir.join(METRICS_FILE),
-        metrics_csv(&ck.iterations).as_bytes(),
-    )?;
-    write_replace_fast(
-        &dir.join(EPISODES_FILE),
-        episodes_csv(&ck.episodes).as_bytes(),
-    )
+    let metrics = metrics_csv(&ck.iterations).context("cannot encode metrics.csv")?;
+    write_replace_fast(&dir.join(METRICS_FILE), metrics.as_bytes())?;
+    let episodes = episodes_csv(&ck.episodes).context("cannot encode episodes.csv")?;
+    write_replace_fast(&dir.join(EPISODES_FILE), episodes.as_bytes())
 }
 
 /// The row of an iteration, from its statistics and every episode so far (the
