@@ -6,13 +6,16 @@
 //! by the same code as `trainer train`. A run that is complete and evaluated is
 //! not trained again, and a stopped one continues from its last checkpoint, so
 //! an interrupted sweep picks up where it stopped. Runs are spread over `--jobs`
-//! threads, one run per thread (each run itself is single-threaded, so a run's
-//! result does not depend on how many run beside it).
+//! threads (a rayon pool), one run per thread (each run itself is single-threaded, so a
+//! run's result does not depend on how many run beside it); every output is written in
+//! the table's order, whatever order the runs finish in.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::iter::{ParallelBridge, ParallelIterator};
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -390,46 +393,50 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
             bar.println(line)
         }
     };
-    let next = AtomicUsize::new(0);
     let trained = AtomicUsize::new(0);
     let results: Mutex<BTreeMap<(usize, u64), RunResult>> = Mutex::new(BTreeMap::new());
-    let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
-    std::thread::scope(|scope| {
-        for _ in 0..opts.jobs.min(jobs.len()) {
-            scope.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::SeqCst);
-                let Some(&(c, seed)) = jobs.get(k) else { break };
-                let cell = &cells[c];
-                bar.set_message(cell.run_name(seed));
-                match run_one(cell, seed, opts) {
-                    Ok((r, did_train)) => {
-                        if did_train {
-                            trained.fetch_add(1, Ordering::SeqCst);
-                        }
-                        say(format!(
-                            "{:<28} return {:5.2}  eval {:5.2} ({:3.0}% all)  {:.0} s",
-                            r.run,
-                            r.return_last100,
-                            r.eval_absorbed,
-                            100.0 * r.eval_success,
-                            r.train_seconds
-                        ));
-                        results.lock().map(|mut m| m.insert((c, seed), r)).ok();
+    // Keyed like the results, so that the report lists failures in the table's order.
+    let errors: Mutex<BTreeMap<(usize, u64), String>> = Mutex::new(BTreeMap::new());
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.jobs.min(jobs.len()))
+        .thread_name(|i| format!("table-{i}"))
+        .build()
+        .context("cannot start the sweep's threads")?;
+    // `par_bridge` hands the runs out in the table's order, one at a time, to whichever
+    // thread is free; each run is single-threaded, so its result does not depend on
+    // what runs beside it.
+    pool.install(|| {
+        jobs.iter().par_bridge().for_each(|&(c, seed)| {
+            let cell = &cells[c];
+            bar.set_message(cell.run_name(seed));
+            match run_one(cell, seed, opts) {
+                Ok((r, did_train)) => {
+                    if did_train {
+                        trained.fetch_add(1, Ordering::SeqCst);
                     }
-                    Err(e) if opts.report_only => {
-                        say(format!("{}: {e:#}", cell.run_name(seed)));
-                    }
-                    Err(e) => {
-                        say(format!("{}: FAILED: {e:#}", cell.run_name(seed)));
-                        errors
-                            .lock()
-                            .map(|mut v| v.push(format!("{}: {e:#}", cell.run_name(seed))))
-                            .ok();
-                    }
+                    say(format!(
+                        "{:<28} return {:5.2}  eval {:5.2} ({:3.0}% all)  {:.0} s",
+                        r.run,
+                        r.return_last100,
+                        r.eval_absorbed,
+                        100.0 * r.eval_success,
+                        r.train_seconds
+                    ));
+                    results.lock().map(|mut m| m.insert((c, seed), r)).ok();
                 }
-                bar.inc(1);
-            });
-        }
+                Err(e) if opts.report_only => {
+                    say(format!("{}: {e:#}", cell.run_name(seed)));
+                }
+                Err(e) => {
+                    say(format!("{}: FAILED: {e:#}", cell.run_name(seed)));
+                    errors
+                        .lock()
+                        .map(|mut m| m.insert((c, seed), format!("{}: {e:#}", cell.run_name(seed))))
+                        .ok();
+                }
+            }
+            bar.inc(1);
+        });
     });
     bar.finish_and_clear();
     // Only invocations that trained count: re-running a finished sweep (which redraws
@@ -445,9 +452,11 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
     let results = results
         .into_inner()
         .map_err(|_| anyhow!("a run thread panicked"))?;
-    let errors = errors
+    let errors: Vec<String> = errors
         .into_inner()
-        .map_err(|_| anyhow!("a run thread panicked"))?;
+        .map_err(|_| anyhow!("a run thread panicked"))?
+        .into_values()
+        .collect();
 
     if opts.report_only && results.is_empty() {
         // Redrawing from nothing would overwrite a table with empty rows.
