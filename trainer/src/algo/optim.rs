@@ -49,16 +49,6 @@ impl Adam {
         self.m.is_empty()
     }
 
-    /// First-moment estimate.
-    pub fn first_moment(&self) -> &[f32] {
-        &self.m
-    }
-
-    /// Second-moment estimate.
-    pub fn second_moment(&self) -> &[f32] {
-        &self.v
-    }
-
     /// One update of `params` (several slices that together hold `len()` parameters, in
     /// order) from `grads` (same shapes) at learning rate `lr`.
     ///
@@ -131,8 +121,8 @@ mod tests {
         let p2 = p1 - (0.1 / bc1) * m2 / (f64::sqrt(v2) / bc2.sqrt() + 1e-5);
         assert!((p[0] as f64 - p2).abs() < 1e-5, "{} vs {p2}", p[0]);
         assert_eq!(adam.step, 2);
-        assert!((adam.first_moment()[0] as f64 - m2).abs() < 1e-7);
-        assert!((adam.second_moment()[0] as f64 - v2).abs() < 1e-8);
+        assert!((adam.m[0] as f64 - m2).abs() < 1e-7);
+        assert!((adam.v[0] as f64 - v2).abs() < 1e-8);
     }
 
     #[test]

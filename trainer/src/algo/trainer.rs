@@ -265,21 +265,6 @@ impl Trainer {
         &self.state.actor
     }
 
-    /// The critic (value) network.
-    pub fn critic(&self) -> &Mlp {
-        &self.state.critic
-    }
-
-    /// The state-independent log standard deviation of the policy.
-    pub fn log_std(&self) -> f32 {
-        self.state.log_std
-    }
-
-    /// The environments with their wrappers' state.
-    pub fn vec_env(&self) -> &VecEnv {
-        &self.state.envs
-    }
-
     /// The observation statistics to freeze into a deployed policy: those of all
     /// environments merged (for one environment, exactly its statistics).
     pub fn obs_normalizer(&self) -> RunningMeanStd {

@@ -60,17 +60,6 @@ pub fn rolling_mean(points: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
     out
 }
 
-/// Keeps at most `max` points, evenly spaced, so a figure stays small.
-pub fn thin(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
-    if points.len() <= max || max < 2 {
-        return points.to_vec();
-    }
-    let step = (points.len() - 1) as f64 / (max - 1) as f64;
-    (0..max)
-        .map(|k| points[(k as f64 * step).round() as usize])
-        .collect()
-}
-
 fn temp_path(path: &Path) -> Result<PathBuf> {
     let name = path
         .file_name()
@@ -398,7 +387,6 @@ mod tests {
             rolling_mean(&p, 2),
             vec![(0.0, 1.0), (1.0, 2.0), (2.0, 4.0), (3.0, 6.0)]
         );
-        assert_eq!(thin(&p, 2), vec![(0.0, 1.0), (3.0, 7.0)]);
     }
 
     #[test]

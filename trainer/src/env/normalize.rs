@@ -70,31 +70,6 @@ impl RunningMeanStd {
         self.count = tot;
     }
 
-    /// Merges a batch of samples, each `len()` long (row after row in `xs`).
-    pub fn update_batch(&mut self, xs: &[f32]) {
-        let d = self.len();
-        if d == 0 || xs.len() < d {
-            return;
-        }
-        let n = xs.len() / d;
-        let mut mean = vec![0.0f64; d];
-        for row in xs.chunks_exact(d) {
-            for (m, x) in mean.iter_mut().zip(row) {
-                *m += *x as f64;
-            }
-        }
-        mean.iter_mut().for_each(|m| *m /= n as f64);
-        let mut var = vec![0.0f64; d];
-        for row in xs.chunks_exact(d) {
-            for ((v, m), x) in var.iter_mut().zip(&mean).zip(row) {
-                let e = *x as f64 - *m;
-                *v += e * e;
-            }
-        }
-        var.iter_mut().for_each(|v| *v /= n as f64);
-        self.update_from_moments(&mean, &var, n as f64);
-    }
-
     /// The statistics of the union of the samples of `self` and `other` (parallel merge);
     /// used to freeze one normaliser from several environments' statistics.
     pub fn merged(&self, other: &RunningMeanStd) -> RunningMeanStd {
@@ -169,7 +144,7 @@ mod tests {
         assert!((rms.count - c).abs() < 1e-12);
 
         // A batch of 2 (values 1 and 3) after that: batch mean 2, variance 1.
-        rms.update_batch(&[1.0, 3.0]);
+        rms.update_from_moments(&[2.0], &[1.0], 2.0);
         let mean1 = 2.0 / c;
         let var1 = (1e-4 + 4.0 * 1e-4 / c) / c;
         let tot = c + 2.0;

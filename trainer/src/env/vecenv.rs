@@ -159,11 +159,6 @@ impl VecEnv {
             })
     }
 
-    /// Number of parallel environments.
-    pub fn num_envs(&self) -> usize {
-        self.envs.len()
-    }
-
     /// Length of one observation.
     pub fn obs_len(&self) -> usize {
         self.obs_len
@@ -172,21 +167,6 @@ impl VecEnv {
     /// Episodes finished so far across all environments (the curriculum's `e`).
     pub fn episodes_finished(&self) -> u64 {
         self.episodes_finished
-    }
-
-    /// The environments.
-    pub fn envs(&self) -> &[SwarmEnv] {
-        &self.envs
-    }
-
-    /// Observation statistics of each environment.
-    pub fn obs_rms(&self) -> &[RunningMeanStd] {
-        &self.obs_rms
-    }
-
-    /// Reward scalers of each environment.
-    pub fn reward_scalers(&self) -> &[RewardScaler] {
-        &self.reward_scalers
     }
 
     /// The observation statistics of all environments merged into one (what a deployed
@@ -287,10 +267,10 @@ mod tests {
         for i in 0..3 {
             let mut e = SwarmEnv::new(cfg).unwrap();
             e.reset(Some(10 + i as u64)).unwrap();
-            assert_eq!(e.state(), v.envs()[i].state());
+            assert_eq!(e.state(), v.envs[i].state());
         }
         // One observation merged per environment so far.
-        assert!((v.obs_rms()[1].count - 1.0001).abs() < 1e-12);
+        assert!((v.obs_rms[1].count - 1.0001).abs() < 1e-12);
     }
 
     #[test]
@@ -319,10 +299,10 @@ mod tests {
         assert_eq!(episodes[1].index, 1);
         assert_eq!(v.episodes_finished(), 2);
         // Both envs were reset: the next step is the first of a new episode.
-        assert_eq!(v.envs()[0].state().steps, 0);
+        assert_eq!(v.envs[0].state().steps, 0);
         // The statistics saw the reset observation and the final one of each step:
         // 1 (reset) + steps + 1 (reset after the end).
-        assert!((v.obs_rms()[0].count - (steps as f64 + 2.0 + 1e-4)).abs() < 1e-9);
+        assert!((v.obs_rms[0].count - (steps as f64 + 2.0 + 1e-4)).abs() < 1e-9);
     }
 
     #[test]
@@ -336,7 +316,7 @@ mod tests {
         let mut v = VecEnv::new(cfg, 1, 0.99, Some(c)).unwrap();
         let mut obs = vec![0.0; v.obs_len()];
         v.reset(3, &mut obs).unwrap();
-        let hw = |v: &VecEnv| match v.envs()[0].config().target {
+        let hw = |v: &VecEnv| match v.envs[0].config().target {
             TargetRule::Random { half_width, .. } => half_width,
             TargetRule::Fixed(_) => unreachable!(),
         };
