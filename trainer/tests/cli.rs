@@ -78,7 +78,7 @@ fn train_tiny(dir: &Path, out: &str, steps: u64, every: u64, extra: &[&str]) -> 
 }
 
 fn trainer_bytes(ck: &Checkpoint) -> Vec<u8> {
-    trainer::rundir::checkpoint::encode(&ck.trainer).unwrap()
+    trainer::rundir::container::encode(&ck.trainer).unwrap()
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -579,10 +579,10 @@ fn damaged_or_foreign_checkpoints_are_clear_errors() {
     // A checkpoint whose policy no longer acts as recorded at save time (a trainer build
     // whose state layout changed decodes other weights).
     let (ck, mut probe): (Checkpoint, Vec<u32>) =
-        trainer::rundir::checkpoint::load(&d.join("r").join(CHECKPOINT_FILE)).unwrap();
+        trainer::rundir::container::load(&d.join("r").join(CHECKPOINT_FILE)).unwrap();
     assert_eq!(probe.len(), 8);
     probe[0] ^= 1;
-    trainer::rundir::checkpoint::save(&run.join(CHECKPOINT_FILE), &(&ck, probe)).unwrap();
+    trainer::rundir::container::save(&run.join(CHECKPOINT_FILE), &(&ck, probe)).unwrap();
     fails_with(
         &trainer(&["eval", "--run", "misfit"], d),
         "incompatible trainer build",

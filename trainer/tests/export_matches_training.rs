@@ -24,7 +24,7 @@ fn controller_forward_pass_matches_the_trainers_mean_action() {
         t.iterate().unwrap();
         let config = RunConfig {
             trainer_version: "test".into(),
-            checkpoint_format: trainer::rundir::checkpoint::FORMAT_VERSION,
+            checkpoint_format: trainer::rundir::container::FORMAT_VERSION,
             name: "t".into(),
             preset: preset.into(),
             swimmers,

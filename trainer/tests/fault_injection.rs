@@ -247,7 +247,7 @@ fn sigkill_at_random_moments_then_resume_gives_the_same_bits() {
     let a = Checkpoint::load(&straight).unwrap();
     let b = Checkpoint::load(&killed).unwrap();
     assert!(a.trainer.done() && b.trainer.done());
-    let bits = |ck: &Checkpoint| trainer::rundir::checkpoint::encode(&ck.trainer).unwrap();
+    let bits = |ck: &Checkpoint| trainer::rundir::container::encode(&ck.trainer).unwrap();
     assert!(
         bits(&a) == bits(&b),
         "the trainer state differs from the uninterrupted run's"

@@ -85,7 +85,7 @@ fn trained(preset: Preset, swimmers: usize, algo: Algo, seed: u64, steps: u64) -
     Checkpoint {
         config: trainer::rundir::config::RunConfig {
             trainer_version: "test".into(),
-            checkpoint_format: trainer::rundir::checkpoint::FORMAT_VERSION,
+            checkpoint_format: trainer::rundir::container::FORMAT_VERSION,
             name: format!("{}-n{swimmers}-{algo}-s{seed}", preset.name()),
             preset: preset.into(),
             swimmers,

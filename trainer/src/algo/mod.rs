@@ -8,6 +8,7 @@ pub mod nn;
 pub mod optim;
 pub mod owned_policy;
 pub mod policy;
-mod rollout;
+pub mod rollout;
+mod state;
 pub mod trainer;
 mod update;

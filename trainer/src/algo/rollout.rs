@@ -6,7 +6,18 @@ use super::config::PpoConfig;
 use super::error::TrainError;
 use super::kernels;
 use super::nn::standard_normal;
-use super::trainer::{Buffers, FinishedEpisode, RunState};
+use super::state::{Buffers, RunState};
+use crate::env::vecenv::EpisodeRecord;
+use serde::{Deserialize, Serialize};
+
+/// An episode that ended during a rollout.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FinishedEpisode {
+    /// Return, length, environment and index.
+    pub record: EpisodeRecord,
+    /// `global_step` when it ended (as cleanRL logs it).
+    pub global_step: u64,
+}
 
 /// `ln(sqrt(2 pi))`, the constant of the Gaussian log-density.
 pub(super) const LN_SQRT_2PI: f32 = 0.918_938_5;

@@ -23,9 +23,11 @@ use super::error::TrainError;
 use super::gae::{compute_gae, explained_variance, GaeInput};
 use super::nn::{Mlp, Workspace};
 use super::optim::Adam;
+pub use super::rollout::FinishedEpisode;
+use super::state::{Buffers, Minibatch, RunState};
 use super::{rollout, update};
 use crate::env::normalize::RunningMeanStd;
-use crate::env::vecenv::{EpisodeRecord, StepOutcome, VecEnv};
+use crate::env::vecenv::{StepOutcome, VecEnv};
 
 /// What one iteration did, for logging (cleanRL's scalars; the losses are those of the
 /// last minibatch, the clip fraction the mean over all minibatches).
@@ -61,34 +63,6 @@ pub struct IterationStats {
     pub episodes: Vec<FinishedEpisode>,
 }
 
-/// An episode that ended during a rollout.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FinishedEpisode {
-    /// Return, length, environment and index.
-    pub record: EpisodeRecord,
-    /// `global_step` when it ended (as cleanRL logs it).
-    pub global_step: u64,
-}
-
-/// The serialisable state of a run: networks, optimiser, environments with their wrappers
-/// and generators, the run's generator and counters.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub(super) struct RunState {
-    pub(super) actor: Mlp,
-    pub(super) critic: Mlp,
-    pub(super) log_std: f32,
-    pub(super) adam: Adam,
-    pub(super) envs: VecEnv,
-    pub(super) rng: Pcg64,
-    pub(super) global_step: u64,
-    /// Iterations completed.
-    pub(super) iteration: u64,
-    /// Normalised observation of each environment (`obs_len x num_envs`).
-    pub(super) next_obs: Vec<f32>,
-    /// 1.0 where the last step ended an episode.
-    pub(super) next_done: Vec<f32>,
-}
-
 /// A PPO/RPO run: create it, call [`Trainer::iterate`] until [`Trainer::done`].
 ///
 /// The whole state needed to continue the run bit for bit serialises with serde;
@@ -99,47 +73,6 @@ pub struct Trainer {
     pub(super) state: RunState,
     #[serde(skip)]
     pub(super) buf: Buffers,
-}
-
-/// Rollout storage and update scratch, preallocated once so that the loops do not
-/// allocate.
-#[derive(Clone, Debug, Default)]
-pub(super) struct Buffers {
-    pub(super) ready: bool,
-    pub(super) obs: Vec<f32>,
-    pub(super) actions: Vec<f32>,
-    pub(super) logprobs: Vec<f32>,
-    pub(super) rewards: Vec<f32>,
-    pub(super) dones: Vec<f32>,
-    pub(super) values: Vec<f32>,
-    pub(super) advantages: Vec<f32>,
-    pub(super) returns: Vec<f32>,
-    pub(super) b_inds: Vec<usize>,
-    pub(super) mb: Minibatch,
-    pub(super) actor_ws: Workspace,
-    pub(super) critic_ws: Workspace,
-    pub(super) step_actor_ws: Workspace,
-    pub(super) step_critic_ws: Workspace,
-    pub(super) step_out: Vec<StepOutcome>,
-    pub(super) step_actions: Vec<f32>,
-    pub(super) grad_actor: Vec<f32>,
-    pub(super) grad_critic: Vec<f32>,
-}
-
-/// One minibatch gathered contiguously, with its output gradients.
-#[derive(Clone, Debug, Default)]
-pub(super) struct Minibatch {
-    pub(super) obs: Vec<f32>,
-    pub(super) actions: Vec<f32>,
-    pub(super) logprobs: Vec<f32>,
-    /// Normalised if `norm_adv`.
-    pub(super) advantages: Vec<f32>,
-    pub(super) returns: Vec<f32>,
-    pub(super) values: Vec<f32>,
-    /// RPO's perturbation of each sample's action mean (0 for PPO).
-    pub(super) noise: Vec<f32>,
-    pub(super) d_mu: Vec<f32>,
-    pub(super) d_v: Vec<f32>,
 }
 
 impl Trainer {
@@ -630,5 +563,181 @@ pub(super) mod tests {
             "mean return of the last {} episodes: {mean}",
             tail.len()
         );
+    }
+}
+
+/// The losses and hand-derived gradients of the update against finite differences.
+#[cfg(test)]
+mod update_tests {
+    use super::tests::small_config;
+    use super::*;
+    use crate::algo::config::{Algo, AlgoConfig, PpoConfig, RpoConfig};
+    use crate::algo::nn::standard_normal;
+    use crate::algo::rollout::LN_SQRT_2PI;
+    use crate::algo::update::{gather_minibatch, loss_and_gradients, losses};
+    use rand::Rng;
+
+    /// A trainer with one rollout and its advantages in the buffers, and minibatch
+    /// `0..n` gathered, with stored log-probabilities and values shifted so that every
+    /// branch of both clipped losses is taken by some sample.
+    fn gathered(algo: Algo, n: usize) -> Trainer {
+        let mut cfg = small_config(5, 64, 1);
+        cfg.algo.ppo_mut().num_minibatches = 2;
+        if algo == Algo::Rpo {
+            cfg.algo = AlgoConfig::Rpo(RpoConfig {
+                ppo: cfg.algo.ppo().clone(),
+                rpo_alpha: 0.5,
+            });
+        }
+        let mut t = Trainer::new(cfg).unwrap();
+        let ppo = t.config.algo.ppo().clone();
+        t.ensure_buffers();
+        crate::algo::rollout::collect(&mut t.state, &mut t.buf, &ppo, 1).unwrap();
+        let nv = {
+            t.state
+                .critic
+                .forward(&t.state.next_obs, 1, &mut t.buf.step_critic_ws);
+            t.buf.step_critic_ws.output(1).to_vec()
+        };
+        compute_gae(
+            &GaeInput {
+                rewards: &t.buf.rewards,
+                values: &t.buf.values,
+                dones: &t.buf.dones,
+                next_value: &nv,
+                next_done: &t.state.next_done,
+                gamma: 0.99,
+                gae_lambda: 0.95,
+            },
+            &mut t.buf.advantages,
+            &mut t.buf.returns,
+        );
+        // Random advantages and returns: the rollout's rewards are mostly 0.
+        let mut r = Pcg64::seed_from_u64(9);
+        for i in 0..64 {
+            t.buf.advantages[i] = standard_normal(&mut r) as f32;
+            t.buf.returns[i] = standard_normal(&mut r) as f32;
+            let k = i % 4;
+            t.buf.logprobs[i] += [0.0, 0.5, -0.5, 0.1][k];
+            t.buf.values[i] += [0.0, 0.5, -0.5, 0.05][k];
+        }
+        t.state.log_std = -0.3;
+        // Give the actor's output layer some weight so the mean varies.
+        let out_w = t.state.actor.params().len() - 65;
+        for p in &mut t.state.actor.params_mut()[out_w..] {
+            *p *= 50.0;
+        }
+        let obs_len = t.state.envs.obs_len();
+        gather_minibatch(&mut t.buf, obs_len, 0, n, true);
+        for z in &mut t.buf.mb.noise[..n] {
+            *z = if algo == Algo::Rpo {
+                t.state.rng.random::<f32>() - 0.5
+            } else {
+                0.0
+            };
+        }
+        t
+    }
+
+    fn check_loss_gradient(algo: Algo) {
+        let n = 32;
+        let mut t = gathered(algo, n);
+        let ppo = PpoConfig {
+            ent_coef: 0.01,
+            ..t.config.algo.ppo().clone()
+        };
+        let (_, d_log_std) = loss_and_gradients(&t.state, &mut t.buf, &ppo, n).unwrap();
+        let g_actor = t.buf.grad_actor.clone();
+        let g_critic = t.buf.grad_critic.clone();
+        let loss_at =
+            |t: &mut Trainer, st: &RunState| losses(st, &mut t.buf, &ppo, n).unwrap().0.loss as f64;
+        let here = t.state.clone();
+        let base = loss_at(&mut t, &here);
+        let h = 1e-3f32;
+        let mut checked = 0;
+        let mut kinks = 0;
+        let mut worst = 0.0f64;
+        for which in 0..2 {
+            let len = if which == 0 {
+                g_actor.len()
+            } else {
+                g_critic.len()
+            };
+            // A sparse sample of the hidden weights, some first-layer biases, and the
+            // whole output layer (with the last biases of the second layer).
+            let b1 = crate::algo::nn::HIDDEN * t.state.envs.obs_len();
+            let picks = (0..len).step_by(97).chain(b1..b1 + 8).chain(len - 70..len);
+            for i in picks {
+                let mut plus = t.state.clone();
+                let mut minus = t.state.clone();
+                if which == 0 {
+                    plus.actor.params_mut()[i] += h;
+                    minus.actor.params_mut()[i] -= h;
+                } else {
+                    plus.critic.params_mut()[i] += h;
+                    minus.critic.params_mut()[i] -= h;
+                }
+                let (lp, lm) = (loss_at(&mut t, &plus), loss_at(&mut t, &minus));
+                let g = if which == 0 { g_actor[i] } else { g_critic[i] } as f64;
+                // The clipped losses have kinks; where the one-sided slopes disagree, a
+                // sample crossed one within +-h and central differences mean nothing.
+                let (right, left) = ((lp - base) / h as f64, (base - lm) / h as f64);
+                if (right - left).abs() > 0.05 * right.abs().max(left.abs()) + 2e-3 {
+                    kinks += 1;
+                    continue;
+                }
+                let fd = (lp - lm) / (2.0 * h as f64);
+                // The floor absorbs f32 rounding of the loss (about 1e-7 / h).
+                let err = (fd - g).abs() / (5e-3 + fd.abs().max(g.abs()));
+                if err > 2e-2 {
+                    eprintln!("{which}/{i}: fd {fd} vs analytic {g}");
+                }
+                worst = worst.max(err);
+                checked += 1;
+            }
+        }
+        let mut plus = t.state.clone();
+        let mut minus = t.state.clone();
+        plus.log_std += h;
+        minus.log_std -= h;
+        let fd = (loss_at(&mut t, &plus) - loss_at(&mut t, &minus)) / (2.0 * h as f64);
+        assert!(
+            (fd - d_log_std as f64).abs() < 2e-2 * fd.abs().max(1e-2),
+            "log_std: fd {fd} vs {d_log_std}"
+        );
+        assert!(
+            checked > 100 && kinks * 20 < checked,
+            "{checked} parameters checked, {kinks} at kinks"
+        );
+        assert!(
+            worst < 2e-2,
+            "{algo:?}: worst relative gradient error {worst}"
+        );
+    }
+
+    #[test]
+    fn ppo_loss_gradient_matches_finite_differences() {
+        check_loss_gradient(Algo::Ppo);
+    }
+
+    #[test]
+    fn rpo_loss_gradient_matches_finite_differences() {
+        check_loss_gradient(Algo::Rpo);
+    }
+
+    #[test]
+    fn every_loss_branch_is_exercised() {
+        let n = 32;
+        let mut t = gathered(Algo::Ppo, n);
+        let ppo = t.config.algo.ppo().clone();
+        let (stats, _) = loss_and_gradients(&t.state, &mut t.buf, &ppo, n).unwrap();
+        // Shifted log-probabilities put about half of the ratios outside the clip range.
+        assert!(
+            stats.clipfrac > 0.2 && stats.clipfrac < 0.8,
+            "clipfrac {}",
+            stats.clipfrac
+        );
+        assert!(stats.approx_kl > 0.0);
+        assert!((stats.entropy - (0.5 + LN_SQRT_2PI - 0.3)).abs() < 1e-6);
     }
 }

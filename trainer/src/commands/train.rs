@@ -112,7 +112,7 @@ pub fn train(job: &TrainJob) -> Result<TrainOutcome> {
                 .with_context(|| format!("cannot resume the run in {}", dir.display()))?;
             // The metrics files may be ahead of the checkpoint if the run was killed
             // between a checkpoint and the metrics rewrite: make them agree.
-            write_metrics(dir, &ck)?;
+            write_metrics(dir, &ck.iterations, &ck.episodes)?;
             remove_stale_temporaries(dir)?;
             (dir.clone(), ck)
         }

@@ -10,7 +10,7 @@
 use clap::Args;
 use serde::{Deserialize, Serialize};
 
-use super::checkpoint::FORMAT_VERSION;
+use super::container::FORMAT_VERSION;
 use crate::algo::config::{Algo, AlgoConfig, RpoConfig, TrainConfig};
 use crate::algo::error::TrainError;
 use crate::algo::trainer::Trainer;

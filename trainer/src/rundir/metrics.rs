@@ -8,7 +8,6 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::atomic::write_replace_fast;
-use super::checkpoint::Checkpoint;
 use super::{EPISODES_FILE, METRICS_FILE, RETURN_WINDOW};
 use crate::algo::trainer::IterationStats;
 
@@ -198,11 +197,15 @@ pub fn episodes_csv(rows: &[EpisodeRow]) -> Result<String, csv::Error> {
     to_csv(rows)
 }
 
-/// Rewrites `metrics.csv` and `episodes.csv` from the checkpoint's rows.
-pub fn write_metrics(dir: &Path, ck: &Checkpoint) -> Result<()> {
-    let metrics = metrics_csv(&ck.iterations).context("cannot encode metrics.csv")?;
+/// Rewrites `metrics.csv` and `episodes.csv` in `dir` from a checkpoint's rows.
+pub fn write_metrics(
+    dir: &Path,
+    iterations: &[IterationRow],
+    episodes: &[EpisodeRow],
+) -> Result<()> {
+    let metrics = metrics_csv(iterations).context("cannot encode metrics.csv")?;
     write_replace_fast(&dir.join(METRICS_FILE), metrics.as_bytes())?;
-    let episodes = episodes_csv(&ck.episodes).context("cannot encode episodes.csv")?;
+    let episodes = episodes_csv(episodes).context("cannot encode episodes.csv")?;
     write_replace_fast(&dir.join(EPISODES_FILE), episodes.as_bytes())
 }
 

@@ -6,7 +6,7 @@
 //! | file | what |
 //! | --- | --- |
 //! | `config.json` | [`config::RunConfig`]: everything needed to reproduce the run, with the trainer's version |
-//! | `checkpoint.bin` | [`checkpoint::Checkpoint`] (see [`checkpoint`] for the format): trainer state, config, every metrics row |
+//! | `checkpoint.bin` | [`checkpoint::Checkpoint`] (see [`container`] for the format): trainer state, config, every metrics row |
 //! | `metrics.csv` | one row per iteration ([`metrics::IterationRow`]) |
 //! | `episodes.csv` | one row per finished training episode ([`metrics::EpisodeRow`]) |
 //! | `policy.rs` | the exported controller (written at the end of the run) |
@@ -21,6 +21,7 @@ use std::path::Path;
 pub mod atomic;
 pub mod checkpoint;
 pub mod config;
+pub mod container;
 pub mod metrics;
 
 /// File name of the checkpoint in a run directory.
