@@ -1,5 +1,10 @@
-//! PPO and RPO: configuration, the run state and its iteration (rollout, GAE, update),
-//! the networks with their hand-derived backward passes, the kernels under them, Adam.
+//! PPO and RPO as cleanRL's `ppo_continuous_action.py` and `rpo_continuous_action.py`.
+//! Why these files: [`trainer::Trainer::iterate`] reads as the algorithm does, and each
+//! step it calls is a file of its own: [`rollout`] (collect), [`gae`] (advantages),
+//! `update` (epochs of minibatch updates with the losses and their hand-derived
+//! gradients). Under them: the networks ([`nn`]) on fixed-order kernels, Adam
+//! ([`optim`]), the hyperparameters ([`config`]) and errors ([`error`]); beside them, the
+//! actor in the controller's layout ([`policy`], [`owned_policy`]).
 pub mod config;
 pub mod error;
 pub mod gae;

@@ -1,8 +1,8 @@
 //! The policy weights in the controller's layout, owned: what a checkpoint's actor
 //! becomes when it is evaluated, exported or rendered with the controller's own forward
 //! pass. One small file, because `controller::OwnedPolicy` (behind the controller's `std`
-//! feature) replaces it; the conversion from a [`super::trainer::Trainer`] is in
-//! [`super::policy`].
+//! feature) replaces it; the conversion from the trainer is `policy::owned_policy`,
+//! kept apart so that this file depends on nothing of the trainer's.
 
 use controller::{PolicyError, PolicyParts, PolicyRef};
 use sim::obs::Encoding;

@@ -4,7 +4,7 @@
 //! steps in each of `num_envs` environments ([`super::rollout`]), bootstrap and compute GAE
 //! ([`super::gae`]), then `update_epochs` epochs of shuffled minibatch updates with the
 //! clipped surrogate, the clipped value loss and the global gradient-norm clip
-//! ([`super::update`]).
+//! (`update`).
 //!
 //! The whole run state lives in [`Trainer`] and serialises with serde, so that a run can be
 //! checkpointed and continued bit for bit. Random numbers (action noise, minibatch

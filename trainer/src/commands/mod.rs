@@ -1,4 +1,6 @@
-//! What the `trainer` binary does, one module per subcommand.
+//! What the `trainer` binary does, one module per subcommand. Each takes values
+//! (configurations, paths, counts) and checkpoints, never the command line, so that
+//! `table` can run `train`'s code for each cell and tests can call any of them.
 pub mod eval;
 pub mod export;
 pub mod plots;

@@ -1,6 +1,6 @@
 //! The checkpoint container: a header that turns a damaged, truncated or foreign file
 //! into a clear error instead of a confusing decode failure, around the postcard
-//! encoding of the value ([`super::checkpoint::Checkpoint`]).
+//! encoding of the value (a run's `Checkpoint`).
 //!
 //! # Checkpoint format
 //!
