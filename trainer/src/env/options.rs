@@ -272,7 +272,7 @@ pub struct TargetOptions {
 /// Everything about a run's environments that is not the preset or the swarm size.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Args, Serialize, Deserialize)]
 pub struct EnvOptions {
-    /// Observation encoding instead of the preset's.
+    /// Observation encoding [default: the preset's].
     #[arg(long, value_enum, help_heading = "Environment")]
     pub encoding: Option<EncodingName>,
     /// Distance-based reward shaping coefficient c (0 = the paper's reward): the learner
