@@ -7,7 +7,10 @@ use std::fs::File;
 use std::io::Write;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use super::RunDirError;
+
+/// A run-directory result.
+type Result<T> = std::result::Result<T, RunDirError>;
 
 /// Writes `contents` to `path` atomically: temporary file in the same folder, fsync,
 /// rename, fsync of the folder. Durable against power loss.
@@ -28,11 +31,14 @@ pub fn write_replace_fast(path: &Path, contents: &[u8]) -> Result<()> {
 /// and rename left in `dir`; returns how many. Called when a run directory is
 /// taken over (resume, `--force`), so that no one else is writing into it.
 pub fn remove_stale_temporaries(dir: &Path) -> Result<usize> {
-    let entries =
-        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
+    let list = |source| RunDirError::List {
+        path: dir.to_path_buf(),
+        source,
+    };
+    let entries = std::fs::read_dir(dir).map_err(list)?;
     let mut removed = 0;
     for entry in entries {
-        let entry = entry.with_context(|| format!("cannot list {}", dir.display()))?;
+        let entry = entry.map_err(list)?;
         let name = entry.file_name();
         let name = name.to_string_lossy();
         let pid = name
@@ -42,8 +48,9 @@ pub fn remove_stale_temporaries(dir: &Path) -> Result<usize> {
             .map(|(_, pid)| pid);
         if pid.is_some_and(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit())) {
             let path = entry.path();
-            std::fs::remove_file(&path).with_context(|| {
-                format!("cannot remove stale temporary file {}", path.display())
+            std::fs::remove_file(&path).map_err(|source| RunDirError::Remove {
+                path: path.clone(),
+                source,
             })?;
             removed += 1;
         }
@@ -58,7 +65,9 @@ fn write_replace(path: &Path, contents: &[u8], durable: bool) -> Result<()> {
         .unwrap_or(Path::new("."));
     let name = path
         .file_name()
-        .with_context(|| format!("{} is not a file path", path.display()))?
+        .ok_or_else(|| RunDirError::NotAFile {
+            path: path.to_path_buf(),
+        })?
         .to_string_lossy();
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let result = (|| -> std::io::Result<()> {
@@ -81,7 +90,10 @@ fn write_replace(path: &Path, contents: &[u8], durable: bool) -> Result<()> {
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
-    result.with_context(|| format!("cannot write {}", path.display()))
+    result.map_err(|source| RunDirError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -97,6 +109,6 @@ mod tests {
         assert_eq!(std::fs::read(&p).unwrap(), b"two");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         let e = write_atomic(&dir.path().join("missing/f.bin"), b"x").unwrap_err();
-        assert!(format!("{e:#}").contains("cannot write"));
+        assert!(e.to_string().contains("cannot write"));
     }
 }

@@ -5,13 +5,12 @@
 
 use std::path::Path;
 
-use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::config::RunConfig;
 use super::container;
 use super::metrics::{last_mean, write_metrics, EpisodeRow, IterationRow};
-use super::CHECKPOINT_FILE;
+use super::{RunDirError, CHECKPOINT_FILE};
 use crate::algo::policy::owned_policy;
 use crate::algo::trainer::Trainer;
 
@@ -38,26 +37,24 @@ impl Checkpoint {
 
     /// Loads `dir/checkpoint.bin` and checks that the policy fits the configuration and
     /// acts as it did when saved ([`Checkpoint::probe`]).
-    pub fn load(dir: &Path) -> Result<Checkpoint> {
+    pub fn load(dir: &Path) -> Result<Checkpoint, RunDirError> {
         let path = dir.join(CHECKPOINT_FILE);
         let (ck, probe): (Checkpoint, Vec<u32>) = container::load(&path)?;
         ck.trainer
             .check_consistency()
-            .with_context(|| format!("{} holds an inconsistent trainer state", path.display()))?;
+            .map_err(|source| RunDirError::Inconsistent {
+                path: path.clone(),
+                source,
+            })?;
         ck.check_shapes()?;
         if probe.is_empty() || ck.probe() != probe {
-            bail!(
-                "{} was written by an incompatible trainer build: its policy no longer gives the actions \
-                 recorded at save time (the trainer's state layout or the controller's forward pass changed \
-                 since); retrain, or use the trainer that wrote it",
-                path.display()
-            );
+            return Err(RunDirError::Incompatible { path });
         }
         Ok(ck)
     }
 
     /// Writes the checkpoint, then the metrics files from its rows, each atomically.
-    pub fn save(&self, dir: &Path) -> Result<()> {
+    pub fn save(&self, dir: &Path) -> Result<(), RunDirError> {
         container::save(&dir.join(CHECKPOINT_FILE), &(self, self.probe()))?;
         write_metrics(dir, &self.iterations, &self.episodes)
     }
@@ -90,28 +87,27 @@ impl Checkpoint {
     }
 
     /// The policy's input and the configuration agree (preset encoding, swimmers).
-    pub fn check_shapes(&self) -> Result<()> {
+    pub fn check_shapes(&self) -> Result<(), RunDirError> {
         let cfg = &self.config;
         let env = &cfg.train.env;
         if env.swimmers != cfg.swimmers {
-            bail!(
+            return Err(RunDirError::Misfit(format!(
                 "run config says {} swimmers but its environment has {}: the checkpoint does not fit its preset",
-                cfg.swimmers,
-                env.swimmers
-            );
+                cfg.swimmers, env.swimmers
+            )));
         }
         // The run's own encoding: the preset's, or the one given with --encoding.
         let obs = env.encoding.len(cfg.swimmers);
         let actor = self.trainer.actor();
         if actor.input_len() != obs || actor.output_len() != 1 {
-            bail!(
+            return Err(RunDirError::Misfit(format!(
                 "the policy takes {} inputs and gives {} outputs, but {} with {} swimmers needs {} inputs and 1 output",
                 actor.input_len(),
                 actor.output_len(),
                 cfg.preset,
                 cfg.swimmers,
                 obs
-            );
+            )));
         }
         Ok(())
     }

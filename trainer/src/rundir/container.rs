@@ -19,11 +19,11 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
 use super::atomic::write_atomic;
+use super::RunDirError;
 
 /// First bytes of every checkpoint.
 pub const MAGIC: [u8; 8] = *b"SWNVCKPT";
@@ -77,8 +77,8 @@ pub enum CheckpointError {
 }
 
 /// The bytes of a checkpoint holding `value`.
-pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>> {
-    let payload = postcard::to_stdvec(value).context("cannot encode the checkpoint")?;
+pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, RunDirError> {
+    let payload = postcard::to_stdvec(value).map_err(RunDirError::Encode)?;
     let mut out = Vec::with_capacity(HEADER + payload.len());
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -136,15 +136,20 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CheckpointError> {
 }
 
 /// Writes a checkpoint holding `value` to `path` atomically.
-pub fn save<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+pub fn save<T: Serialize>(path: &Path, value: &T) -> Result<(), RunDirError> {
     write_atomic(path, &encode(value)?)
 }
 
 /// Reads the checkpoint at `path`.
-pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T> {
-    let bytes = std::fs::read(path)
-        .with_context(|| format!("cannot read checkpoint {}", path.display()))?;
-    decode(&bytes).with_context(|| format!("bad checkpoint {}", path.display()))
+pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, RunDirError> {
+    let bytes = std::fs::read(path).map_err(|source| RunDirError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    decode(&bytes).map_err(|source| RunDirError::Container {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 #[cfg(test)]

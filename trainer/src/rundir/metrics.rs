@@ -4,11 +4,10 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::atomic::write_replace_fast;
-use super::{EPISODES_FILE, METRICS_FILE, RETURN_WINDOW};
+use super::{RunDirError, EPISODES_FILE, METRICS_FILE, RETURN_WINDOW};
 use crate::algo::trainer::IterationStats;
 
 /// One row of `metrics.csv`: what one iteration did. The CSV header is the field names;
@@ -202,10 +201,11 @@ pub fn write_metrics(
     dir: &Path,
     iterations: &[IterationRow],
     episodes: &[EpisodeRow],
-) -> Result<()> {
-    let metrics = metrics_csv(iterations).context("cannot encode metrics.csv")?;
+) -> Result<(), RunDirError> {
+    let csv = |file| move |source| RunDirError::Csv { file, source };
+    let metrics = metrics_csv(iterations).map_err(csv(METRICS_FILE))?;
     write_replace_fast(&dir.join(METRICS_FILE), metrics.as_bytes())?;
-    let episodes = episodes_csv(episodes).context("cannot encode episodes.csv")?;
+    let episodes = episodes_csv(episodes).map_err(csv(EPISODES_FILE))?;
     write_replace_fast(&dir.join(EPISODES_FILE), episodes.as_bytes())
 }
 
