@@ -46,7 +46,7 @@ pub enum Command {
     /// Export a run's policy as a Rust source file for the controller crate.
     Export(ExportArgs),
     /// Train and evaluate every cell of the paper's Table 1 and write results/.
-    Table(TableArgs),
+    Table(Box<TableArgs>),
     /// Draw one evaluation episode of a run (trajectories, absorbed swimmers, theta_m).
     Render(RenderArgs),
 }

@@ -320,7 +320,7 @@ pub fn env_config(
 ) -> Result<(EnvConfig, Option<Curriculum>), OptionError> {
     let mut env = EnvConfig::preset(preset, swimmers);
     let mut curriculum = curriculum_for(preset, swimmers);
-    if !(options.shaping >= 0.0) {
+    if options.shaping.is_nan() || options.shaping < 0.0 {
         return Err(invalid(
             "--shaping",
             format!("must be non-negative, got {}", options.shaping),
