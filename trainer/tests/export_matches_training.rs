@@ -2,9 +2,11 @@
 //! the weights land in the controller's layout, with the frozen normalisation.
 
 use sim::{EnvConfig, Preset, SwarmEnv};
-use trainer::export::OwnedPolicy;
-use trainer::ppo::{Algo, TrainConfig, Trainer};
-use trainer::run::{Checkpoint, RunConfig};
+use trainer::algo::config::{Algo, TrainConfig};
+use trainer::algo::policy::owned_policy;
+use trainer::algo::trainer::Trainer;
+use trainer::rundir::checkpoint::Checkpoint;
+use trainer::rundir::config::RunConfig;
 
 #[test]
 fn controller_forward_pass_matches_the_trainers_mean_action() {
@@ -15,22 +17,22 @@ fn controller_forward_pass_matches_the_trainers_mean_action() {
             p.num_steps = 256;
             p.num_minibatches = 4;
             p.update_epochs = 2;
-            p.total_timesteps = (2 * 256 * p.num_envs) as u64;
+            p.total_timesteps = (2 * 256 * p.num_envs()) as u64;
         }
         let mut t = Trainer::new(train.clone()).unwrap();
         t.iterate().unwrap();
         t.iterate().unwrap();
         let config = RunConfig {
             trainer_version: "test".into(),
-            checkpoint_format: trainer::checkpoint::FORMAT_VERSION,
+            checkpoint_format: trainer::rundir::container::FORMAT_VERSION,
             name: "t".into(),
-            preset: preset.name().into(),
+            preset: preset.into(),
             swimmers,
             checkpoint_every: 1,
             eval_episodes: 1,
             train: train.clone(),
         };
-        let owned = OwnedPolicy::from_trainer(&t, &config).unwrap();
+        let owned = owned_policy(&t).unwrap();
         let policy = owned.as_ref().unwrap();
         let mut env = SwarmEnv::new(EnvConfig::preset(preset, swimmers)).unwrap();
         let mut obs = vec![0.0; env.config().obs_len()];

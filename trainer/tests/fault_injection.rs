@@ -14,10 +14,10 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use trainer::run::{
-    metrics_csv, Checkpoint, RunConfig, CHECKPOINT_FILE, CONFIG_FILE, EPISODES_FILE, METRICS_FILE,
-    POLICY_FILE,
-};
+use trainer::rundir::checkpoint::Checkpoint;
+use trainer::rundir::config::RunConfig;
+use trainer::rundir::metrics::metrics_csv;
+use trainer::rundir::{CHECKPOINT_FILE, CONFIG_FILE, EPISODES_FILE, METRICS_FILE, POLICY_FILE};
 
 /// Kills per test run (the issue asks for at least 10).
 const KILLS: usize = 20;
@@ -158,7 +158,7 @@ fn check_files_whole(dir: &Path, kill: usize) -> u64 {
         lines
     };
     let metrics = whole_csv(METRICS_FILE);
-    let expected = metrics_csv(&ck.iterations);
+    let expected = metrics_csv(&ck.iterations).unwrap();
     let expected: Vec<&str> = expected.lines().collect();
     let rows = metrics.len() - 1;
     let done = ck.iterations.len();
@@ -247,7 +247,7 @@ fn sigkill_at_random_moments_then_resume_gives_the_same_bits() {
     let a = Checkpoint::load(&straight).unwrap();
     let b = Checkpoint::load(&killed).unwrap();
     assert!(a.trainer.done() && b.trainer.done());
-    let bits = |ck: &Checkpoint| trainer::checkpoint::encode(&ck.trainer).unwrap();
+    let bits = |ck: &Checkpoint| trainer::rundir::container::encode(&ck.trainer).unwrap();
     assert!(
         bits(&a) == bits(&b),
         "the trainer state differs from the uninterrupted run's"

@@ -1,9 +1,6 @@
-//! Atomic files and the checkpoint container.
-//!
-//! Every file the CLI writes goes through [`write_atomic`]: a temporary file in the
-//! destination's folder, `fsync`, rename over the destination, `fsync` of the folder.
-//! A reader (or a run killed at any instant) sees the old file or the new one, never
-//! half of one.
+//! The checkpoint container: a header that turns a damaged, truncated or foreign file
+//! into a clear error instead of a confusing decode failure, around the postcard
+//! encoding of the value (a run's `Checkpoint`).
 //!
 //! # Checkpoint format
 //!
@@ -20,20 +17,23 @@
 //! restores every float bit for bit (NaN payloads included); the CRC turns a corrupt
 //! or truncated file into a clear error instead of a confusing decode failure.
 
-use std::fs::File;
-use std::io::Write;
 use std::path::Path;
 
-use anyhow::{Context, Result};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
+
+use super::atomic::write_atomic;
+use super::RunDirError;
 
 /// First bytes of every checkpoint.
 pub const MAGIC: [u8; 8] = *b"SWNVCKPT";
 
 /// Version of the checkpoint layout this trainer writes and reads. Bump it whenever
 /// a serialized type changes shape.
-pub const FORMAT_VERSION: u32 = 3;
+///
+/// 4: `num_envs` became optional (`--num-envs` unset: the preset's), and the run's
+/// preset an enum.
+pub const FORMAT_VERSION: u32 = 4;
 
 const HEADER: usize = 24;
 
@@ -77,8 +77,8 @@ pub enum CheckpointError {
 }
 
 /// The bytes of a checkpoint holding `value`.
-pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>> {
-    let payload = postcard::to_stdvec(value).context("cannot encode the checkpoint")?;
+pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, RunDirError> {
+    let payload = postcard::to_stdvec(value).map_err(RunDirError::Encode)?;
     let mut out = Vec::with_capacity(HEADER + payload.len());
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -135,91 +135,21 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CheckpointError> {
     postcard::from_bytes(payload).map_err(|e| CheckpointError::Decode(e.to_string()))
 }
 
-/// Writes `contents` to `path` atomically: temporary file in the same folder, fsync,
-/// rename, fsync of the folder. Durable against power loss.
-pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
-    write_replace(path, contents, true)
-}
-
-/// Writes `contents` to `path` atomically (temporary file, rename) without `fsync`:
-/// a killed process still leaves the old or the new file, never half of one, but a
-/// power cut may lose the update. For files rebuilt from a durable one (the metrics
-/// files, rebuilt from the checkpoint), where an fsync each would double the cost of
-/// a checkpoint.
-pub fn write_replace_fast(path: &Path, contents: &[u8]) -> Result<()> {
-    write_replace(path, contents, false)
-}
-
-/// Removes the temporary files (`.NAME.PID.tmp`) that writers killed between create
-/// and rename left in `dir`; returns how many. Called when a run directory is
-/// taken over (resume, `--force`), so that no one else is writing into it.
-pub fn remove_stale_temporaries(dir: &Path) -> Result<usize> {
-    let entries =
-        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
-    let mut removed = 0;
-    for entry in entries {
-        let entry = entry.with_context(|| format!("cannot list {}", dir.display()))?;
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
-        let pid = name
-            .strip_prefix('.')
-            .and_then(|n| n.strip_suffix(".tmp"))
-            .and_then(|n| n.rsplit_once('.'))
-            .map(|(_, pid)| pid);
-        if pid.is_some_and(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit())) {
-            let path = entry.path();
-            std::fs::remove_file(&path).with_context(|| {
-                format!("cannot remove stale temporary file {}", path.display())
-            })?;
-            removed += 1;
-        }
-    }
-    Ok(removed)
-}
-
-fn write_replace(path: &Path, contents: &[u8], durable: bool) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let name = path
-        .file_name()
-        .with_context(|| format!("{} is not a file path", path.display()))?
-        .to_string_lossy();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| -> std::io::Result<()> {
-        let mut f = File::create(&tmp)?;
-        f.write_all(contents)?;
-        if durable {
-            f.sync_all()?;
-        }
-        drop(f);
-        std::fs::rename(&tmp, path)?;
-        // The rename itself is durable only once the folder is synced; not every
-        // platform can open a folder, and the data is already safe, so skip on error.
-        if durable {
-            if let Ok(d) = File::open(dir) {
-                let _ = d.sync_all();
-            }
-        }
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.with_context(|| format!("cannot write {}", path.display()))
-}
-
 /// Writes a checkpoint holding `value` to `path` atomically.
-pub fn save<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+pub fn save<T: Serialize>(path: &Path, value: &T) -> Result<(), RunDirError> {
     write_atomic(path, &encode(value)?)
 }
 
 /// Reads the checkpoint at `path`.
-pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T> {
-    let bytes = std::fs::read(path)
-        .with_context(|| format!("cannot read checkpoint {}", path.display()))?;
-    decode(&bytes).with_context(|| format!("bad checkpoint {}", path.display()))
+pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, RunDirError> {
+    let bytes = std::fs::read(path).map_err(|source| RunDirError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    decode(&bytes).map_err(|source| RunDirError::Container {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -318,19 +248,5 @@ mod tests {
             decode::<Sample>(&wrong),
             Err(CheckpointError::Decode(_))
         ));
-    }
-
-    #[test]
-    fn atomic_write_replaces_and_leaves_no_temporary() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("f.bin");
-        write_atomic(&p, b"one").unwrap();
-        write_atomic(&p, b"two").unwrap();
-        assert_eq!(std::fs::read(&p).unwrap(), b"two");
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
-        save(&p, &sample()).unwrap();
-        assert_eq!(load::<Sample>(&p).unwrap(), sample());
-        let e = write_atomic(&dir.path().join("missing/f.bin"), b"x").unwrap_err();
-        assert!(format!("{e:#}").contains("cannot write"));
     }
 }
