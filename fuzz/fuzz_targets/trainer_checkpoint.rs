@@ -16,9 +16,11 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use trainer::checkpoint::{decode, FORMAT_VERSION, MAGIC};
-use trainer::export::OwnedPolicy;
-use trainer::run::{episodes_csv, metrics_csv, Checkpoint, CHECKPOINT_FILE};
+use trainer::algo::policy::owned_policy;
+use trainer::rundir::checkpoint::Checkpoint;
+use trainer::rundir::container::{decode, FORMAT_VERSION, MAGIC};
+use trainer::rundir::metrics::{episodes_csv, metrics_csv};
+use trainer::rundir::CHECKPOINT_FILE;
 
 /// A folder of this process's own in memory (or /tmp), made once.
 fn scratch_dir() -> &'static std::path::Path {
@@ -74,7 +76,7 @@ fuzz_target!(|data: &[u8]| {
     // A loaded checkpoint is consistent with its configuration (`Checkpoint::load`
     // runs `Trainer::check_consistency`; before that fix, one with an unusable
     // policy panicked in `iterate`), so every one may be exported and iterated.
-    if let Err(e) = OwnedPolicy::from_trainer(&ck.trainer, &ck.config) {
+    if let Err(e) = owned_policy(&ck.trainer) {
         let _ = format!("{e:#}");
     }
     let obs = vec![0.5f32; ck.config.train.env.obs_len()];

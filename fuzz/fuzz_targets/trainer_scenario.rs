@@ -9,7 +9,7 @@
 
 use libfuzzer_sys::fuzz_target;
 use swarmnav_fuzz::assert_state_sane;
-use trainer::simulate::Scenario;
+use trainer::commands::simulate::Scenario;
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {

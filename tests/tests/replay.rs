@@ -5,9 +5,12 @@ use std::path::Path;
 
 use sim::Preset;
 use swarmnav_tests::{parse_exported, replay};
-use trainer::export::{export_checkpoint, OwnedPolicy};
-use trainer::ppo::{Algo, TrainConfig, Trainer};
-use trainer::run::{Checkpoint, RunConfig};
+use trainer::algo::config::{Algo, TrainConfig};
+use trainer::algo::policy::owned_policy;
+use trainer::algo::trainer::Trainer;
+use trainer::commands::export::export_checkpoint;
+use trainer::rundir::checkpoint::Checkpoint;
+use trainer::rundir::config::RunConfig;
 
 #[test]
 fn every_registered_policy_replays_its_reference_exactly() {
@@ -32,7 +35,7 @@ fn tiny_checkpoint(preset: Preset, swimmers: usize, algo: Algo) -> Checkpoint {
         p.num_steps = 256;
         p.num_minibatches = 4;
         p.update_epochs = 1;
-        p.total_timesteps = (256 * p.num_envs) as u64;
+        p.total_timesteps = (256 * p.num_envs()) as u64;
         p.seed = 5;
     }
     let mut trainer = Trainer::new(train.clone()).unwrap();
@@ -40,9 +43,9 @@ fn tiny_checkpoint(preset: Preset, swimmers: usize, algo: Algo) -> Checkpoint {
     Checkpoint {
         config: RunConfig {
             trainer_version: "test".into(),
-            checkpoint_format: trainer::checkpoint::FORMAT_VERSION,
+            checkpoint_format: trainer::rundir::container::FORMAT_VERSION,
             name: "tiny".into(),
-            preset: preset.name().into(),
+            preset: preset.into(),
             swimmers,
             checkpoint_every: 1,
             eval_episodes: 2,
@@ -65,70 +68,6 @@ fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
-/// The trainer's owned policy as `controller::OwnedPolicy`, field by field: both
-/// are destructured exhaustively, so a field that one has and the other lacks
-/// (or of another type) does not compile. The controller's type is the drop-in
-/// replacement of the trainer's.
-fn same_fields(t: OwnedPolicy) -> controller::OwnedPolicy {
-    let OwnedPolicy {
-        encoding,
-        swimmers,
-        hidden,
-        w1,
-        b1,
-        w2,
-        b2,
-        w3,
-        b3,
-        obs_mean,
-        obs_var,
-    } = t.clone();
-    let c = controller::OwnedPolicy {
-        encoding,
-        swimmers,
-        hidden,
-        w1,
-        b1,
-        w2,
-        b2,
-        w3,
-        b3,
-        obs_mean,
-        obs_var,
-    };
-    let controller::OwnedPolicy {
-        encoding,
-        swimmers,
-        hidden,
-        w1,
-        b1,
-        w2,
-        b2,
-        w3,
-        b3,
-        obs_mean,
-        obs_var,
-    } = c.clone();
-    let back = OwnedPolicy {
-        encoding,
-        swimmers,
-        hidden,
-        w1,
-        b1,
-        w2,
-        b2,
-        w3,
-        b3,
-        obs_mean,
-        obs_var,
-    };
-    assert_eq!(back, t);
-    // `as_ref` of either is the same checked forward pass over the same arrays.
-    let (a, b) = (t.as_ref().unwrap(), c.as_ref().unwrap());
-    assert_eq!((a.obs_len(), a.hidden()), (b.obs_len(), b.hidden()));
-    c
-}
-
 #[test]
 fn a_fresh_export_replays_and_a_perturbed_one_does_not() {
     let dir = tempfile::tempdir().unwrap();
@@ -136,7 +75,7 @@ fn a_fresh_export_replays_and_a_perturbed_one_does_not() {
     let parsed = export_and_parse(&ck, dir.path(), "fresh_env0");
 
     // The file holds exactly the trained bits.
-    let owned = OwnedPolicy::from_trainer(&ck.trainer, &ck.config).unwrap();
+    let owned = owned_policy(&ck.trainer).unwrap();
     assert_eq!(bits(&parsed.weights.w1), bits(&owned.w1));
     assert_eq!(bits(&parsed.weights.w2), bits(&owned.w2));
     assert_eq!(bits(&parsed.weights.w3), bits(&owned.w3));
@@ -145,7 +84,7 @@ fn a_fresh_export_replays_and_a_perturbed_one_does_not() {
     assert_eq!(parsed.weights.b3.to_bits(), owned.b3.to_bits());
     assert_eq!(bits(&parsed.weights.obs_mean), bits(&owned.obs_mean));
     assert_eq!(bits(&parsed.weights.obs_var), bits(&owned.obs_var));
-    assert_eq!(parsed.weights, same_fields(owned));
+    assert_eq!(parsed.weights, owned);
     assert!(parsed.ref_steps > 0);
     assert_eq!(
         parsed.ref_first_actions.len(),

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use sim::{Curriculum, EnvConfig, Preset};
 
 use super::error::TrainError;
-use crate::env::options::{curriculum_for, finite_f32, finite_f64};
+use crate::env::options::{finite_f32, finite_f64};
 
 /// PPO's hyperparameters, with cleanRL's defaults (SPEC section 4): cleanRL's `Args`,
 /// one field per setting, each with its doc and its default ([`PpoConfig::DEFAULT`]).
@@ -331,7 +331,7 @@ impl TrainConfig {
         TrainConfig {
             algo: AlgoConfig::defaults(algo, preset),
             env: EnvConfig::preset(preset, swimmers),
-            curriculum: curriculum_for(preset, swimmers),
+            curriculum: preset.curriculum_for(swimmers),
             shaping: 0.0,
         }
     }

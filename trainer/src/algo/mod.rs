@@ -4,14 +4,13 @@
 //! `update` (epochs of minibatch updates with the losses and their hand-derived
 //! gradients). Under them: the networks ([`nn`]) on fixed-order kernels, Adam
 //! ([`optim`]), the hyperparameters ([`config`]) and errors ([`error`]); beside them, the
-//! actor in the controller's layout ([`policy`], [`owned_policy`]).
+//! actor as the controller's `OwnedPolicy` ([`policy`]).
 pub mod config;
 pub mod error;
 pub mod gae;
 pub(crate) mod kernels;
 pub mod nn;
 pub mod optim;
-pub mod owned_policy;
 pub mod policy;
 pub mod rollout;
 mod state;

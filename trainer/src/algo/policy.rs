@@ -1,9 +1,9 @@
-//! A trainer's actor as the controller's arrays ([`OwnedPolicy`]): the weights
+//! A trainer's actor as the controller's owned arrays ([`OwnedPolicy`]): the weights
 //! transposed into the controller's input-major layout, with the observation statistics
 //! of all environments merged and frozen.
 
-use super::owned_policy::OwnedPolicy;
 use super::trainer::Trainer;
+use controller::OwnedPolicy;
 
 /// The actor does not take the observations its configuration produces.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

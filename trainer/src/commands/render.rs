@@ -46,7 +46,7 @@ pub fn record(
     traj.positions.push(p);
     traj.absorbed.push(a);
     loop {
-        let action = controller.act_view(&env.state().view());
+        let action = controller.act_view(&env.camera_view());
         let r = env.step(action.theta_m)?;
         traj.theta_m.push(action.theta_m);
         let (p, a) = frame(&env);

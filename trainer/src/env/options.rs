@@ -65,6 +65,15 @@ pub enum PresetName {
     #[value(name = "env-2-omc")]
     #[serde(rename = "env-2-omc")]
     Env2Omc,
+    /// env-2-omc in the realistic world at lab levels (thermal noise, speed spread,
+    /// random drift, a noisy camera one step late; `sim::World::LAB`).
+    #[value(name = "env-3")]
+    #[serde(rename = "env-3")]
+    Env3,
+    /// env-3 at levels where the classical baseline breaks (`sim::World::HARSH`).
+    #[value(name = "env-3-harsh")]
+    #[serde(rename = "env-3-harsh")]
+    Env3Harsh,
 }
 
 impl PresetName {
@@ -78,6 +87,8 @@ impl PresetName {
             PresetName::Env2 => Preset::Env2,
             PresetName::Env2Om => Preset::Env2Om,
             PresetName::Env2Omc => Preset::Env2Omc,
+            PresetName::Env3 => Preset::Env3,
+            PresetName::Env3Harsh => Preset::Env3Harsh,
         }
     }
 
@@ -97,6 +108,8 @@ impl From<Preset> for PresetName {
             Preset::Env2 => PresetName::Env2,
             Preset::Env2Om => PresetName::Env2Om,
             Preset::Env2Omc => PresetName::Env2Omc,
+            Preset::Env3 => PresetName::Env3,
+            Preset::Env3Harsh => PresetName::Env3Harsh,
         }
     }
 }
@@ -141,16 +154,6 @@ impl From<EncodingName> for Encoding {
             EncodingName::Ego => Encoding::Ego,
         }
     }
-}
-
-/// The target curriculum of `preset` for a swarm of `swimmers`: the paper used
-/// `t_d = 1000` episodes for 16 swimmers and 2000 for 25 (SPEC section 3).
-// moves to sim::Preset::curriculum_for at merge
-pub fn curriculum_for(preset: Preset, swimmers: usize) -> Option<Curriculum> {
-    preset.curriculum().map(|c| Curriculum {
-        t_d: if swimmers >= 25 { 2000.0 } else { 1000.0 },
-        ..c
-    })
 }
 
 /// The physical constants of [`sim::Params`]; the defaults are the paper's, from
@@ -319,7 +322,7 @@ pub fn env_config(
     options: &EnvOptions,
 ) -> Result<(EnvConfig, Option<Curriculum>), OptionError> {
     let mut env = EnvConfig::preset(preset, swimmers);
-    let mut curriculum = curriculum_for(preset, swimmers);
+    let mut curriculum = preset.curriculum_for(swimmers);
     if options.shaping.is_nan() || options.shaping < 0.0 {
         return Err(invalid(
             "--shaping",
@@ -449,10 +452,10 @@ mod tests {
 
     #[test]
     fn the_curriculum_follows_the_swarm_size() {
-        let t_d = |n| curriculum_for(Preset::Env2Omc, n).map(|c| c.t_d);
+        let t_d = |n| Preset::Env2Omc.curriculum_for(n).map(|c| c.t_d);
         assert_eq!(t_d(16), Some(1000.0));
         assert_eq!(t_d(25), Some(2000.0));
-        assert_eq!(curriculum_for(Preset::Env2, 25), None);
+        assert_eq!(Preset::Env2.curriculum_for(25), None);
         let (_, c) = env_config(Preset::Env2Omc, 25, &EnvOptions::default()).unwrap();
         assert_eq!(c.map(|c| c.t_d), Some(2000.0));
     }

@@ -224,7 +224,7 @@ impl VecEnv {
         for i in 0..self.envs.len() {
             let a = actions[i].clamp(-PI, PI);
             let env = &self.envs[i];
-            let theta_m = sim::obs::field_angle(env.config().encoding, &env.state().view(), a);
+            let theta_m = sim::obs::field_angle(env.config().encoding, &env.camera_view(), a);
             let r = self.envs[i].step_state(theta_m)?;
             let mut learner_reward = r.reward as f64;
             if self.shaping > 0.0 {
