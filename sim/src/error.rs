@@ -93,6 +93,10 @@ pub enum SimError {
         /// Most steps asked for.
         hi: u32,
     },
+    /// The map of the environment is invalid, or a reset found no free start or
+    /// target in it.
+    #[error("map: {0}")]
+    Map(#[from] crate::maps::MapError),
     /// The observation buffer is the wrong size or the view is inconsistent.
     #[error("observation: {0}")]
     Obs(#[from] crate::obs::ObsError),

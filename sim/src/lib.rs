@@ -34,6 +34,8 @@
 //!   buffer.
 //! - [`world`], [`World`]: the realistic world (thermal noise, speed spread, drift,
 //!   a noisy, late camera), off by default.
+//! - [`obstacles`], [`maps`], [`Map`]: static obstacles with a sliding contact
+//!   rule, and the maps (vessels) of the `env-4-*` presets; off by default.
 //!
 //! # Example
 //!
@@ -57,7 +59,9 @@
 pub mod angle;
 mod env;
 mod error;
+pub mod maps;
 pub mod obs;
+pub mod obstacles;
 mod params;
 pub mod rng;
 mod state;
@@ -65,6 +69,7 @@ pub mod world;
 
 pub use env::{Curriculum, EnvConfig, Preset, Step, SwarmEnv, TargetRule};
 pub use error::SimError;
+pub use maps::Map;
 pub use obs::Observation;
 pub use params::{Params, Target};
 pub use state::{rho_i, State, StepResult};

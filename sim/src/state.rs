@@ -200,6 +200,19 @@ impl State {
     /// assert_eq!((s.x()[0], s.y()[0], r.reward), (1.0, 0.0, 0));
     /// ```
     pub fn step(&mut self, params: &Params, theta_m: f32) -> Result<StepResult, SimError> {
+        self.step_with(params, theta_m, |_, _, x, y| (x, y))
+    }
+
+    /// [`State::step`], with every move from `(x, y)` to `(x', y')` replaced by
+    /// `contact(x, y, x', y')` (the contact rule of [`crate::obstacles`]). With
+    /// the identity this is `step` itself, the same code after inlining.
+    #[inline(always)]
+    pub(crate) fn step_with(
+        &mut self,
+        params: &Params,
+        theta_m: f32,
+        contact: impl Fn(f32, f32, f32, f32) -> (f32, f32),
+    ) -> Result<StepResult, SimError> {
         if !theta_m.is_finite() {
             return Err(SimError::NonFiniteAction(theta_m));
         }
@@ -237,7 +250,8 @@ impl State {
             }
             let theta_i = rho_i * theta_hyd + (1.0 - rho_i) * theta_m;
             let (sin, cos) = libm::sincosf(theta_i);
-            *next = (x + step_len * cos, y + step_len * sin, angle::wrap(theta_i));
+            let (nx, ny) = contact(x, y, x + step_len * cos, y + step_len * sin);
+            *next = (nx, ny, angle::wrap(theta_i));
             if !(next.0.is_finite() && next.1.is_finite() && next.2.is_finite()) {
                 return Err(SimError::OutOfRange { index: i });
             }

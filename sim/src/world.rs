@@ -677,16 +677,37 @@ impl WorldState {
         params: &Params,
         theta_m: f32,
     ) -> Result<StepResult, SimError> {
+        self.step_with(state, params, theta_m, |_, _, x, y| (x, y))
+    }
+
+    /// [`WorldState::step`] with the contact rule `contact` applied to every
+    /// swimmer's whole displacement (see [`State::step_with`]).
+    #[inline(always)]
+    pub(crate) fn step_with(
+        &mut self,
+        state: &mut State,
+        params: &Params,
+        theta_m: f32,
+        contact: impl Fn(f32, f32, f32, f32) -> (f32, f32),
+    ) -> Result<StepResult, SimError> {
         if self.now.moves_ideally() {
             if self.now.camera_is_ideal() {
-                return state.step(params, theta_m);
+                return state.step_with(params, theta_m, contact);
             }
-            let result = state.step(params, theta_m)?;
+            let result = state.step_with(params, theta_m, contact)?;
             self.capture_next(state);
             return Ok(result);
         }
         let mut noise = self.noise.clone();
-        let result = step_world(state, params, &self.now, &self.speeds, &mut noise, theta_m)?;
+        let result = step_world_with(
+            state,
+            params,
+            &self.now,
+            &self.speeds,
+            &mut noise,
+            theta_m,
+            contact,
+        )?;
         self.noise = noise;
         if !self.now.camera_is_ideal() {
             self.capture_next(state);
@@ -797,6 +818,23 @@ pub fn step_world(
     noise: &mut Noise,
     theta_m: f32,
 ) -> Result<StepResult, SimError> {
+    step_world_with(state, params, now, speeds, noise, theta_m, |_, _, x, y| {
+        (x, y)
+    })
+}
+
+/// [`step_world`] with the contact rule `contact` applied to every swimmer's
+/// whole displacement (propulsion, drift and diffusion together).
+#[inline(always)]
+pub(crate) fn step_world_with(
+    state: &mut State,
+    params: &Params,
+    now: &Conditions,
+    speeds: &[f32],
+    noise: &mut Noise,
+    theta_m: f32,
+    contact: impl Fn(f32, f32, f32, f32) -> (f32, f32),
+) -> Result<StepResult, SimError> {
     if !theta_m.is_finite() {
         return Err(SimError::NonFiniteAction(theta_m));
     }
@@ -860,6 +898,7 @@ pub fn step_world(
             nx += sigma_t * normal();
             ny += sigma_t * normal();
         }
+        let (nx, ny) = contact(x, y, nx, ny);
         *next = (nx, ny, angle::wrap(theta_i));
         if !(next.0.is_finite() && next.1.is_finite() && next.2.is_finite()) {
             return Err(SimError::OutOfRange { index: i });

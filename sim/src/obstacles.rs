@@ -1,0 +1,627 @@
+//! Static obstacles (issue 12): circular posts and wall segments, and the
+//! contact rule that keeps swimmers out of them.
+//!
+//! # The contact rule
+//!
+//! Swimmers are points. A step moves swimmer `i` from `p` to `p + d` (the
+//! paper's `v dt` along `theta_i`, plus drift and noise in the realistic
+//! world). With obstacles, that move is cut at the first wall it would cross,
+//! and the swimmer keeps the tangential part of the rest, so it slides along
+//! the wall: with `t` the fraction of `d` done at contact and `n` the wall's
+//! outward normal there, the rest `(1 - t) d` becomes `(1 - t) (d - (d.n) n)`,
+//! and the search starts again from the contact point. After
+//! [`MAX_SLIDES`] slides (a corner of several walls) a move still blocked stops
+//! at its last contact point.
+//!
+//! Every obstacle is inflated by [`CONTACT_MARGIN`] (`1e-3` um) for the
+//! search: a circle `(x, y, r)` acts as the disc of radius `r + margin`, a
+//! segment as the capsule of all points within `margin` of it, and the map's
+//! bounds as walls `margin` inside the box. Contact points therefore sit about
+//! `margin` off the true wall, and float rounding (an f32 ulp is `8e-6` um at
+//! 100 um) never puts a point on the wrong side. A swimmer already in the margin
+//! band may move along or away from the wall; a move into it (normal component
+//! below `-1e-6` um) is cut at once.
+//!
+//! Limits, on purpose: no friction (the tangential part is kept in full), no
+//! hydrodynamic wall effect (a wall does not change `rho_i` or the heading), no
+//! swimmer size, and swimmers do not collide with each other. The hydrodynamic
+//! coupling between swimmers is unchanged. Orientations are not changed by a
+//! contact: `phi_i` is the field-locked heading `theta_i`, whatever the wall did.
+//!
+//! Without obstacles (no map, the default) the step is the paper's: the
+//! simulator calls exactly the code it calls today and gives the same bits. A
+//! move that touches nothing returns its end point bit for bit, so a map whose
+//! walls are never reached gives the paper's bits too.
+//!
+//! # Cost
+//!
+//! Per moving swimmer and per obstacle one bounding-box rejection (four
+//! comparisons); only obstacles within reach of the move (`v dt = 1` um) run
+//! the exact test (a quadratic for a circle, two lines and two end discs for a
+//! segment, one `sqrtf` each). A contact adds up to [`MAX_SLIDES`] more
+//! searches for that swimmer. No allocation, no panic.
+
+use crate::maps::MapError;
+
+/// Most obstacles a map holds (fixed capacity, no allocation).
+pub const MAX_OBSTACLES: usize = 32;
+
+/// Obstacles are inflated by this much for the contact search (um), so that
+/// rounding never puts a swimmer on the wrong side of a wall.
+pub const CONTACT_MARGIN: f32 = 1e-3;
+
+/// Slides along walls after the first contact of a move, before a move still
+/// blocked stops at its contact point.
+pub const MAX_SLIDES: usize = 3;
+
+/// A move into a wall whose normal component is smaller than this (um) is let
+/// through from the margin band: the residue of rounding after a slide.
+const NORMAL_TOLERANCE: f32 = 1e-6;
+
+/// A circular post of centre `(x, y)` and radius `r` (um). In JSON:
+/// `{"circle": [x, y, r]}`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(from = "[f32; 3]", into = "[f32; 3]"))]
+pub struct Circle {
+    /// Centre x (um).
+    pub x: f32,
+    /// Centre y (um).
+    pub y: f32,
+    /// Radius (um), positive.
+    pub r: f32,
+}
+
+impl From<[f32; 3]> for Circle {
+    fn from([x, y, r]: [f32; 3]) -> Self {
+        Circle { x, y, r }
+    }
+}
+
+impl From<Circle> for [f32; 3] {
+    fn from(c: Circle) -> Self {
+        [c.x, c.y, c.r]
+    }
+}
+
+/// A wall from `(x0, y0)` to `(x1, y1)` (um), blocking from both sides. In
+/// JSON: `{"segment": [x0, y0, x1, y1]}`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(from = "[f32; 4]", into = "[f32; 4]"))]
+pub struct Segment {
+    /// First end x (um).
+    pub x0: f32,
+    /// First end y (um).
+    pub y0: f32,
+    /// Second end x (um).
+    pub x1: f32,
+    /// Second end y (um).
+    pub y1: f32,
+}
+
+impl From<[f32; 4]> for Segment {
+    fn from([x0, y0, x1, y1]: [f32; 4]) -> Self {
+        Segment { x0, y0, x1, y1 }
+    }
+}
+
+impl From<Segment> for [f32; 4] {
+    fn from(s: Segment) -> Self {
+        [s.x0, s.y0, s.x1, s.y1]
+    }
+}
+
+/// One static obstacle.
+///
+/// ```
+/// use sim::obstacles::{Circle, Obstacle, Segment};
+/// let post = Obstacle::Circle(Circle { x: 0.0, y: 0.0, r: 5.0 });
+/// let wall = Obstacle::Segment(Segment { x0: -10.0, y0: 8.0, x1: 10.0, y1: 8.0 });
+/// assert!(post.distance(0.0, 7.0) == 2.0 && wall.distance(0.0, 7.0) == 1.0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "lowercase"))]
+pub enum Obstacle {
+    /// A circular post.
+    Circle(Circle),
+    /// A wall segment.
+    Segment(Segment),
+}
+
+impl Obstacle {
+    /// Distance (um) from `(px, py)` to the obstacle: to the disc's edge (negative
+    /// inside it) or to the segment.
+    pub fn distance(&self, px: f32, py: f32) -> f32 {
+        match *self {
+            Obstacle::Circle(c) => libm::hypotf(px - c.x, py - c.y) - c.r,
+            Obstacle::Segment(s) => {
+                let (qx, qy) = closest_on_segment(&s, px, py);
+                libm::hypotf(px - qx, py - qy)
+            }
+        }
+    }
+
+    /// Every number of the obstacle, for validation.
+    pub(crate) fn values(&self) -> [f32; 4] {
+        match *self {
+            Obstacle::Circle(c) => [c.x, c.y, c.r, 0.0],
+            Obstacle::Segment(s) => [s.x0, s.y0, s.x1, s.y1],
+        }
+    }
+
+    /// True when the straight move from `(ax, ay)` to `(bx, by)` crosses or ends
+    /// inside the obstacle (the true one, not inflated): a segment is crossed when
+    /// the two segments intersect, a disc when the move comes closer than `r`.
+    pub fn blocks(&self, ax: f32, ay: f32, bx: f32, by: f32) -> bool {
+        match *self {
+            Obstacle::Circle(c) => {
+                let m = Segment {
+                    x0: ax,
+                    y0: ay,
+                    x1: bx,
+                    y1: by,
+                };
+                let (qx, qy) = closest_on_segment(&m, c.x, c.y);
+                let (dx, dy) = (qx - c.x, qy - c.y);
+                dx * dx + dy * dy < c.r * c.r
+            }
+            Obstacle::Segment(s) => segments_cross(&s, ax, ay, bx, by),
+        }
+    }
+}
+
+/// The point of `s` closest to `(px, py)`.
+pub(crate) fn closest_on_segment(s: &Segment, px: f32, py: f32) -> (f32, f32) {
+    let (ux, uy) = (s.x1 - s.x0, s.y1 - s.y0);
+    let l2 = ux * ux + uy * uy;
+    let mut k = if l2 > 0.0 {
+        ((px - s.x0) * ux + (py - s.y0) * uy) / l2
+    } else {
+        0.0
+    };
+    k = if k > 1.0 {
+        1.0
+    } else if k < 0.0 || k.is_nan() {
+        0.0
+    } else {
+        k
+    };
+    (s.x0 + k * ux, s.y0 + k * uy)
+}
+
+/// True when segment `s` and the segment `a`-`b` have a point in common.
+fn segments_cross(s: &Segment, ax: f32, ay: f32, bx: f32, by: f32) -> bool {
+    let orient = |px: f32, py: f32, qx: f32, qy: f32, rx: f32, ry: f32| {
+        let v = (qx - px) * (ry - py) - (qy - py) * (rx - px);
+        if v > 0.0 {
+            1
+        } else if v < 0.0 {
+            -1
+        } else {
+            0
+        }
+    };
+    let d1 = orient(s.x0, s.y0, s.x1, s.y1, ax, ay);
+    let d2 = orient(s.x0, s.y0, s.x1, s.y1, bx, by);
+    let d3 = orient(ax, ay, bx, by, s.x0, s.y0);
+    let d4 = orient(ax, ay, bx, by, s.x1, s.y1);
+    d1 * d2 < 0 && d3 * d4 < 0
+}
+
+/// Up to [`MAX_OBSTACLES`] obstacles in fixed storage (`Copy`, about 0.6 KiB).
+/// In JSON: a list of obstacles, `[{"circle": [x, y, r]}, {"segment": [x0, y0, x1, y1]}]`;
+/// a longer list is [`MapError::TooManyObstacles`].
+///
+/// ```
+/// use sim::obstacles::{Circle, Obstacle, Obstacles};
+/// let o = Obstacles::from_slice(&[Obstacle::Circle(Circle { x: 0.0, y: 0.0, r: 1.0 })]).unwrap();
+/// assert_eq!(o.len(), 1);
+/// assert!(Obstacles::from_slice(&[o.as_slice()[0]; 33]).is_err());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obstacles {
+    items: [Obstacle; MAX_OBSTACLES],
+    len: usize,
+}
+
+impl Default for Obstacles {
+    fn default() -> Self {
+        Obstacles::EMPTY
+    }
+}
+
+impl Obstacles {
+    /// No obstacle.
+    pub const EMPTY: Obstacles = Obstacles {
+        items: [Obstacle::Circle(Circle {
+            x: 0.0,
+            y: 0.0,
+            r: 0.0,
+        }); MAX_OBSTACLES],
+        len: 0,
+    };
+
+    /// A copy of `list`; more than [`MAX_OBSTACLES`] is an error. `const`, so
+    /// built-in maps are data.
+    pub const fn from_slice(list: &[Obstacle]) -> Result<Obstacles, MapError> {
+        if list.len() > MAX_OBSTACLES {
+            return Err(MapError::TooManyObstacles { got: list.len() });
+        }
+        let mut o = Obstacles::EMPTY;
+        let mut k = 0;
+        while k < list.len() {
+            o.items[k] = list[k];
+            k += 1;
+        }
+        o.len = list.len();
+        Ok(o)
+    }
+
+    /// Appends one obstacle; an error when full.
+    pub fn push(&mut self, ob: Obstacle) -> Result<(), MapError> {
+        match self.items.get_mut(self.len) {
+            Some(slot) => {
+                *slot = ob;
+                self.len += 1;
+                Ok(())
+            }
+            None => Err(MapError::TooManyObstacles {
+                got: self.len.saturating_add(1),
+            }),
+        }
+    }
+
+    /// The obstacles.
+    pub fn as_slice(&self) -> &[Obstacle] {
+        self.items.get(..self.len).unwrap_or(&[])
+    }
+
+    /// Number of obstacles.
+    pub fn len(&self) -> usize {
+        self.as_slice().len()
+    }
+
+    /// True when there is none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+#[cfg(feature = "serde")]
+impl serde::Serialize for Obstacles {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.as_slice())
+    }
+}
+
+#[cfg(feature = "serde")]
+impl<'de> serde::Deserialize<'de> for Obstacles {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = Obstacles;
+            fn expecting(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                write!(f, "a list of at most {MAX_OBSTACLES} obstacles")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Obstacles, A::Error> {
+                let mut o = Obstacles::EMPTY;
+                let mut got = 0usize;
+                while let Some(ob) = seq.next_element::<Obstacle>()? {
+                    got += 1;
+                    // Counted on past the capacity, so that the error names the length.
+                    let _ = o.push(ob);
+                }
+                if got > MAX_OBSTACLES {
+                    return Err(serde::de::Error::custom(MapError::TooManyObstacles { got }));
+                }
+                Ok(o)
+            }
+        }
+        d.deserialize_seq(Visit)
+    }
+}
+
+/// A contact found by the search: the fraction `t` of the move done, and the
+/// wall's outward unit normal `(nx, ny)` there.
+#[derive(Clone, Copy)]
+struct Hit {
+    t: f32,
+    nx: f32,
+    ny: f32,
+}
+
+fn earlier(a: Option<Hit>, b: Option<Hit>) -> Option<Hit> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(if b.t < a.t { b } else { a }),
+        (a, None) => a,
+        (None, b) => b,
+    }
+}
+
+/// The move `p -> p + d` against the disc of centre `c` and radius `r + margin`.
+fn hit_disc(px: f32, py: f32, dx: f32, dy: f32, cx: f32, cy: f32, r: f32) -> Option<Hit> {
+    let big = r + CONTACT_MARGIN;
+    let (ex, ey) = (px + dx, py + dy);
+    if px.min(ex) > cx + big
+        || px.max(ex) < cx - big
+        || py.min(ey) > cy + big
+        || py.max(ey) < cy - big
+    {
+        return None;
+    }
+    let (ox, oy) = (px - cx, py - cy);
+    let c = ox * ox + oy * oy - big * big;
+    let b = ox * dx + oy * dy;
+    if c <= 0.0 {
+        // In the margin band already: only a move into the disc is cut.
+        let l = libm::sqrtf(ox * ox + oy * oy);
+        let (nx, ny) = if l > 0.0 {
+            (ox / l, oy / l)
+        } else {
+            let dl = libm::sqrtf(dx * dx + dy * dy);
+            if dl == 0.0 {
+                return None;
+            }
+            (-dx / dl, -dy / dl)
+        };
+        return (nx * dx + ny * dy < -NORMAL_TOLERANCE).then_some(Hit { t: 0.0, nx, ny });
+    }
+    if b >= 0.0 {
+        return None;
+    }
+    let a = dx * dx + dy * dy;
+    let disc = b * b - a * c;
+    if !(disc >= 0.0) {
+        return None;
+    }
+    // The smaller root, in the form without cancellation (c > 0, b < 0).
+    let t = c / (-b + libm::sqrtf(disc));
+    if !(t <= 1.0) {
+        return None;
+    }
+    let (hx, hy) = (ox + t * dx, oy + t * dy);
+    let l = libm::sqrtf(hx * hx + hy * hy);
+    if !(l > 0.0) {
+        return None;
+    }
+    Some(Hit {
+        t,
+        nx: hx / l,
+        ny: hy / l,
+    })
+}
+
+/// The move against the capsule of points within `margin` of segment `s`.
+fn hit_capsule(px: f32, py: f32, dx: f32, dy: f32, s: &Segment) -> Option<Hit> {
+    let m = CONTACT_MARGIN;
+    let (ex, ey) = (px + dx, py + dy);
+    if px.min(ex) > s.x0.max(s.x1) + m
+        || px.max(ex) < s.x0.min(s.x1) - m
+        || py.min(ey) > s.y0.max(s.y1) + m
+        || py.max(ey) < s.y0.min(s.y1) - m
+    {
+        return None;
+    }
+    let (qx, qy) = closest_on_segment(s, px, py);
+    let (ox, oy) = (px - qx, py - qy);
+    let (ux, uy) = (s.x1 - s.x0, s.y1 - s.y0);
+    let l2 = ux * ux + uy * uy;
+    if ox * ox + oy * oy <= m * m {
+        let l = libm::sqrtf(ox * ox + oy * oy);
+        let (nx, ny) = if l > 0.0 {
+            (ox / l, oy / l)
+        } else if l2 > 0.0 {
+            // On the wall itself: the side the move comes from.
+            let ll = libm::sqrtf(l2);
+            let (nx, ny) = (-uy / ll, ux / ll);
+            if nx * dx + ny * dy > 0.0 {
+                (-nx, -ny)
+            } else {
+                (nx, ny)
+            }
+        } else {
+            let dl = libm::sqrtf(dx * dx + dy * dy);
+            if dl == 0.0 {
+                return None;
+            }
+            (-dx / dl, -dy / dl)
+        };
+        return (nx * dx + ny * dy < -NORMAL_TOLERANCE).then_some(Hit { t: 0.0, nx, ny });
+    }
+    let mut best = None;
+    if l2 > 0.0 {
+        let l = libm::sqrtf(l2);
+        let (nx, ny) = (-uy / l, ux / l);
+        let (wx, wy) = (px - s.x0, py - s.y0);
+        let s0 = nx * wx + ny * wy;
+        let sd = nx * dx + ny * dy;
+        let (side, sign) = if s0 > 0.0 { (s0, 1.0) } else { (-s0, -1.0) };
+        let approach = -sign * sd;
+        if side > m && approach > 0.0 {
+            let t = (side - m) / approach;
+            if t <= 1.0 {
+                let along = (wx + t * dx) * ux + (wy + t * dy) * uy;
+                if (0.0..=l2).contains(&along) {
+                    best = Some(Hit {
+                        t,
+                        nx: sign * nx,
+                        ny: sign * ny,
+                    });
+                }
+            }
+        }
+    }
+    let ends = earlier(
+        hit_disc(px, py, dx, dy, s.x0, s.y0, 0.0),
+        hit_disc(px, py, dx, dy, s.x1, s.y1, 0.0),
+    );
+    earlier(best, ends)
+}
+
+/// The move against the box `[x0, x1] x [y0, y1]` shrunk by `margin`: its four
+/// sides are walls that keep the swimmer inside.
+fn hit_bounds(px: f32, py: f32, dx: f32, dy: f32, b: &[f32; 4]) -> Option<Hit> {
+    let m = CONTACT_MARGIN;
+    let [x0, y0, x1, y1] = *b;
+    let mut best = None;
+    // (position, step, limit, direction of the wall's normal along the axis)
+    let sides = [
+        (px, dx, x1 - m, -1.0, true),
+        (px, dx, x0 + m, 1.0, true),
+        (py, dy, y1 - m, -1.0, false),
+        (py, dy, y0 + m, 1.0, false),
+    ];
+    for (p, d, lim, n, is_x) in sides {
+        // Moving towards the wall (against its normal) and ending past it.
+        if d * n < 0.0 && (p + d - lim) * n < 0.0 {
+            let t = if (p - lim) * n <= 0.0 {
+                0.0
+            } else {
+                (lim - p) / d
+            };
+            let (nx, ny) = if is_x { (n, 0.0) } else { (0.0, n) };
+            best = earlier(best, Some(Hit { t, nx, ny }));
+        }
+    }
+    best
+}
+
+/// The earliest contact of the move with the walls.
+fn earliest(
+    obstacles: &[Obstacle],
+    bounds: Option<&[f32; 4]>,
+    px: f32,
+    py: f32,
+    dx: f32,
+    dy: f32,
+) -> Option<Hit> {
+    let mut best = bounds.and_then(|b| hit_bounds(px, py, dx, dy, b));
+    for ob in obstacles {
+        let hit = match ob {
+            Obstacle::Circle(c) => hit_disc(px, py, dx, dy, c.x, c.y, c.r),
+            Obstacle::Segment(s) => hit_capsule(px, py, dx, dy, s),
+        };
+        best = earlier(best, hit);
+    }
+    best
+}
+
+/// The contact rule (module docs): where a swimmer moving from `(x0, y0)`
+/// towards `(x1, y1)` ends among `obstacles` and inside `bounds`
+/// (`[x0, y0, x1, y1]`, or `None` for no box). A move that touches nothing
+/// returns `(x1, y1)` bit for bit.
+///
+/// ```
+/// use sim::obstacles::{slide, Obstacle, Segment};
+/// // A wall along y = 1; a move up and to the right slides along it.
+/// let wall = [Obstacle::Segment(Segment { x0: -10.0, y0: 1.0, x1: 10.0, y1: 1.0 })];
+/// let (x, y) = slide(&wall, None, 0.0, 0.0, 2.0, 2.0);
+/// assert!((x - 2.0).abs() < 1e-5 && y < 1.0 && y > 0.998);
+/// assert_eq!(slide(&wall, None, 0.0, 0.0, 0.5, 0.5), (0.5, 0.5));
+/// ```
+pub fn slide(
+    obstacles: &[Obstacle],
+    bounds: Option<&[f32; 4]>,
+    x0: f32,
+    y0: f32,
+    x1: f32,
+    y1: f32,
+) -> (f32, f32) {
+    let (mut px, mut py) = (x0, y0);
+    let (mut dx, mut dy) = (x1 - x0, y1 - y0);
+    for k in 0..=MAX_SLIDES {
+        let Some(h) = earliest(obstacles, bounds, px, py, dx, dy) else {
+            return if k == 0 { (x1, y1) } else { (px + dx, py + dy) };
+        };
+        let (cx, cy) = (px + h.t * dx, py + h.t * dy);
+        let rest = 1.0 - h.t;
+        let (rx, ry) = (rest * dx, rest * dy);
+        let rn = rx * h.nx + ry * h.ny;
+        (dx, dy) = (rx - rn * h.nx, ry - rn * h.ny);
+        (px, py) = (cx, cy);
+    }
+    // Still blocked after every slide: stop at the last contact point.
+    (px, py)
+}
+
+/// Distance (um) from `(x, y)` along the unit direction `(c, s)` to the first
+/// obstacle or side of `bounds`, at most `range`: one contact search for the
+/// move of length `range`.
+pub fn ray(
+    obstacles: &[Obstacle],
+    bounds: Option<&[f32; 4]>,
+    x: f32,
+    y: f32,
+    c: f32,
+    s: f32,
+    range: f32,
+) -> f32 {
+    match earliest(obstacles, bounds, x, y, range * c, range * s) {
+        Some(h) => h.t * range,
+        None => range,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn seg(x0: f32, y0: f32, x1: f32, y1: f32) -> Obstacle {
+        Obstacle::Segment(Segment { x0, y0, x1, y1 })
+    }
+
+    #[test]
+    fn head_on_into_a_segment_stops_at_the_margin() {
+        let w = [seg(1.0, -5.0, 1.0, 5.0)];
+        let (x, y) = slide(&w, None, 0.0, 0.0, 2.0, 0.0);
+        assert!(x < 1.0 && x > 1.0 - 2.0 * CONTACT_MARGIN, "{x}");
+        assert_eq!(y, 0.0);
+        // Pushing on from contact goes nowhere.
+        let (x2, y2) = slide(&w, None, x, y, x + 1.0, 0.0);
+        assert!((x2 - x).abs() < 1e-6 && y2 == 0.0);
+        // And backing off is free.
+        assert_eq!(slide(&w, None, x, y, x - 1.0, 0.0), (x - 1.0, 0.0));
+    }
+
+    #[test]
+    fn grazing_keeps_the_tangential_motion() {
+        let w = [seg(-10.0, 1.0, 10.0, 1.0)];
+        let (x, y) = slide(&w, None, 0.0, 0.0, 1.0, 2.0);
+        assert!((x - 1.0).abs() < 1e-5, "{x}");
+        assert!(y < 1.0 && y > 1.0 - 2.0 * CONTACT_MARGIN);
+        // Parallel to the wall, in the margin band: moves on unchanged.
+        let (x3, y3) = slide(&w, None, x, y, x + 1.0, y);
+        assert_eq!((x3, y3), (x + 1.0, y));
+    }
+
+    #[test]
+    fn a_corner_of_two_segments_stops_the_swimmer() {
+        let w = [seg(-10.0, 1.0, 1.0, 1.0), seg(1.0, 1.0, 1.0, -10.0)];
+        let (x, y) = slide(&w, None, 0.0, 0.0, 3.0, 3.0);
+        assert!(x < 1.0 && y < 1.0 && x > 0.99 && y > 0.99, "{x} {y}");
+    }
+
+    #[test]
+    fn a_circle_post_deflects() {
+        let p = [Obstacle::Circle(Circle {
+            x: 2.0,
+            y: 0.1,
+            r: 1.0,
+        })];
+        let (x, y) = slide(&p, None, 0.0, 0.0, 2.0, 0.0);
+        assert!(libm::hypotf(x - 2.0, y - 0.1) >= 1.0);
+        assert!(y < 0.0 && x > 1.0, "{x} {y}");
+    }
+
+    #[test]
+    fn bounds_are_walls() {
+        let b = [-5.0, -5.0, 5.0, 5.0];
+        let (x, y) = slide(&[], Some(&b), 4.5, 0.0, 5.5, 0.5);
+        assert!(x < 5.0 && x > 4.99 && (y - 0.5).abs() < 1e-6);
+    }
+}
