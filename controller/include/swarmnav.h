@@ -53,6 +53,7 @@ extern "C" {
 #define SWARMNAV_ENCODING_FULL_BEARING 4 /* 3N+4 */
 #define SWARMNAV_ENCODING_RELATIVE 5     /* 3N+1 */
 #define SWARMNAV_ENCODING_EGO 6          /* 3N+1, actions relative to the bearing */
+#define SWARMNAV_ENCODING_EGO_RAYS 7     /* 3N+9; no map through the C ABI: every ray reads its range */
 
 /* A swarm: n entries behind each pointer. */
 typedef struct swarmnav_state {

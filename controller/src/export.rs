@@ -121,6 +121,7 @@ fn encoding_path(e: sim::obs::Encoding) -> &'static str {
         FullBearing => "FullBearing",
         Relative => "Relative",
         Ego => "Ego",
+        EgoRays => "EgoRays",
     }
 }
 

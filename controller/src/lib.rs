@@ -170,6 +170,15 @@ pub trait Controller {
     /// input gives [`SAFE_THETA_M`] and the [`Status`] that names the problem.
     fn act_view(&self, view: &SwarmView<'_>) -> Action;
 
+    /// `theta_m` for the swarm in `view` among the walls of `map` (`None`: open
+    /// space). Controllers that see walls (a policy trained on `ego-rays`)
+    /// override it; the default ignores the map:
+    /// [`Controller::act_view`].
+    fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
+        let _ = map;
+        self.act_view(view)
+    }
+
     /// `theta_m` for a raw swarm state: positions `x`, `y` (um), orientations
     /// `phi` (rad), `absorbed` flags, one entry per swimmer, and the target.
     /// [`Controller::act_view`] on those slices; never panics.

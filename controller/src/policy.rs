@@ -399,10 +399,17 @@ impl<'a, W: Weight> PolicyRef<'a, W> {
     ///
     /// Never panics; a bad input gives [`crate::SAFE_THETA_M`] and its [`Status`].
     pub fn act_view(&self, view: &SwarmView<'_>) -> Action {
+        self.act_view_in(view, None)
+    }
+
+    /// [`PolicyRef::act_view`] for a swarm among the walls of `map`, which the
+    /// `ego-rays` encoding sees ([`sim::obs::encode_in`]); `None` is
+    /// [`PolicyRef::act_view`] itself.
+    pub fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
         let mut obs = [0.0f32; MAX_OBS];
         let mut h1 = [0.0f32; MAX_HIDDEN];
         let mut h2 = [0.0f32; MAX_HIDDEN];
-        act_view_with::<W, FAST_MATH>(self, view, &mut obs, &mut h1, &mut h2)
+        act_view_with::<W, FAST_MATH>(self, view, map, &mut obs, &mut h1, &mut h2)
     }
 
     /// [`PolicyRef::act_view`] with `libm::tanhf` even when the `fast-math`
@@ -412,7 +419,7 @@ impl<'a, W: Weight> PolicyRef<'a, W> {
         let mut obs = [0.0f32; MAX_OBS];
         let mut h1 = [0.0f32; MAX_HIDDEN];
         let mut h2 = [0.0f32; MAX_HIDDEN];
-        act_view_with::<W, false>(self, view, &mut obs, &mut h1, &mut h2)
+        act_view_with::<W, false>(self, view, None, &mut obs, &mut h1, &mut h2)
     }
 
     /// `theta_m` for an already encoded, not yet normalised observation of length
@@ -449,6 +456,10 @@ impl<W: Weight> Controller for PolicyRef<'_, W> {
     fn act_view(&self, view: &SwarmView<'_>) -> Action {
         PolicyRef::act_view(self, view)
     }
+
+    fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
+        PolicyRef::act_view_in(self, view, map)
+    }
 }
 
 /// Checks and encodes `view` into `obs`, then runs the forward pass. The buffers
@@ -456,6 +467,7 @@ impl<W: Weight> Controller for PolicyRef<'_, W> {
 fn act_view_with<W: Weight, const FAST: bool>(
     p: &PolicyRef<'_, W>,
     view: &SwarmView<'_>,
+    map: Option<&sim::Map>,
     obs: &mut [f32],
     h1: &mut [f32],
     h2: &mut [f32],
@@ -467,7 +479,7 @@ fn act_view_with<W: Weight, const FAST: bool>(
     if n != p.parts.swimmers {
         return Action::failed(Status::SwarmSizeMismatch);
     }
-    let len = match sim::obs::encode(p.parts.encoding, view, obs) {
+    let len = match sim::obs::encode_in(p.parts.encoding, view, map, obs) {
         Ok(len) => len,
         Err(_) => return Action::failed(Status::InvalidPolicy),
     };
@@ -705,6 +717,12 @@ impl<const OBS: usize, const H: usize, W: Weight> Policy<OBS, H, W> {
     /// silently: a non-finite result is [`Status::NonFiniteOutput`]. Use
     /// [`Policy::checked`] once at start-up to reject them early.
     pub fn act_view(&self, view: &SwarmView<'_>) -> Action {
+        self.act_view_in(view, None)
+    }
+
+    /// [`Policy::act_view`] for a swarm among the walls of `map` (see
+    /// [`PolicyRef::act_view_in`]).
+    pub fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
         let n = self.swimmers;
         if n == 0 || n > MAX_SWIMMERS || H == 0 || H > MAX_HIDDEN || self.encoding.len(n) != OBS {
             return Action::failed(Status::InvalidPolicy);
@@ -716,12 +734,16 @@ impl<const OBS: usize, const H: usize, W: Weight> Policy<OBS, H, W> {
         let mut obs = [0.0f32; OBS];
         let mut h1 = [0.0f32; H];
         let mut h2 = [0.0f32; H];
-        act_view_with::<W, FAST_MATH>(&p, view, &mut obs, &mut h1, &mut h2)
+        act_view_with::<W, FAST_MATH>(&p, view, map, &mut obs, &mut h1, &mut h2)
     }
 }
 
 impl<const OBS: usize, const H: usize, W: Weight> Controller for Policy<OBS, H, W> {
     fn act_view(&self, view: &SwarmView<'_>) -> Action {
         Policy::act_view(self, view)
+    }
+
+    fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
+        Policy::act_view_in(self, view, map)
     }
 }

@@ -4,6 +4,7 @@ use core::f32::consts::PI;
 
 use rand_core::SeedableRng;
 
+use crate::maps::{Map, Reach};
 use crate::obs::{Encoding, Observation};
 use crate::rng::{self, EpisodeRng};
 use crate::world::WorldState;
@@ -146,11 +147,20 @@ pub enum Preset {
     Env3,
     /// Not in the paper: `Env2Omc` in the harsh world [`World::HARSH`].
     Env3Harsh,
+    /// Not in the paper: the L-shaped channel [`Map::BEND`], `ego-rays`.
+    Env4Bend,
+    /// Not in the paper: the bifurcating vessel [`Map::FORK`], `ego-rays`.
+    Env4Fork,
+    /// Not in the paper: the field of posts [`Map::POSTS`], `ego-rays`.
+    Env4Posts,
+    /// Not in the paper: the serpentine vessel [`Map::MAZE`], `ego-rays`.
+    Env4Maze,
 }
 
 impl Preset {
-    /// Every preset, in the order of Table 1, then the realistic ones.
-    pub const ALL: [Preset; 9] = [
+    /// Every preset, in the order of Table 1, then the realistic ones, then
+    /// the maps.
+    pub const ALL: [Preset; 13] = [
         Preset::Env0,
         Preset::Env1a,
         Preset::Env1b,
@@ -160,6 +170,10 @@ impl Preset {
         Preset::Env2Omc,
         Preset::Env3,
         Preset::Env3Harsh,
+        Preset::Env4Bend,
+        Preset::Env4Fork,
+        Preset::Env4Posts,
+        Preset::Env4Maze,
     ];
 
     /// The name used by the paper and the CLI, e.g. `"env-2-omc"`.
@@ -174,6 +188,10 @@ impl Preset {
             Preset::Env2Omc => "env-2-omc",
             Preset::Env3 => "env-3",
             Preset::Env3Harsh => "env-3-harsh",
+            Preset::Env4Bend => "env-4-bend",
+            Preset::Env4Fork => "env-4-fork",
+            Preset::Env4Posts => "env-4-posts",
+            Preset::Env4Maze => "env-4-maze",
         }
     }
 
@@ -196,16 +214,76 @@ impl Preset {
             Preset::Env2Om | Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => {
                 Encoding::FullBearing
             }
+            Preset::Env4Bend | Preset::Env4Fork | Preset::Env4Posts | Preset::Env4Maze => {
+                Encoding::EgoRays
+            }
         }
     }
 
-    /// Where targets come from (for `env-2-omc`, the curriculum sets the half-width).
+    /// Where targets come from (for `env-2-omc`, the curriculum sets the
+    /// half-width). For the `env-4-*` maps a random target is drawn from the
+    /// map's target region ([`crate::maps`]); the rule then carries the map's
+    /// radius range and a half-width of 0, which a map does not use.
     pub const fn target_rule(self) -> TargetRule {
         match self {
             Preset::Env0 | Preset::Env1a | Preset::Env1b | Preset::Env1c => TargetRule::PAPER_FIXED,
             Preset::Env2 | Preset::Env2Om | Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => {
                 TargetRule::PAPER_RANDOM
             }
+            Preset::Env4Bend | Preset::Env4Fork | Preset::Env4Posts | Preset::Env4Maze => {
+                let [r_min, r_max] = match self.map() {
+                    Some(m) => m.targets.r,
+                    None => [5.0, 20.0],
+                };
+                TargetRule::Random {
+                    half_width: 0.0,
+                    r_min,
+                    r_max,
+                }
+            }
+        }
+    }
+
+    /// The map the preset runs in: none (open space) but for the `env-4-*` presets.
+    pub const fn map(self) -> Option<Map> {
+        match self {
+            Preset::Env4Bend => Some(Map::BEND),
+            Preset::Env4Fork => Some(Map::FORK),
+            Preset::Env4Posts => Some(Map::POSTS),
+            Preset::Env4Maze => Some(Map::MAZE),
+            Preset::Env0
+            | Preset::Env1a
+            | Preset::Env1b
+            | Preset::Env1c
+            | Preset::Env2
+            | Preset::Env2Om
+            | Preset::Env2Omc
+            | Preset::Env3
+            | Preset::Env3Harsh => None,
+        }
+    }
+
+    /// The episode limit `max_steps`: the paper's 500, longer on the maps. A
+    /// swimmer covers `v dt = 1` um per step; the paper's 500 steps are 3.5 times
+    /// the farthest straight distance of `env-2` (141 um). A map's path bends
+    /// and swimmers lose time sliding along walls and waiting for stragglers,
+    /// so each map gets 4 to 5 times its shortest path length `L` (um) in steps:
+    /// bend `L = 265`: 1200; fork `L = 200`: 1000; posts `L = 190`: 1000;
+    /// maze `L = 740`: 3000.
+    pub const fn episode_limit(self) -> u32 {
+        match self {
+            Preset::Env4Bend => 1200,
+            Preset::Env4Fork | Preset::Env4Posts => 1000,
+            Preset::Env4Maze => 3000,
+            Preset::Env0
+            | Preset::Env1a
+            | Preset::Env1b
+            | Preset::Env1c
+            | Preset::Env2
+            | Preset::Env2Om
+            | Preset::Env2Omc
+            | Preset::Env3
+            | Preset::Env3Harsh => 500,
         }
     }
 
@@ -214,6 +292,7 @@ impl Preset {
         match self {
             Preset::Env2Om => 4,
             Preset::Env2Omc | Preset::Env3 | Preset::Env3Harsh => 2,
+            Preset::Env4Bend | Preset::Env4Fork | Preset::Env4Posts | Preset::Env4Maze => 2,
             Preset::Env0 | Preset::Env1a | Preset::Env1b | Preset::Env1c | Preset::Env2 => 1,
         }
     }
@@ -229,7 +308,11 @@ impl Preset {
             | Preset::Env1b
             | Preset::Env1c
             | Preset::Env2
-            | Preset::Env2Om => None,
+            | Preset::Env2Om
+            | Preset::Env4Bend
+            | Preset::Env4Fork
+            | Preset::Env4Posts
+            | Preset::Env4Maze => None,
         }
     }
 
@@ -245,7 +328,11 @@ impl Preset {
             | Preset::Env1c
             | Preset::Env2
             | Preset::Env2Om
-            | Preset::Env2Omc => World::OFF,
+            | Preset::Env2Omc
+            | Preset::Env4Bend
+            | Preset::Env4Fork
+            | Preset::Env4Posts
+            | Preset::Env4Maze => World::OFF,
         }
     }
 
@@ -282,6 +369,10 @@ pub struct EnvConfig {
     /// The realistic world's effects; default all off (the paper's world).
     #[cfg_attr(feature = "serde", serde(default))]
     pub world: World,
+    /// Obstacles, bounds, start and target regions ([`crate::maps`]); default
+    /// none: the paper's open space, on exactly the paper's code path.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub map: Option<Map>,
 }
 
 impl EnvConfig {
@@ -295,12 +386,22 @@ impl EnvConfig {
         {
             *half_width = c.half_width(0);
         }
+        let map = preset.map();
+        let mut params = Params::default();
+        if let Some(m) = &map {
+            params.max_steps = preset.episode_limit();
+            // The bounds are walls, so the mean and the target both stay in the
+            // box: the far rule of SPEC section 1 can never fire, and an episode
+            // on a map ends by delivery or at its limit.
+            params.max_distance = m.diagonal() + 1.0;
+        }
         EnvConfig {
             swimmers,
-            params: Params::default(),
+            params,
             encoding: preset.encoding(),
             target,
             world: preset.world(),
+            map,
         }
     }
 
@@ -329,7 +430,21 @@ impl EnvConfig {
             });
         }
         self.world.validate_with(&self.params)?;
-        self.target.validate()
+        self.target.validate()?;
+        if let Some(map) = &self.map {
+            map.validate()?;
+            // The reset grid at the start box's centre must fit.
+            let (cx, cy) = map.start_centre();
+            let t = Target {
+                x: 0.0,
+                y: 0.0,
+                r: 1.0,
+            };
+            let mut s = State::grid(self.swimmers, self.params.spacing, t, |_| 0.0)?;
+            crate::maps::shift(&mut s, cx, cy);
+            map.check_grid(s.x(), s.y(), cx, cy)?;
+        }
+        Ok(())
     }
 }
 
@@ -385,6 +500,9 @@ pub struct SwarmEnv {
     running: bool,
     /// The realistic world of this episode (ideal unless `config.world` is on).
     world: WorldState,
+    /// The cells reachable from the map's start (none without a map).
+    #[cfg_attr(feature = "serde", serde(default))]
+    reach: Option<Reach>,
 }
 
 impl SwarmEnv {
@@ -406,6 +524,10 @@ impl SwarmEnv {
             rng: EpisodeRng::seed_from_u64(0),
             running: false,
             world: WorldState::off(),
+            reach: match &config.map {
+                Some(m) => Some(Reach::new(m)?),
+                None => None,
+            },
         })
     }
 
@@ -425,6 +547,9 @@ impl SwarmEnv {
         let mut state = State::grid(cfg.swimmers, cfg.params.spacing, placeholder, |_| {
             angle::wrap(rng::uniform(&mut rng, -PI, PI))
         })?;
+        if let (Some(map), Some(reach)) = (&cfg.map, &self.reach) {
+            crate::maps::place_start(map, reach, &mut rng, &mut state)?;
+        }
         state.target = match cfg.target {
             TargetRule::Fixed(t) => {
                 let inside = state
@@ -441,13 +566,17 @@ impl SwarmEnv {
                 half_width,
                 r_min,
                 r_max,
-            } => draw_target(&mut rng, &state, half_width, r_min, r_max)?,
+            } => match (&cfg.map, &self.reach) {
+                (Some(map), Some(reach)) => crate::maps::draw_target(map, reach, &mut rng, &state)?,
+                _ => draw_target(&mut rng, &state, half_width, r_min, r_max)?,
+            },
         };
         // A grid state always encodes (it has swimmers and equal-length columns),
         // so nothing below fails once the world is reset.
-        Observation::encode(cfg.encoding, &state.view())?;
+        let map = cfg.map.as_ref();
+        Observation::encode_in(cfg.encoding, &state.view(), map)?;
         self.world.reset(&cfg.world, seed, &state);
-        let first = Observation::encode(cfg.encoding, &self.world.camera_view(&state))?;
+        let first = Observation::encode_in(cfg.encoding, &self.world.camera_view(&state), map)?;
         self.state = state;
         self.rng = rng;
         self.running = true;
@@ -481,9 +610,15 @@ impl SwarmEnv {
         if !self.running {
             return Err(SimError::EpisodeOver);
         }
-        let result = self
-            .world
-            .step(&mut self.state, &self.config.params, theta_m)?;
+        let (params, state) = (&self.config.params, &mut self.state);
+        let result = match &self.config.map {
+            None => self.world.step(state, params, theta_m)?,
+            Some(map) => self
+                .world
+                .step_with(state, params, theta_m, |x0, y0, x1, y1| {
+                    map.slide(x0, y0, x1, y1)
+                })?,
+        };
         self.running = !(result.terminated || result.truncated);
         Ok(result)
     }
@@ -491,18 +626,20 @@ impl SwarmEnv {
     /// The observation of what the camera shows ([`SwarmEnv::camera_view`]), in
     /// the configured encoding.
     pub fn observation(&self) -> Result<Observation, SimError> {
-        Ok(Observation::encode(
+        Ok(Observation::encode_in(
             self.config.encoding,
             &self.camera_view(),
+            self.config.map.as_ref(),
         )?)
     }
 
     /// Writes the configured observation of what the camera shows
     /// ([`SwarmEnv::camera_view`]) into `out`; returns its length.
     pub fn observe(&self, out: &mut [f32]) -> Result<usize, SimError> {
-        Ok(crate::obs::encode(
+        Ok(crate::obs::encode_in(
             self.config.encoding,
             &self.camera_view(),
+            self.config.map.as_ref(),
             out,
         )?)
     }
@@ -678,7 +815,7 @@ mod tests {
 
     #[test]
     fn presets_match_table_1() {
-        assert_eq!(Preset::ALL.len(), 9);
+        assert_eq!(Preset::ALL.len(), 13);
         for p in Preset::ALL {
             assert_eq!(Preset::from_name(p.name()), Some(p));
         }

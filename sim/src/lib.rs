@@ -23,8 +23,8 @@
 //! # Layout
 //!
 //! - [`State`]: the swimmers and the target, and one physics step ([`State::step`]).
-//! - [`obs`]: the seven observation encodings ([`obs::Encoding::ALL`]: the five
-//!   of SPEC section 2, and `relative` and `ego`) shared by training and
+//! - [`obs`]: the eight observation encodings ([`obs::Encoding::ALL`]: the five
+//!   of SPEC section 2, and `relative`, `ego` and `ego-rays`) shared by training and
 //!   deployment, and the fixed-capacity [`Observation`].
 //! - [`SwarmEnv`], [`EnvConfig`], [`Preset`], [`Curriculum`]: the paper's
 //!   environments with Gymnasium's API: [`SwarmEnv::reset`] returns the first
@@ -79,6 +79,6 @@ pub use world::World;
 pub const MAX_SWIMMERS: usize = 64;
 
 /// Longest observation of any encoding for [`MAX_SWIMMERS`] swimmers
-/// (`full-bearing`, `3 * 64 + 4 = 196` values): the capacity of an
+/// (`ego-rays`, `3 * 64 + 1 + 8 = 201` values): the capacity of an
 /// [`Observation`].
 pub const MAX_OBS: usize = obs::Encoding::max_len(MAX_SWIMMERS);

@@ -48,11 +48,29 @@ pub enum Encoding {
     /// hydrodynamics: that turn is left to learn. Orientations are left out: they
     /// never change the dynamics.
     Ego,
+    /// [`Encoding::Ego`], then [`RAYS`] wall distances (um): rays cast from the
+    /// ego frame's origin swimmer (the free swimmer nearest to the target centre;
+    /// the mean position when all are absorbed) along `b + 2 pi k / RAYS`,
+    /// `k = 0..RAYS` (ray 0 points at the target), each the distance to the
+    /// first obstacle or side of the map's bounds, capped at [`RAY_RANGE`]:
+    /// `3N + 1 + RAYS` values. Without a map every ray reads [`RAY_RANGE`]
+    /// (open space). The map reaches the encoder through [`encode_in`]. Actions
+    /// are read in the ego frame, as for `ego`. Not in the paper: the policy must
+    /// see the walls (issue 12). Cost over `ego`: `RAYS` `sincosf` and `RAYS (K + 4)`
+    /// bounding-box tests against `K` obstacles, the exact test for those within
+    /// reach (a square root each).
+    EgoRays,
 }
+
+/// Number of wall rays of [`Encoding::EgoRays`].
+pub const RAYS: usize = 8;
+
+/// Longest wall distance a ray of [`Encoding::EgoRays`] reports (um).
+pub const RAY_RANGE: f32 = 50.0;
 
 impl Encoding {
     /// Every encoding, in the order of SPEC section 2.
-    pub const ALL: [Encoding; 7] = [
+    pub const ALL: [Encoding; 8] = [
         Encoding::Full,
         Encoding::Positions,
         Encoding::Mean,
@@ -60,6 +78,7 @@ impl Encoding {
         Encoding::FullBearing,
         Encoding::Relative,
         Encoding::Ego,
+        Encoding::EgoRays,
     ];
 
     /// Length of the observation vector for `n` swimmers.
@@ -76,13 +95,14 @@ impl Encoding {
             Encoding::Mean | Encoding::MeanFree => 6,
             Encoding::FullBearing => 3 * n + 4,
             Encoding::Relative | Encoding::Ego => 3 * n + 1,
+            Encoding::EgoRays => 3 * n + 1 + RAYS,
         }
     }
 
     /// The longest of all encodings for `n` swimmers (a buffer that fits any).
     ///
     /// ```
-    /// assert_eq!(sim::obs::Encoding::max_len(16), 52);
+    /// assert_eq!(sim::obs::Encoding::max_len(16), 57);
     /// ```
     pub const fn max_len(n: usize) -> usize {
         let mut max = 0;
@@ -107,6 +127,7 @@ impl Encoding {
             Encoding::FullBearing => "full-bearing",
             Encoding::Relative => "relative",
             Encoding::Ego => "ego",
+            Encoding::EgoRays => "ego-rays",
         }
     }
 
@@ -181,6 +202,16 @@ pub struct Observation(heapless::Vec<f32, { crate::MAX_OBS }>);
 impl Observation {
     /// The observation `encoding` of `view` ([`encode`] into fixed storage).
     pub fn encode(encoding: Encoding, view: &SwarmView<'_>) -> Result<Observation, ObsError> {
+        Observation::encode_in(encoding, view, None)
+    }
+
+    /// The observation `encoding` of `view` in `map` ([`encode_in`] into fixed
+    /// storage).
+    pub fn encode_in(
+        encoding: Encoding,
+        view: &SwarmView<'_>,
+        map: Option<&crate::Map>,
+    ) -> Result<Observation, ObsError> {
         let needed = encoding.len(view.len()?);
         let mut values = heapless::Vec::new();
         values
@@ -189,7 +220,7 @@ impl Observation {
                 needed,
                 got: crate::MAX_OBS,
             })?;
-        encode(encoding, view, &mut values)?;
+        encode_in(encoding, view, map, &mut values)?;
         Ok(Observation(values))
     }
 
@@ -291,6 +322,11 @@ pub fn mean_position(x: &[f32], y: &[f32]) -> (f32, f32) {
 /// assert_eq!(frame_bearing(&view), core::f32::consts::FRAC_PI_2);
 /// ```
 pub fn frame_bearing(view: &SwarmView<'_>) -> f32 {
+    frame(view).0
+}
+
+/// [`frame_bearing`] and the point it is taken from.
+fn frame(view: &SwarmView<'_>) -> (f32, (f32, f32)) {
     let (tx, ty) = (view.target.x, view.target.y);
     let (mut best, mut from) = (f32::INFINITY, None);
     let rows = view.x.iter().zip(view.y).zip(view.absorbed);
@@ -303,11 +339,11 @@ pub fn frame_bearing(view: &SwarmView<'_>) -> f32 {
     }
     let (fx, fy) = match from {
         Some(p) => p,
-        None if view.is_empty() => return 0.0,
+        None if view.is_empty() => return (0.0, (tx, ty)),
         None => mean_position(view.x, view.y),
     };
     // Wrapped like the other bearings: atan2 can return -pi.
-    crate::angle::wrap(libm::atan2f(ty - fy, tx - fx))
+    (crate::angle::wrap(libm::atan2f(ty - fy, tx - fx)), (fx, fy))
 }
 
 /// The field angle `theta_m` for the policy's action `a` (already clipped to
@@ -329,7 +365,7 @@ pub fn frame_bearing(view: &SwarmView<'_>) -> f32 {
 /// ```
 pub fn field_angle(encoding: Encoding, view: &SwarmView<'_>, a: f32) -> f32 {
     match encoding {
-        Encoding::Ego => crate::angle::wrap(a + frame_bearing(view)),
+        Encoding::Ego | Encoding::EgoRays => crate::angle::wrap(a + frame_bearing(view)),
         Encoding::Full
         | Encoding::Positions
         | Encoding::Mean
@@ -337,6 +373,44 @@ pub fn field_angle(encoding: Encoding, view: &SwarmView<'_>, a: f32) -> f32 {
         | Encoding::FullBearing
         | Encoding::Relative => a,
     }
+}
+
+/// The [`RAYS`] wall distances of [`Encoding::EgoRays`] for `view` in `map`
+/// (all [`RAY_RANGE`] without a map).
+///
+/// ```
+/// use sim::obs::{wall_rays, SwarmView, RAYS, RAY_RANGE};
+/// use sim::{Map, Target};
+/// // The bend's start: the channel's floor is 25 um below, its roof 25 um above.
+/// let view = SwarmView {
+///     x: &[-10.0], y: &[0.0], phi: &[0.0], absorbed: &[false],
+///     target: Target { x: 40.0, y: 0.0, r: 5.0 },
+/// };
+/// let rays = wall_rays(&view, Some(&Map::BEND));
+/// assert!((rays[2] - 25.0).abs() < 0.01 && (rays[6] - 25.0).abs() < 0.01);
+/// assert_eq!(rays[0], RAY_RANGE);
+/// assert_eq!(wall_rays(&view, None), [RAY_RANGE; RAYS]);
+/// ```
+pub fn wall_rays(view: &SwarmView<'_>, map: Option<&crate::Map>) -> [f32; RAYS] {
+    let mut rays = [RAY_RANGE; RAYS];
+    let Some(map) = map else {
+        return rays;
+    };
+    let (b, (fx, fy)) = frame(view);
+    let step = 2.0 * core::f32::consts::PI / RAYS as f32;
+    for (k, ray) in rays.iter_mut().enumerate() {
+        let (s, c) = libm::sincosf(b + step * k as f32);
+        *ray = crate::obstacles::ray(
+            map.obstacles.as_slice(),
+            Some(&map.bounds),
+            fx,
+            fy,
+            c,
+            s,
+            RAY_RANGE,
+        );
+    }
+    rays
 }
 
 /// Writes the observation `encoding` of `view` into `out[..encoding.len(n)]` and
@@ -361,6 +435,29 @@ pub fn field_angle(encoding: Encoding, view: &SwarmView<'_>, a: f32) -> f32 {
 pub fn encode(
     encoding: Encoding,
     view: &SwarmView<'_>,
+    out: &mut [f32],
+) -> Result<usize, ObsError> {
+    encode_in(encoding, view, None, out)
+}
+
+/// [`encode`] for a swarm in `map` (`None`: open space, exactly [`encode`]).
+/// Only [`Encoding::EgoRays`] looks at the map.
+///
+/// ```
+/// use sim::obs::{encode_in, Encoding, SwarmView, RAYS};
+/// use sim::{Map, Target};
+/// let view = SwarmView {
+///     x: &[-10.0], y: &[0.0], phi: &[0.0], absorbed: &[false],
+///     target: Target { x: 40.0, y: 0.0, r: 5.0 },
+/// };
+/// let mut out = [0.0f32; 4 + RAYS];
+/// assert_eq!(encode_in(Encoding::EgoRays, &view, Some(&Map::BEND), &mut out), Ok(4 + RAYS));
+/// assert_eq!(out[..4], [-50.0, 0.0, 0.0, 5.0]);
+/// ```
+pub fn encode_in(
+    encoding: Encoding,
+    view: &SwarmView<'_>,
+    map: Option<&crate::Map>,
     out: &mut [f32],
 ) -> Result<usize, ObsError> {
     let n = view.len()?;
@@ -395,7 +492,7 @@ pub fn encode(
             let rel = rows.flat_map(|((&x, &y), &a)| [x - tx, y - ty, if a { 1.0 } else { 0.0 }]);
             put(&mut rel.chain([view.target.r]))
         }
-        Encoding::Ego => {
+        Encoding::Ego | Encoding::EgoRays => {
             let (tx, ty) = (view.target.x, view.target.y);
             let (s, c) = libm::sincosf(frame_bearing(view));
             let rows = view.x.iter().zip(view.y).zip(view.absorbed);
@@ -403,7 +500,13 @@ pub fn encode(
                 let (dx, dy) = (x - tx, y - ty);
                 [c * dx + s * dy, c * dy - s * dx, if a { 1.0 } else { 0.0 }]
             });
-            put(&mut ego.chain([view.target.r]))
+            // `ego` stops at `needed` values, before the rays.
+            let rays = if encoding == Encoding::EgoRays {
+                wall_rays(view, map)
+            } else {
+                [0.0; RAYS]
+            };
+            put(&mut ego.chain([view.target.r]).chain(rays))
         }
         Encoding::Mean | Encoding::MeanFree => {
             let all = |_: bool| true;
@@ -465,7 +568,8 @@ mod tests {
             crate::angle::wrap(3.0 + FRAC_PI_2)
         );
         // Every other encoding passes the action through, bit for bit.
-        for e in Encoding::ALL.into_iter().filter(|&e| e != Encoding::Ego) {
+        let ego_frame = [Encoding::Ego, Encoding::EgoRays];
+        for e in Encoding::ALL.into_iter().filter(|e| !ego_frame.contains(e)) {
             assert_eq!(field_angle(e, &v, -PI).to_bits(), (-PI).to_bits());
         }
     }

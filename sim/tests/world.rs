@@ -559,7 +559,11 @@ fn presets_env_3() {
             "env-2-om",
             "env-2-omc",
             "env-3",
-            "env-3-harsh"
+            "env-3-harsh",
+            "env-4-bend",
+            "env-4-fork",
+            "env-4-posts",
+            "env-4-maze"
         ]
     );
     for p in Preset::ALL {

@@ -59,6 +59,13 @@ impl Controller for StoredPolicy {
     fn act_view(&self, view: &SwarmView<'_>) -> Action {
         StoredPolicy::act_view(self, view)
     }
+
+    fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
+        match self {
+            StoredPolicy::F32(p) => p.act_view_in(view, map),
+            StoredPolicy::Bf16(p) => p.act_view_in(view, map),
+        }
+    }
 }
 
 /// One compiled-in policy: its checked forward pass and what training recorded.
@@ -131,6 +138,10 @@ impl ExportedPolicy {
 impl Controller for ExportedPolicy {
     fn act_view(&self, view: &SwarmView<'_>) -> Action {
         self.policy.act_view(view)
+    }
+
+    fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
+        self.policy.act_view_in(view, map)
     }
 }
 

@@ -130,7 +130,8 @@ pub fn encode(encoding: Encoding, view: &FixedView<'_>, out: &mut [i32]) -> Opti
             });
             put(&mut ego.chain([t.r]));
         }
-        Encoding::Mean | Encoding::MeanFree => return None,
+        // No integer ray caster (yet): `ego-rays` runs on the float controller.
+        Encoding::Mean | Encoding::MeanFree | Encoding::EgoRays => return None,
     }
     Some((needed, turn))
 }

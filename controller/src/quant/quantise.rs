@@ -77,7 +77,7 @@ impl Quantum {
                     Quantum::Position
                 }
             }
-            Encoding::Mean | Encoding::MeanFree => return None,
+            Encoding::Mean | Encoding::MeanFree | Encoding::EgoRays => return None,
         })
     }
 }
@@ -564,6 +564,7 @@ fn encoding_path(e: Encoding) -> &'static str {
         Encoding::FullBearing => "FullBearing",
         Encoding::Relative => "Relative",
         Encoding::Ego => "Ego",
+        Encoding::EgoRays => "EgoRays",
     }
 }
 
