@@ -397,6 +397,13 @@ fn hit_disc(px: f32, py: f32, dx: f32, dy: f32, cx: f32, cy: f32, r: f32) -> Opt
 }
 
 /// The move against the capsule of points within `margin` of segment `s`.
+///
+/// Beside the wall (the foot of the perpendicular inside the segment) every
+/// decision uses the offset along the wall's own unit normal; near an end, the
+/// exact offset from that end. Not the offset from the rounded closest point:
+/// its rounding (an ulp of the coordinates) tilts a `1e-3` um offset enough
+/// for a slide to cross the wall, and two different distances could disagree
+/// on whether a point is in the margin band.
 fn hit_capsule(px: f32, py: f32, dx: f32, dy: f32, s: &Segment) -> Option<Hit> {
     let m = CONTACT_MARGIN;
     let (ex, ey) = (px + dx, py + dy);
@@ -407,46 +414,39 @@ fn hit_capsule(px: f32, py: f32, dx: f32, dy: f32, s: &Segment) -> Option<Hit> {
     {
         return None;
     }
-    let (qx, qy) = closest_on_segment(s, px, py);
-    let (ox, oy) = (px - qx, py - qy);
     let (ux, uy) = (s.x1 - s.x0, s.y1 - s.y0);
     let l2 = ux * ux + uy * uy;
-    if ox * ox + oy * oy <= m * m {
-        let l = libm::sqrtf(ox * ox + oy * oy);
-        let (nx, ny) = if l > 0.0 {
-            (ox / l, oy / l)
-        } else if l2 > 0.0 {
-            // On the wall itself: the side the move comes from.
-            let ll = libm::sqrtf(l2);
-            let (nx, ny) = (-uy / ll, ux / ll);
-            if nx * dx + ny * dy > 0.0 {
-                (-nx, -ny)
-            } else {
-                (nx, ny)
-            }
-        } else {
-            let dl = libm::sqrtf(dx * dx + dy * dy);
-            if dl == 0.0 {
-                return None;
-            }
-            (-dx / dl, -dy / dl)
-        };
-        return (nx * dx + ny * dy < -NORMAL_TOLERANCE).then_some(Hit { t: 0.0, nx, ny });
-    }
+    let (wx, wy) = (px - s.x0, py - s.y0);
+    let along = wx * ux + wy * uy;
     let mut best = None;
     if l2 > 0.0 {
         let l = libm::sqrtf(l2);
         let (nx, ny) = (-uy / l, ux / l);
-        let (wx, wy) = (px - s.x0, py - s.y0);
         let s0 = nx * wx + ny * wy;
         let sd = nx * dx + ny * dy;
-        let (side, sign) = if s0 > 0.0 { (s0, 1.0) } else { (-s0, -1.0) };
+        // The swimmer's side (the move's own when exactly on the line).
+        let sign = if s0 > 0.0 || (s0 == 0.0 && sd < 0.0) {
+            1.0
+        } else {
+            -1.0
+        };
+        let side = sign * s0;
         let approach = -sign * sd;
+        if side <= m && along > 0.0 && along < l2 {
+            // In the margin band beside the wall: only a move into it is cut.
+            return (approach > NORMAL_TOLERANCE).then_some(Hit {
+                t: 0.0,
+                nx: sign * nx,
+                ny: sign * ny,
+            });
+        }
+        // Reaching the band's side, from beside the wall or from beyond an end
+        // (an oblique move can pass an end's perpendicular outside the band).
         if side > m && approach > 0.0 {
             let t = (side - m) / approach;
             if t <= 1.0 {
-                let along = (wx + t * dx) * ux + (wy + t * dy) * uy;
-                if (0.0..=l2).contains(&along) {
+                let at = (wx + t * dx) * ux + (wy + t * dy) * uy;
+                if (0.0..=l2).contains(&at) {
                     best = Some(Hit {
                         t,
                         nx: sign * nx,
@@ -456,6 +456,8 @@ fn hit_capsule(px: f32, py: f32, dx: f32, dy: f32, s: &Segment) -> Option<Hit> {
             }
         }
     }
+    // The end discs of radius `margin` (also the whole test of a point-like
+    // segment, and of a swimmer beyond the ends).
     let ends = earlier(
         hit_disc(px, py, dx, dy, s.x0, s.y0, 0.0),
         hit_disc(px, py, dx, dy, s.x1, s.y1, 0.0),
@@ -616,6 +618,31 @@ mod tests {
         let (x, y) = slide(&p, None, 0.0, 0.0, 2.0, 0.0);
         assert!(libm::hypotf(x - 2.0, y - 0.1) >= 1.0);
         assert!(y < 0.0 && x > 1.0, "{x} {y}");
+    }
+
+    /// Found on `env-4-fork`: a swimmer in the margin band of a wall, moving
+    /// steeply into it, slid along a normal tilted by the rounding of the closest
+    /// point, and crossed.
+    #[test]
+    fn a_slide_from_the_margin_band_never_crosses() {
+        let w = [seg(-30.0, -20.0, 60.0, -20.0)];
+        let (x, y) = (17.425_331f32, -19.999f32);
+        for k in 0..2000 {
+            let (s, c) = libm::sincosf(-3.1 + k as f32 * 0.0031);
+            let (bx, by) = slide(&w, None, x, y, x + c, y + s);
+            assert!(!w[0].blocks(x, y, bx, by), "angle step {k}: ({bx}, {by})");
+        }
+    }
+
+    /// Found on `env-4-fork`: from beyond a wall's end, an oblique move passed
+    /// the end's perpendicular outside the margin band and crossed the wall.
+    #[test]
+    fn an_oblique_move_from_beyond_an_end_is_cut() {
+        let w = [seg(60.0, -20.0, 100.0, -75.0)];
+        let (x, y) = (100.397_26f32, -74.874_504f32);
+        let (bx, by) = slide(&w, None, x, y, 99.402_06, -74.776_68);
+        assert!(!w[0].blocks(x, y, bx, by), "({bx}, {by})");
+        assert!(w[0].distance(bx, by) > 0.5 * CONTACT_MARGIN);
     }
 
     #[test]
