@@ -50,7 +50,7 @@ use crate::obstacles::{
     closest_on_segment, Circle, Obstacle, Obstacles, Segment, CONTACT_MARGIN, MAX_OBSTACLES,
 };
 use crate::rng::{self, EpisodeRng};
-use crate::{State, Target, MAX_SWIMMERS};
+use crate::{Params, SimError, State, StepResult, Target, MAX_SWIMMERS};
 
 /// Cells per side of the occupancy [`Grid`].
 pub const GRID: usize = 64;
@@ -478,6 +478,29 @@ impl Map {
             }
         }
         Ok(())
+    }
+}
+
+impl State {
+    /// [`State::step`] among the walls of `map`: every move follows the contact
+    /// rule of [`crate::obstacles`] ([`Map::slide`]). A map whose walls no move
+    /// reaches gives `step`'s bits.
+    ///
+    /// ```
+    /// use sim::{Map, Params, State, Target};
+    /// let t = Target { x: 100.0, y: 140.0, r: 5.0 };
+    /// // Against the bend's floor, heading straight down: the swimmer stays in.
+    /// let mut s = State::new(&[0.0], &[-24.5], &[0.0], t).unwrap();
+    /// s.step_in(&Params::default(), &Map::BEND, -1.5).unwrap();
+    /// assert!(s.y()[0] > -25.0);
+    /// ```
+    pub fn step_in(
+        &mut self,
+        params: &Params,
+        map: &Map,
+        theta_m: f32,
+    ) -> Result<StepResult, SimError> {
+        self.step_with(params, theta_m, |x0, y0, x1, y1| map.slide(x0, y0, x1, y1))
     }
 }
 

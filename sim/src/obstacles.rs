@@ -11,7 +11,12 @@
 //! outward normal there, the rest `(1 - t) d` becomes `(1 - t) (d - (d.n) n)`,
 //! and the search starts again from the contact point. After
 //! [`MAX_SLIDES`] slides (a corner of several walls) a move still blocked stops
-//! at its last contact point.
+//! at its last contact point. Last, the step as a whole must not cross a wall
+//! either: a slide round the end of a wall can clip it within one step, and then
+//! the swimmer stops at the latest contact point in straight sight of its start
+//! (the first contact always is). So no step's displacement ever crosses a wall
+//! or enters a post (checked as a property over random maps in
+//! `sim/tests/obstacles.rs`).
 //!
 //! Every obstacle is inflated by [`CONTACT_MARGIN`] (`1e-3` um) for the
 //! search: a circle `(x, y, r)` acts as the disc of radius `r + margin`, a
@@ -536,9 +541,16 @@ pub fn slide(
 ) -> (f32, f32) {
     let (mut px, mut py) = (x0, y0);
     let (mut dx, mut dy) = (x1 - x0, y1 - y0);
+    // The contact points so far: every straight piece between them is clear.
+    let mut contacts = [(x0, y0); MAX_SLIDES + 1];
+    let mut end = None;
     for k in 0..=MAX_SLIDES {
         let Some(h) = earliest(obstacles, bounds, px, py, dx, dy) else {
-            return if k == 0 { (x1, y1) } else { (px + dx, py + dy) };
+            if k == 0 {
+                return (x1, y1);
+            }
+            end = Some((px + dx, py + dy));
+            break;
         };
         let (cx, cy) = (px + h.t * dx, py + h.t * dy);
         let rest = 1.0 - h.t;
@@ -546,9 +558,25 @@ pub fn slide(
         let rn = rx * h.nx + ry * h.ny;
         (dx, dy) = (rx - rn * h.nx, ry - rn * h.ny);
         (px, py) = (cx, cy);
+        if let Some(slot) = contacts.get_mut(k) {
+            *slot = (cx, cy);
+        }
     }
-    // Still blocked after every slide: stop at the last contact point.
-    (px, py)
+    // Still blocked after every slide: the last contact point. Then the step as
+    // a whole must not cross a wall either (a slide round the end of a wall can
+    // clip it): else the latest contact point whose straight line from the
+    // start is clear (the first always is).
+    let last = (px, py);
+    let candidates = end
+        .into_iter()
+        .chain([last])
+        .chain(contacts.into_iter().rev());
+    for (ex, ey) in candidates {
+        if !obstacles.iter().any(|o| o.blocks(x0, y0, ex, ey)) {
+            return (ex, ey);
+        }
+    }
+    (x0, y0)
 }
 
 /// Distance (um) from `(x, y)` along the unit direction `(c, s)` to the first

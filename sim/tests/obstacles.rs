@@ -1,0 +1,440 @@
+//! Obstacles, maps and the `env-4-*` presets (issue 12): the contact rule by
+//! hand and as a property, map validation, reachability, and the presets' draws.
+
+use proptest::prelude::*;
+use sim::maps::{Map, MapError, Reach, CLEARANCE};
+use sim::obs::{encode_in, Encoding, RAYS, RAY_RANGE};
+use sim::obstacles::{slide, Circle, Obstacle, Obstacles, Segment, CONTACT_MARGIN, MAX_OBSTACLES};
+use sim::{EnvConfig, Params, Preset, SimError, State, SwarmEnv, Target};
+
+fn seg(x0: f32, y0: f32, x1: f32, y1: f32) -> Obstacle {
+    Obstacle::Segment(Segment { x0, y0, x1, y1 })
+}
+
+fn post(x: f32, y: f32, r: f32) -> Obstacle {
+    Obstacle::Circle(Circle { x, y, r })
+}
+
+/// True when the move `a -> b` enters or crosses an obstacle, or leaves `bounds`.
+fn violates(
+    obs: &[Obstacle],
+    bounds: &[f32; 4],
+    ax: f32,
+    ay: f32,
+    bx: f32,
+    by: f32,
+) -> Option<usize> {
+    let [x0, y0, x1, y1] = *bounds;
+    if !(bx > x0 && bx < x1 && by > y0 && by < y1) {
+        return Some(obs.len());
+    }
+    obs.iter()
+        .position(|o| o.blocks(ax, ay, bx, by) || o.distance(bx, by) < 0.0)
+}
+
+#[test]
+fn head_on_grazing_corner_touching_and_post() {
+    let wall = [seg(5.0, -10.0, 5.0, 10.0)];
+    // Head-on: stops at the margin, the same y.
+    let (x, y) = slide(&wall, None, 4.5, 0.0, 5.5, 0.0);
+    assert!(
+        x < 5.0 && x >= 5.0 - 2.0 * CONTACT_MARGIN && y == 0.0,
+        "{x} {y}"
+    );
+    // Already touching, pushing in: stays; sliding: moves along the wall only.
+    assert!((slide(&wall, None, x, y, x + 1.0, 0.0).0 - x).abs() < 1e-6);
+    let (sx, sy) = slide(&wall, None, x, y, x + 0.6, 0.8);
+    assert!(
+        (sx - x).abs() < 1e-5 && (sy - 0.8).abs() < 1e-5,
+        "{sx} {sy}"
+    );
+    // Grazing at a shallow angle: the tangential part is kept.
+    let (gx, gy) = slide(&wall, None, 4.9, 0.0, 5.9, 0.1);
+    assert!(gx < 5.0 && (gy - 0.1).abs() < 1e-5, "{gx} {gy}");
+    // Into the inner corner of two walls: stopped there.
+    let corner = [seg(-10.0, 2.0, 2.0, 2.0), seg(2.0, 2.0, 2.0, -10.0)];
+    let (cx, cy) = slide(&corner, None, 1.5, 1.5, 2.5, 2.5);
+    assert!(cx < 2.0 && cy < 2.0 && cx > 1.99 && cy > 1.99, "{cx} {cy}");
+    // Round the outer end of a wall: free once past it.
+    let (ex, ey) = slide(&wall, None, 4.5, 10.5, 5.5, 10.5);
+    assert_eq!((ex, ey), (5.5, 10.5));
+    // A post: deflected round it, never inside.
+    let p = [post(3.0, 0.2, 1.0)];
+    let (px, py) = slide(&p, None, 1.5, 0.0, 2.5, 0.0);
+    assert!(p[0].distance(px, py) >= 0.0 && py < 0.0, "{px} {py}");
+    // Nothing in the way: the end point, bit for bit.
+    assert_eq!(slide(&p, None, -5.0, 0.0, -4.3, 0.1), (-4.3, 0.1));
+}
+
+#[test]
+fn a_map_never_reached_gives_the_open_space_bits() {
+    let map = Map {
+        bounds: [-1.0e4, -1.0e4, 1.0e4, 1.0e4],
+        obstacles: Obstacles::from_slice(&[
+            post(5000.0, 5000.0, 10.0),
+            seg(-9000.0, 0.0, -8000.0, 0.0),
+        ])
+        .unwrap(),
+        start: [0.0; 4],
+        targets: sim::maps::TargetRegion {
+            area: [50.0, 50.0, 60.0, 60.0],
+            r: [5.0, 6.0],
+        },
+    };
+    let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2, 16)).unwrap();
+    env.reset(Some(3)).unwrap();
+    let (mut a, mut b) = (env.state().clone(), env.state().clone());
+    let p = Params::default();
+    for k in 0..300 {
+        let theta = (k % 17) as f32 * 0.4 - 3.0;
+        assert_eq!(a.step(&p, theta), b.step_in(&p, &map, theta));
+        assert_eq!(a, b);
+    }
+}
+
+fn arb_obstacle() -> impl Strategy<Value = Obstacle> {
+    prop_oneof![
+        (-40.0f32..40.0, -40.0f32..40.0, 0.5f32..10.0).prop_map(|(x, y, r)| post(x, y, r)),
+        (
+            -40.0f32..40.0,
+            -40.0f32..40.0,
+            -40.0f32..40.0,
+            -40.0f32..40.0
+        )
+            .prop_map(|(a, b, c, d)| seg(a, b, c, d)),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    /// No swimmer ever ends inside an obstacle or outside the bounds, and no
+    /// move crosses a wall, over random maps and moves of up to 3 um.
+    #[test]
+    fn no_move_enters_or_crosses(
+        obs in proptest::collection::vec(arb_obstacle(), 1..12),
+        start in (-45.0f32..45.0, -45.0f32..45.0),
+        moves in proptest::collection::vec((-3.2f32..3.2, 0.0f32..3.0), 1..120),
+    ) {
+        let bounds = [-50.0, -50.0, 50.0, 50.0];
+        let (mut x, mut y) = start;
+        // A start clear of everything.
+        prop_assume!(obs.iter().all(|o| o.distance(x, y) > 2.0 * CONTACT_MARGIN));
+        for (angle, len) in moves {
+            let (s, c) = libm::sincosf(angle);
+            let (nx, ny) = slide(&obs, Some(&bounds), x, y, x + len * c, y + len * s);
+            prop_assert!(
+                violates(&obs, &bounds, x, y, nx, ny).is_none(),
+                "({}, {}) -> ({}, {}) meets obstacle {:?}", x, y, nx, ny, violates(&obs, &bounds, x, y, nx, ny)
+            );
+            // A contact never lengthens the move.
+            prop_assert!(libm::hypotf(nx - x, ny - y) <= len + 1e-4);
+            (x, y) = (nx, ny);
+        }
+    }
+
+    /// The whole environment: on every map, under random actions, no swimmer
+    /// is ever inside an obstacle and no step crosses a wall.
+    #[test]
+    fn env_4_steps_never_cross(
+        which in 0usize..4,
+        seed in 0u64..1000,
+        actions in proptest::collection::vec(-3.2f32..3.2, 1..400),
+    ) {
+        let preset = [Preset::Env4Bend, Preset::Env4Fork, Preset::Env4Posts, Preset::Env4Maze][which];
+        let cfg = EnvConfig::preset(preset, 9);
+        let map = cfg.map.unwrap();
+        let mut env = SwarmEnv::new(cfg).unwrap();
+        env.reset(Some(seed)).unwrap();
+        for theta in actions {
+            let before = env.state().clone();
+            let r = env.step_state(theta).unwrap();
+            let s = env.state();
+            for i in 0..s.len() {
+                let v = violates(map.obstacles.as_slice(), &map.bounds, before.x()[i], before.y()[i], s.x()[i], s.y()[i]);
+                prop_assert!(v.is_none(), "swimmer {} step {}: obstacle {:?}", i, s.steps, v);
+            }
+            if r.terminated || r.truncated {
+                break;
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_maps_are_clear_errors() {
+    let ok = Map::BEND;
+    assert_eq!(ok.validate(), Ok(()));
+    let with = |f: &dyn Fn(&mut Map)| {
+        let mut m = ok;
+        f(&mut m);
+        m.validate()
+    };
+    assert_eq!(
+        with(&|m| m.obstacles = Obstacles::from_slice(&[post(f32::NAN, 0.0, 1.0)]).unwrap()),
+        Err(MapError::NonFinite {
+            part: "obstacle",
+            index: 0
+        })
+    );
+    assert_eq!(
+        with(&|m| m.start[1] = f32::INFINITY),
+        Err(MapError::NonFinite {
+            part: "start",
+            index: 0
+        })
+    );
+    assert!(matches!(
+        with(&|m| m.bounds = [10.0, 0.0, 0.0, 10.0]),
+        Err(MapError::BadBounds { .. })
+    ));
+    assert_eq!(
+        with(&|m| m.obstacles.push(post(50.0, 50.0, 0.0)).unwrap()),
+        Err(MapError::BadObstacle {
+            index: 2,
+            why: "a circle's radius must be positive"
+        })
+    );
+    assert!(matches!(
+        with(&|m| m.obstacles.push(seg(1.0, 1.0, 1.0, 1.0)).unwrap()),
+        Err(MapError::BadObstacle { index: 2, .. })
+    ));
+    assert_eq!(
+        Obstacles::from_slice(&[post(0.0, 0.0, 1.0); MAX_OBSTACLES + 1]),
+        Err(MapError::TooManyObstacles {
+            got: MAX_OBSTACLES + 1
+        })
+    );
+    let mut full = Obstacles::from_slice(&[post(0.0, 0.0, 1.0); MAX_OBSTACLES]).unwrap();
+    assert_eq!(
+        full.push(post(0.0, 0.0, 1.0)),
+        Err(MapError::TooManyObstacles {
+            got: MAX_OBSTACLES + 1
+        })
+    );
+    assert!(matches!(
+        with(&|m| m.start = [-100.0, 0.0, -90.0, 0.0]),
+        Err(MapError::BadRegion {
+            part: "start",
+            why: "must lie inside the bounds"
+        })
+    ));
+    assert!(matches!(
+        with(&|m| m.targets.area = [100.0, 150.0, 90.0, 160.0]),
+        Err(MapError::BadRegion {
+            part: "targets",
+            ..
+        })
+    ));
+    assert_eq!(
+        with(&|m| m.targets.r = [5.0, 2.0]),
+        Err(MapError::BadTargetRadius { lo: 5.0, hi: 2.0 })
+    );
+    assert_eq!(
+        with(&|m| m.obstacles.push(post(-10.0, 0.0, 3.0)).unwrap()),
+        Err(MapError::StartBlocked { obstacle: 2 })
+    );
+    // A wall across the vertical leg seals the target off.
+    assert_eq!(
+        with(&|m| m.obstacles.push(seg(80.0, 90.0, 130.0, 90.0)).unwrap()),
+        Err(MapError::Unreachable)
+    );
+    // Through SwarmEnv, a map error is a SimError::Map.
+    let mut cfg = EnvConfig::preset(Preset::Env4Bend, 16);
+    cfg.map = Some(Map {
+        targets: sim::maps::TargetRegion {
+            r: [0.0, 1.0],
+            ..ok.targets
+        },
+        ..ok
+    });
+    assert_eq!(
+        SwarmEnv::new(cfg).unwrap_err(),
+        SimError::Map(MapError::BadTargetRadius { lo: 0.0, hi: 1.0 })
+    );
+}
+
+#[test]
+fn a_start_grid_that_does_not_fit_is_an_error() {
+    // 64 swimmers: 8 columns of 6 um, 42 um wide, centred at x = -10 in a channel
+    // that starts at x = -30: the grid pokes through the bounds.
+    let cfg = EnvConfig::preset(Preset::Env4Bend, 64);
+    assert!(matches!(
+        SwarmEnv::new(cfg),
+        Err(SimError::Map(MapError::StartOverlapsObstacle { .. }))
+    ));
+    // A post inside the grid.
+    let mut cfg = EnvConfig::preset(Preset::Env4Bend, 16);
+    let mut m = Map::BEND;
+    m.obstacles.push(post(-7.0, 3.0, 1.0)).unwrap();
+    cfg.map = Some(m);
+    assert!(matches!(
+        SwarmEnv::new(cfg),
+        Err(SimError::Map(MapError::StartOverlapsObstacle {
+            obstacle: 2,
+            ..
+        }))
+    ));
+}
+
+#[test]
+fn reachability_follows_the_vessel() {
+    for (name, m) in Map::BUILT_IN {
+        let reach = Reach::new(&m).unwrap();
+        let (cx, cy) = m.start_centre();
+        assert!(reach.contains(cx, cy), "{name}");
+        assert!(reach.any_in(&m.targets.area), "{name}");
+    }
+    // The pockets outside the vessels are not reachable.
+    let bend = Reach::new(&Map::BEND).unwrap();
+    assert!(!bend.contains(0.0, 100.0));
+    let fork = Reach::new(&Map::FORK).unwrap();
+    assert!(!fork.contains(0.0, 60.0) && !fork.contains(150.0, 0.0));
+    assert!(fork.contains(150.0, -55.0)); // the other branch
+    let maze = Reach::new(&Map::MAZE).unwrap();
+    assert!(maze.contains(100.0, 125.0) && !maze.contains(100.0, 250.0));
+}
+
+#[test]
+fn preset_draws_are_free_and_reachable() {
+    for preset in [
+        Preset::Env4Bend,
+        Preset::Env4Fork,
+        Preset::Env4Posts,
+        Preset::Env4Maze,
+    ] {
+        for n in [4usize, 9, 16, 25] {
+            let cfg = EnvConfig::preset(preset, n);
+            let map = cfg.map.unwrap();
+            let reach = Reach::new(&map).unwrap();
+            let mut env = SwarmEnv::new(cfg).unwrap();
+            env.reset(Some(n as u64)).unwrap();
+            for _ in 0..100 {
+                env.reset(None).unwrap();
+                let s = env.state();
+                for (&x, &y) in s.x().iter().zip(s.y()) {
+                    assert!(
+                        map.blocked_by(x, y, CLEARANCE).is_none(),
+                        "{} swimmer ({x}, {y})",
+                        preset.name()
+                    );
+                    assert!(reach.contains(x, y) || map.blocked_by(x, y, 3.0).is_some());
+                }
+                let t = s.target;
+                let [a0, b0, a1, b1] = map.targets.area;
+                assert!(t.x >= a0 && t.x <= a1 && t.y >= b0 && t.y <= b1);
+                assert!(t.r >= map.targets.r[0] && t.r <= map.targets.r[1]);
+                assert!(map.blocked_by(t.x, t.y, CLEARANCE).is_none() && reach.contains(t.x, t.y));
+                assert!(!s.x().iter().zip(s.y()).any(|(&x, &y)| t.contains(x, y)));
+            }
+        }
+    }
+}
+
+#[test]
+fn an_impossible_target_region_is_a_typed_error_at_reset() {
+    // Targets so large near the start that every draw holds a swimmer.
+    let mut m = Map::BEND;
+    m.targets = sim::maps::TargetRegion {
+        area: [-12.0, -2.0, -8.0, 2.0],
+        r: [20.0, 20.0],
+    };
+    let mut cfg = EnvConfig::preset(Preset::Env4Bend, 9);
+    cfg.map = Some(m);
+    let mut env = SwarmEnv::new(cfg).unwrap();
+    assert_eq!(
+        env.reset(Some(0)),
+        Err(SimError::Map(MapError::TargetUnplaceable(
+            sim::maps::MAX_TARGET_DRAWS
+        )))
+    );
+}
+
+#[test]
+fn presets_and_limits() {
+    for p in [
+        Preset::Env4Bend,
+        Preset::Env4Fork,
+        Preset::Env4Posts,
+        Preset::Env4Maze,
+    ] {
+        let cfg = EnvConfig::preset(p, 16);
+        let map = cfg.map.unwrap();
+        assert_eq!(cfg.encoding, Encoding::EgoRays);
+        assert_eq!(cfg.obs_len(), 3 * 16 + 1 + RAYS);
+        assert!(cfg.params.max_steps > 500);
+        assert!(cfg.params.max_distance > map.diagonal());
+        assert_eq!(p.curriculum(), None);
+    }
+    for p in Preset::ALL {
+        assert_eq!(p.map().is_some(), p.name().starts_with("env-4"));
+        if p.map().is_none() {
+            assert_eq!(EnvConfig::preset(p, 16).params, Params::default());
+        }
+    }
+}
+
+#[test]
+fn ego_rays_see_the_walls() {
+    // In the bend's horizontal leg, target straight ahead along +x: ray 0 looks
+    // down the channel, rays 2 and 6 at the roof and the floor.
+    let t = Target {
+        x: 60.0,
+        y: 10.0,
+        r: 5.0,
+    };
+    let s = State::new(&[0.0], &[10.0], &[0.0], t).unwrap();
+    let mut out = [0.0f32; 4 + RAYS];
+    encode_in(Encoding::EgoRays, &s.view(), Some(&Map::BEND), &mut out).unwrap();
+    let rays = &out[4..];
+    assert_eq!(rays[0], RAY_RANGE);
+    assert!(
+        (rays[2] - 15.0).abs() < 0.01 && (rays[6] - 35.0).abs() < 0.01,
+        "{rays:?}"
+    );
+    // The ego part is `ego`'s, bit for bit.
+    let mut ego = [0.0f32; 4];
+    sim::obs::encode(Encoding::Ego, &s.view(), &mut ego).unwrap();
+    assert_eq!(out[..4], ego);
+    // Without a map, open space.
+    sim::obs::encode(Encoding::EgoRays, &s.view(), &mut out).unwrap();
+    assert_eq!(out[4..], [RAY_RANGE; RAYS]);
+}
+
+#[cfg(feature = "serde")]
+#[test]
+fn the_json_map_format() {
+    let json = r#"{"bounds": [-30, -25, 130, 170],
+        "obstacles": [{"circle": [50, 0, 8]}, {"segment": [-30, 25, 80, 25]}],
+        "start": [-10, 0],
+        "targets": {"box": [90, 140, 120, 160], "r": [5, 12]}}"#;
+    let m: Map = serde_json::from_str(json).unwrap();
+    assert_eq!(m.obstacles.as_slice()[0], post(50.0, 0.0, 8.0));
+    assert_eq!(m.obstacles.as_slice()[1], seg(-30.0, 25.0, 80.0, 25.0));
+    assert_eq!(m.start, [-10.0, 0.0, -10.0, 0.0]);
+    assert_eq!(m.validate(), Ok(()));
+    let back = serde_json::to_value(m).unwrap();
+    assert_eq!(
+        back["obstacles"][0],
+        serde_json::json!({"circle": [50.0, 0.0, 8.0]})
+    );
+    assert_eq!(
+        back["obstacles"][1],
+        serde_json::json!({"segment": [-30.0, 25.0, 80.0, 25.0]})
+    );
+    assert_eq!(back["start"], serde_json::json!([-10.0, 0.0]));
+    assert_eq!(serde_json::from_value::<Map>(back).unwrap(), m);
+    for (_, m) in Map::BUILT_IN {
+        let s = serde_json::to_string(&m).unwrap();
+        assert_eq!(serde_json::from_str::<Map>(&s).unwrap(), m);
+    }
+    // Too many obstacles: the error names the count.
+    let many = format!(
+        r#"{{"bounds": [0, 0, 10, 10], "start": [5, 5], "targets": {{"box": [1, 1, 2, 2], "r": [1, 1]}}, "obstacles": [{}]}}"#,
+        vec![r#"{"circle": [1, 1, 1]}"#; 40].join(",")
+    );
+    let err = serde_json::from_str::<Map>(&many).unwrap_err().to_string();
+    assert!(err.contains("at most 32 obstacles, got 40"), "{err}");
+    assert!(serde_json::from_str::<Map>(r#"{"bounds": [0, 0, 1, 1], "start": [0, 0, 1], "targets": {"box": [0, 0, 1, 1], "r": [1, 1]}}"#).is_err());
+    assert!(serde_json::from_str::<Map>(r#"{"bounds": [0, 0, 1, 1], "start": [0, 0], "targets": {"box": [0, 0, 1, 1], "r": [1, 1]}, "walls": []}"#).is_err());
+}
