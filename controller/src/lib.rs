@@ -11,6 +11,8 @@
 //!   firmware compute the same bits.
 //! - [`Baseline`]: the classical per-swimmer steering rule, the reference every
 //!   learned policy must beat and the firmware's fallback.
+//! - [`Planner`]: the classical controller for maps with walls: a grid path
+//!   to the target, then the baseline's rule toward the farthest waypoint in sight.
 //! - [`policies`]: the exported, trained policies compiled in, with their
 //!   [`PolicyMeta`] (training figures and a [`ReferenceRollout`]).
 //! - [`rollout`]: one `sim` episode under any [`Controller`], with the
@@ -127,6 +129,7 @@ mod input;
 mod meta;
 #[cfg(feature = "std")]
 mod owned;
+pub mod planner;
 pub mod policies;
 pub mod policy;
 pub mod quant;
@@ -138,6 +141,7 @@ pub use baseline::Baseline;
 pub use meta::{ActionDigest, Algorithm, EvalSummary, PolicyMeta, ReferenceRollout};
 #[cfg(feature = "std")]
 pub use owned::OwnedPolicy;
+pub use planner::Planner;
 pub use policies::ExportedPolicy;
 pub use policy::{
     Policy, PolicyError, PolicyParts, PolicyRef, FAST_MATH, MAX_HIDDEN, MAX_OBS, OBS_CLIP, OBS_EPS,
@@ -171,8 +175,8 @@ pub trait Controller {
     fn act_view(&self, view: &SwarmView<'_>) -> Action;
 
     /// `theta_m` for the swarm in `view` among the walls of `map` (`None`: open
-    /// space). Controllers that see walls (a policy trained on `ego-rays`)
-    /// override it; the default ignores the map:
+    /// space). Controllers that see walls (a policy trained on `ego-rays`,
+    /// [`Planner`]) override it; the default ignores the map:
     /// [`Controller::act_view`].
     fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
         let _ = map;
