@@ -613,11 +613,19 @@ impl SwarmEnv {
         let (params, state) = (&self.config.params, &mut self.state);
         let result = match &self.config.map {
             None => self.world.step(state, params, theta_m)?,
-            Some(map) => self
-                .world
-                .step_with(state, params, theta_m, |x0, y0, x1, y1| {
-                    map.slide(x0, y0, x1, y1)
-                })?,
+            Some(map) => {
+                // Ideal moves are `v dt` long: one broad phase for the step.
+                // Noisy ones have no bound: every obstacle is tested.
+                let local = if self.world.conditions().moves_ideally() {
+                    map.near_swarm(state, params.speed * params.dt)
+                } else {
+                    *map
+                };
+                self.world
+                    .step_with(state, params, theta_m, |x0, y0, x1, y1| {
+                        local.slide(x0, y0, x1, y1)
+                    })?
+            }
         };
         self.running = !(result.terminated || result.truncated);
         Ok(result)

@@ -334,6 +334,48 @@ impl Map {
         )
     }
 
+    /// This map with only the obstacles that a move of length at most `reach`
+    /// (um) from some swimmer of `state` can touch: the broad phase of a step,
+    /// once per step instead of once per swimmer. Conservative (bounding boxes,
+    /// `reach` widened by 0.1 percent and two contact margins against rounding),
+    /// so the contact rule gives the same bits with it as without it.
+    pub fn near_swarm(&self, state: &State, reach: f32) -> Map {
+        let (mut x0, mut y0, mut x1, mut y1) = (
+            f32::INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NEG_INFINITY,
+        );
+        for (&x, &y) in state.x().iter().zip(state.y()) {
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+        }
+        let r = reach * 1.001 + 2.0 * CONTACT_MARGIN;
+        if !(r.is_finite() && x0 <= x1 && y0 <= y1) {
+            return *self;
+        }
+        let (x0, y0, x1, y1) = (x0 - r, y0 - r, x1 + r, y1 + r);
+        let mut near = *self;
+        near.obstacles = Obstacles::EMPTY;
+        for o in self.obstacles.as_slice() {
+            let [a0, b0, a1, b1] = match *o {
+                Obstacle::Circle(c) => [c.x - c.r, c.y - c.r, c.x + c.r, c.y + c.r],
+                Obstacle::Segment(s) => [
+                    s.x0.min(s.x1),
+                    s.y0.min(s.y1),
+                    s.x0.max(s.x1),
+                    s.y0.max(s.y1),
+                ],
+            };
+            // NaN compares false: a malformed obstacle is kept.
+            let apart = a0 > x1 || a1 < x0 || b0 > y1 || b1 < y0;
+            if !apart {
+                // Fewer than the map's own, so it fits.
+                let _ = near.obstacles.push(*o);
+            }
+        }
+        near
+    }
+
     /// Centre of the start box.
     pub fn start_centre(&self) -> (f32, f32) {
         let [x0, y0, x1, y1] = self.start;
@@ -500,7 +542,10 @@ impl State {
         map: &Map,
         theta_m: f32,
     ) -> Result<StepResult, SimError> {
-        self.step_with(params, theta_m, |x0, y0, x1, y1| map.slide(x0, y0, x1, y1))
+        let local = map.near_swarm(self, params.speed * params.dt);
+        self.step_with(params, theta_m, |x0, y0, x1, y1| {
+            local.slide(x0, y0, x1, y1)
+        })
     }
 }
 

@@ -160,6 +160,19 @@ impl Obstacle {
     /// inside the obstacle (the true one, not inflated): a segment is crossed when
     /// the two segments intersect, a disc when the move comes closer than `r`.
     pub fn blocks(&self, ax: f32, ay: f32, bx: f32, by: f32) -> bool {
+        // Bounding boxes apart: nothing to test (NaN compares false: tested).
+        let [o0, p0, o1, p1] = match *self {
+            Obstacle::Circle(c) => [c.x - c.r, c.y - c.r, c.x + c.r, c.y + c.r],
+            Obstacle::Segment(s) => [
+                s.x0.min(s.x1),
+                s.y0.min(s.y1),
+                s.x0.max(s.x1),
+                s.y0.max(s.y1),
+            ],
+        };
+        if ax.min(bx) > o1 || ax.max(bx) < o0 || ay.min(by) > p1 || ay.max(by) < p0 {
+            return false;
+        }
         match *self {
             Obstacle::Circle(c) => {
                 let m = Segment {
@@ -352,10 +365,13 @@ fn earlier(a: Option<Hit>, b: Option<Hit>) -> Option<Hit> {
 fn hit_disc(px: f32, py: f32, dx: f32, dy: f32, cx: f32, cy: f32, r: f32) -> Option<Hit> {
     let big = r + CONTACT_MARGIN;
     let (ex, ey) = (px + dx, py + dy);
-    if px.min(ex) > cx + big
-        || px.max(ex) < cx - big
-        || py.min(ey) > cy + big
-        || py.max(ey) < cy - big
+    // Plain comparisons, not min/max (which must handle NaN): this is the
+    // test almost every obstacle of a step ends at.
+    let (x_lo, x_hi, y_lo, y_hi) = (cx - big, cx + big, cy - big, cy + big);
+    if (px > x_hi && ex > x_hi)
+        || (px < x_lo && ex < x_lo)
+        || (py > y_hi && ey > y_hi)
+        || (py < y_lo && ey < y_lo)
     {
         return None;
     }
@@ -560,6 +576,10 @@ pub fn slide(
         (px, py) = (cx, cy);
         if let Some(slot) = contacts.get_mut(k) {
             *slot = (cx, cy);
+        }
+        // Nothing left to slide (head-on, or wedged in a corner): done.
+        if !(dx * dx + dy * dy > 1e-12) {
+            break;
         }
     }
     // Still blocked after every slide: the last contact point. Then the step as

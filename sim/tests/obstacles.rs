@@ -438,3 +438,44 @@ fn the_json_map_format() {
     assert!(serde_json::from_str::<Map>(r#"{"bounds": [0, 0, 1, 1], "start": [0, 0, 1], "targets": {"box": [0, 0, 1, 1], "r": [1, 1]}}"#).is_err());
     assert!(serde_json::from_str::<Map>(r#"{"bounds": [0, 0, 1, 1], "start": [0, 0], "targets": {"box": [0, 0, 1, 1], "r": [1, 1]}, "walls": []}"#).is_err());
 }
+
+/// The per-step broad phase (`Map::near_swarm`) changes no bit of the contact
+/// rule for moves of `v dt`.
+#[test]
+fn the_broad_phase_changes_nothing() {
+    for preset in [
+        Preset::Env4Bend,
+        Preset::Env4Fork,
+        Preset::Env4Posts,
+        Preset::Env4Maze,
+    ] {
+        let cfg = EnvConfig::preset(preset, 16);
+        let map = cfg.map.unwrap();
+        let mut env = SwarmEnv::new(cfg).unwrap();
+        env.reset(Some(5)).unwrap();
+        for k in 0..600u32 {
+            let s = env.state().clone();
+            let near = map.near_swarm(&s, 1.0);
+            assert!(near.obstacles.len() <= map.obstacles.len());
+            for j in 0..16 {
+                let (sn, cs) = libm::sincosf(j as f32 * 0.39 + k as f32 * 0.01);
+                let (x, y) = (s.x()[j as usize], s.y()[j as usize]);
+                let full = map.slide(x, y, x + cs, y + sn);
+                assert_eq!(
+                    full,
+                    near.slide(x, y, x + cs, y + sn),
+                    "{} step {k}",
+                    preset.name()
+                );
+            }
+            let theta = (k % 628) as f32 * 0.01 - 3.14;
+            if env
+                .step_state(theta)
+                .map(|r| r.terminated || r.truncated)
+                .unwrap()
+            {
+                env.reset(None).unwrap();
+            }
+        }
+    }
+}
