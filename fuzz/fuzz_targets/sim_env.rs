@@ -201,6 +201,8 @@ fn check_reset(env: &SwarmEnv) {
     }
     match env.config().target {
         TargetRule::Fixed(fixed) => assert_eq!(t, fixed),
+        // On a map the target comes from the map's region (checked by `sim_maps`).
+        TargetRule::Random { .. } if env.config().map.is_some() => {}
         TargetRule::Random {
             half_width,
             r_min,

@@ -247,7 +247,14 @@ fn check_obs_values(enc: Encoding, view: &SwarmView<'_>, obs: &[f32]) {
             }
             assert!(same(&obs[3 * n..3 * n + 1], &t[2..]));
         }
-        Encoding::Ego => {
+        Encoding::Ego | Encoding::EgoRays => {
+            if enc == Encoding::EgoRays {
+                // No map through `encode`: open space, every ray at its range.
+                let rays = &obs[3 * n + 1..];
+                assert!(
+                    rays.len() == sim::obs::RAYS && rays.iter().all(|&r| r == sim::obs::RAY_RANGE)
+                );
+            }
             // A rotation keeps each swimmer's distance to the target centre.
             for i in 0..n {
                 let (dx, dy) = (view.x[i] - view.target.x, view.y[i] - view.target.y);
