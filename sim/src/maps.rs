@@ -46,6 +46,9 @@
 //! [`Grid::distances`]: a breadth-first search over at most 4096 cells, 16 KiB of
 //! stack (distances and queue, `u16` each). No allocation, no panic.
 
+// `!(a >= b)` on purpose: NaN must take the safe branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use crate::obstacles::{
     closest_on_segment, Circle, Obstacle, Obstacles, Segment, CONTACT_MARGIN, MAX_OBSTACLES,
 };

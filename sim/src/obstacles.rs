@@ -46,6 +46,9 @@
 //! segment, one `sqrtf` each). A contact adds up to [`MAX_SLIDES`] more
 //! searches for that swimmer. No allocation, no panic.
 
+// `!(a >= b)` on purpose: NaN must take the safe branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use crate::maps::MapError;
 
 /// Most obstacles a map holds (fixed capacity, no allocation).

@@ -38,7 +38,7 @@ fn head_on_grazing_corner_touching_and_post() {
     // Head-on: stops at the margin, the same y.
     let (x, y) = slide(&wall, None, 4.5, 0.0, 5.5, 0.0);
     assert!(
-        x < 5.0 && x >= 5.0 - 2.0 * CONTACT_MARGIN && y == 0.0,
+        (5.0 - 2.0 * CONTACT_MARGIN..5.0).contains(&x) && y == 0.0,
         "{x} {y}"
     );
     // Already touching, pushing in: stays; sliding: moves along the wall only.
@@ -468,7 +468,7 @@ fn the_broad_phase_changes_nothing() {
                     preset.name()
                 );
             }
-            let theta = (k % 628) as f32 * 0.01 - 3.14;
+            let theta = (k % 628) as f32 * 0.01 - core::f32::consts::PI;
             if env
                 .step_state(theta)
                 .map(|r| r.terminated || r.truncated)
