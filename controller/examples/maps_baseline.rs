@@ -5,6 +5,8 @@
 //! 10 000 and up).
 //!
 //! `cargo run --release -p controller --example maps_baseline [EPISODES] [SWIMMERS]`
+//! (`MAX_STEPS=n` overrides every map's episode limit). The results for 100
+//! episodes and 16 swimmers are in the docs of `controller::planner`.
 
 use std::time::Instant;
 

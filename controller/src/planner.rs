@@ -42,9 +42,29 @@
 //! against a wall), and up to `look_ahead` line-of-sight tests of `K + 0`
 //! obstacles each; the baseline's `5N` multiply-adds and one `atan2f`. Stack
 //! about 17 KiB (the distances and the search queue, `u16` per cell); the
-//! [`Planner`] itself holds its map and grid (about 1.2 KiB). Measured by the
-//! example `maps_baseline` on the development host: see its docs. No
-//! allocation, no panic.
+//! [`Planner`] itself holds its map and grid (about 1.2 KiB). On the
+//! development host a call takes 30-80 us (more on `env-4-posts` and
+//! `env-4-maze`: more obstacles per sight line, longer paths), against about
+//! 0.1 us for [`Baseline`]. No allocation, no panic.
+//!
+//! # Against the plain baseline
+//!
+//! `cargo run --release -p controller --example maps_baseline 100`, 16
+//! swimmers, 100 episodes per map (seeds 10 000 to 10 099); all in = every
+//! swimmer delivered before the limit; mean steps over all episodes:
+//!
+//! | map | limit | baseline all in | baseline mean absorbed, steps | planner all in | planner mean absorbed, steps |
+//! | --- | --- | --- | --- | --- | --- |
+//! | `env-4-bend` | 1200 | 100/100 | 16.00, 514.8 | 100/100 | 16.00, 436.9 |
+//! | `env-4-fork` | 1000 | 12/100 | 9.07, 927.4 | 93/100 | 15.62, 766.2 |
+//! | `env-4-posts` | 1000 | 97/100 | 15.80, 543.8 | 100/100 | 16.00, 530.5 |
+//! | `env-4-maze` | 3000 | 0/100 | 0.00, 3000 | 99/100 | 15.99, 1928.9 |
+//!
+//! With frictionless sliding, walls that merely stand in the way (the bend's
+//! inner corner, the posts) cost the baseline time, not swimmers: the swarm
+//! slides round them. Where the straight line leads into a dead end (the
+//! fork's divider and wrong branch, the maze's baffles) the baseline fails and
+//! the planner does not.
 
 use core::f32::consts::FRAC_PI_2;
 

@@ -245,6 +245,11 @@ impl Preset {
     }
 
     /// The map the preset runs in: none (open space) but for the `env-4-*` presets.
+    ///
+    /// The `env-4-*` presets have no curriculum ([`Preset::curriculum`] is
+    /// `None`): each map fixes where the swarm starts and where targets lie, and
+    /// a curriculum on the straight distance (`env-2-omc`'s) means nothing
+    /// behind walls; one on the path distance is left to the trainer.
     pub const fn map(self) -> Option<Map> {
         match self {
             Preset::Env4Bend => Some(Map::BEND),
