@@ -1,5 +1,6 @@
 //! Maps (issue 12): arbitrary maps built from the input (bounds, up to 40
-//! circles and segments with hostile numbers, start and target regions), or,
+//! circles and segments with hostile numbers, start and target regions, an
+//! optional Poiseuille flow), or,
 //! with feature `json`, the input parsed as a JSON map file; then the map's
 //! validation, an environment on it and a sequence of steps.
 //!
@@ -11,7 +12,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use sim::maps::{Map, MapError, TargetRegion, CLEARANCE};
+use sim::maps::{Flow, Map, MapError, TargetRegion, CLEARANCE};
 use sim::obstacles::{Circle, Obstacle, Obstacles, Segment, MAX_OBSTACLES};
 use sim::{EnvConfig, Preset, SwarmEnv};
 use swarmnav_fuzz::{assert_state_sane, Input};
@@ -70,6 +71,11 @@ fn build(input: &mut Input<'_>) -> Result<Map, MapError> {
             area: [tx, ty, tx + input.u8() as f32, ty + input.u8() as f32],
             r: [input.u8() as f32 / 8.0, input.u8() as f32 / 4.0],
         },
+        flow: (input.u8() & 1 == 1).then(|| Flow {
+            axis: [coord(input), coord(input), coord(input), coord(input)],
+            half_width: coord(input).abs(),
+            u_max: coord(input).abs() / 16.0,
+        }),
     })
 }
 

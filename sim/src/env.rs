@@ -622,13 +622,14 @@ impl SwarmEnv {
                 // Ideal moves are `v dt` long: one broad phase for the step.
                 // Noisy ones have no bound: every obstacle is tested.
                 let local = if self.world.conditions().moves_ideally() {
-                    map.near_swarm(state, params.speed * params.dt)
+                    map.near_swarm(state, map.reach(params))
                 } else {
                     *map
                 };
+                let dt = params.dt;
                 self.world
                     .step_with(state, params, theta_m, |x0, y0, x1, y1| {
-                        local.slide(x0, y0, x1, y1)
+                        local.carry(dt, x0, y0, x1, y1)
                     })?
             }
         };

@@ -12,6 +12,8 @@
 //!   otherwise unchanged) is drawn from, uniformly; `[x, y]` is a point.
 //! - `targets`: the box the target centre is drawn from and the radius range
 //!   `r` `[lo, hi]`.
+//! - `flow` (optional, default none): Poiseuille flow along a straight vessel
+//!   ([`Flow`]), which carries the swimmers.
 //!
 //! # JSON (feature `serde`)
 //!
@@ -25,7 +27,8 @@
 //! ```
 //!
 //! `start` takes 2 numbers (a point) or 4 (a box); `obstacles` may be left out
-//! (none). Unknown fields are an error. A parsed map is only data: call
+//! (none), and so may `flow` (none; else
+//! `{"axis": [x0, y0, x1, y1], "half_width": w, "u_max": u}`). Unknown fields are an error. A parsed map is only data: call
 //! [`Map::validate`] (or build a [`crate::SwarmEnv`], which does) before use.
 //!
 //! # Validation ([`Map::validate`], [`MapError`])
@@ -71,7 +74,7 @@ pub enum MapError {
     /// A number of the map is NaN or infinite.
     #[error("map {part} {index} holds a non-finite number")]
     NonFinite {
-        /// `"bounds"`, `"obstacle"`, `"start"` or `"targets"`.
+        /// `"bounds"`, `"obstacle"`, `"start"`, `"targets"` or `"flow"`.
         part: &'static str,
         /// Index of the obstacle (0 for the other parts).
         index: usize,
@@ -102,10 +105,11 @@ pub enum MapError {
         /// How many were given.
         got: usize,
     },
-    /// The start or target box is reversed or outside the bounds.
-    #[error("map {part} box is invalid: {why}")]
+    /// The start or target box is reversed or outside the bounds, or the flow
+    /// is malformed.
+    #[error("map {part} is invalid: {why}")]
     BadRegion {
-        /// `"start"` or `"targets"`.
+        /// `"start"`, `"targets"` or `"flow"`.
         part: &'static str,
         /// The rule broken.
         why: &'static str,
@@ -172,6 +176,94 @@ pub struct Map {
     pub start: [f32; 4],
     /// Where targets lie.
     pub targets: TargetRegion,
+    /// Blood-like flow along a straight vessel ([`Flow`]); default none.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub flow: Option<Flow>,
+}
+
+/// Poiseuille flow along a straight channel: at a point whose offset from the
+/// `axis` (`[x0, y0, x1, y1]`, um) is `d` across and lies between its ends, the
+/// fluid moves along the axis (from the first end to the second) at
+/// `u(d) = u_max (1 - (d / half_width)^2)` um/s; outside the channel (`|d| >=
+/// half_width` or beyond the ends) it is still. Laminar flow in a long
+/// straight vessel, in the plane: the parabola of a 2D channel, fastest on the
+/// axis, zero at the walls.
+///
+/// It carries free swimmers: each step adds `u dt` (taken at the swimmer's
+/// position at the start of the step) to its displacement, before the contact
+/// rule. Absorbed swimmers stay put. Off unless a map sets it; in JSON
+/// `"flow": {"axis": [x0, y0, x1, y1], "half_width": w, "u_max": u}`. A
+/// velocity of `u_max = 2` um/s (a fifth of `v`) is a slow capillary; arterioles
+/// run at mm/s, far beyond what these swimmers can fight.
+///
+/// ```
+/// use sim::maps::Flow;
+/// let f = Flow { axis: [0.0, 0.0, 100.0, 0.0], half_width: 10.0, u_max: 2.0 };
+/// assert_eq!(f.at(50.0, 0.0), (2.0, 0.0));
+/// assert_eq!(f.at(50.0, 5.0), (1.5, 0.0));
+/// assert_eq!(f.at(50.0, 12.0), (0.0, 0.0));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct Flow {
+    /// The channel's centre line `[x0, y0, x1, y1]` (um); the flow runs from
+    /// the first end to the second.
+    pub axis: [f32; 4],
+    /// Half the channel's width (um), positive.
+    pub half_width: f32,
+    /// Speed on the axis (um/s), non-negative.
+    pub u_max: f32,
+}
+
+impl Flow {
+    /// The flow velocity (um/s) at `(x, y)`.
+    pub fn at(&self, x: f32, y: f32) -> (f32, f32) {
+        let [x0, y0, x1, y1] = self.axis;
+        let (ux, uy) = (x1 - x0, y1 - y0);
+        let l2 = ux * ux + uy * uy;
+        if !(l2 > 0.0) {
+            return (0.0, 0.0);
+        }
+        let (wx, wy) = (x - x0, y - y0);
+        let along = wx * ux + wy * uy;
+        if !(along >= 0.0 && along <= l2) {
+            return (0.0, 0.0);
+        }
+        let l = libm::sqrtf(l2);
+        let d = (ux * wy - uy * wx) / l;
+        let q = d / self.half_width;
+        if !(q * q < 1.0) {
+            return (0.0, 0.0);
+        }
+        let u = self.u_max * (1.0 - q * q);
+        (u * ux / l, u * uy / l)
+    }
+
+    fn validate(&self) -> Result<(), MapError> {
+        let v = [
+            self.axis[0],
+            self.axis[1],
+            self.axis[2],
+            self.axis[3],
+            self.half_width,
+            self.u_max,
+        ];
+        if !v.iter().all(|x| x.is_finite()) {
+            return Err(MapError::NonFinite {
+                part: "flow",
+                index: 0,
+            });
+        }
+        let [x0, y0, x1, y1] = self.axis;
+        if !(self.half_width > 0.0 && self.u_max >= 0.0) || (x0 == x1 && y0 == y1) {
+            return Err(MapError::BadRegion {
+                part: "flow",
+                why: "needs half_width > 0, u_max >= 0 and an axis of two distinct ends",
+            });
+        }
+        Ok(())
+    }
 }
 
 /// `start` as 2 numbers (a point) or 4 (a box).
@@ -260,6 +352,7 @@ impl Map {
             area: [90.0, 140.0, 120.0, 160.0],
             r: [5.0, 12.0],
         },
+        flow: None,
     };
 
     /// `env-4-fork`: a trunk 40 um wide opens into a junction and splits at a
@@ -282,6 +375,7 @@ impl Map {
             area: [150.0, 45.0, 180.0, 65.0],
             r: [5.0, 10.0],
         },
+        flow: None,
     };
 
     /// `env-4-posts`: a field of 20 circular posts (radius 8 um, a staggered
@@ -296,6 +390,7 @@ impl Map {
             area: [165.0, -60.0, 190.0, 60.0],
             r: [5.0, 12.0],
         },
+        flow: None,
     };
 
     /// `env-4-maze`: a serpentine vessel of four lanes 50 um wide, joined at
@@ -313,6 +408,7 @@ impl Map {
             area: [10.0, 160.0, 40.0, 190.0],
             r: [5.0, 12.0],
         },
+        flow: None,
     };
 
     /// The built-in maps, in the order of the `env-4-*` presets.
@@ -377,6 +473,26 @@ impl Map {
             }
         }
         near
+    }
+
+    /// The longest ideal move of a step (um): `v dt`, plus `u_max dt` with a flow.
+    pub fn reach(&self, params: &Params) -> f32 {
+        let flow = self.flow.map_or(0.0, |f| f.u_max);
+        (params.speed + flow) * params.dt
+    }
+
+    /// One swimmer's move of a step from `(x0, y0)` towards `(x1, y1)`: the
+    /// flow's `u dt` at the start added (with a flow), then the contact rule.
+    /// Without a flow, [`Map::slide`] itself.
+    #[inline]
+    pub fn carry(&self, dt: f32, x0: f32, y0: f32, x1: f32, y1: f32) -> (f32, f32) {
+        match &self.flow {
+            None => self.slide(x0, y0, x1, y1),
+            Some(f) => {
+                let (ux, uy) = f.at(x0, y0);
+                self.slide(x0, y0, x1 + ux * dt, y1 + uy * dt)
+            }
+        }
     }
 
     /// Centre of the start box.
@@ -496,6 +612,9 @@ impl Map {
         if !(lo > 0.0 && lo <= hi) {
             return Err(MapError::BadTargetRadius { lo, hi });
         }
+        if let Some(flow) = &self.flow {
+            flow.validate()?;
+        }
         let (cx, cy) = self.start_centre();
         if let Some(obstacle) = self.blocked_by(cx, cy, CLEARANCE) {
             return Err(MapError::StartBlocked { obstacle });
@@ -545,9 +664,9 @@ impl State {
         map: &Map,
         theta_m: f32,
     ) -> Result<StepResult, SimError> {
-        let local = map.near_swarm(self, params.speed * params.dt);
+        let local = map.near_swarm(self, map.reach(params));
         self.step_with(params, theta_m, |x0, y0, x1, y1| {
-            local.slide(x0, y0, x1, y1)
+            local.carry(params.dt, x0, y0, x1, y1)
         })
     }
 }

@@ -2,7 +2,7 @@
 //! hand and as a property, map validation, reachability, and the presets' draws.
 
 use proptest::prelude::*;
-use sim::maps::{Map, MapError, Reach, CLEARANCE};
+use sim::maps::{Flow, Map, MapError, Reach, CLEARANCE};
 use sim::obs::{encode_in, Encoding, RAYS, RAY_RANGE};
 use sim::obstacles::{slide, Circle, Obstacle, Obstacles, Segment, CONTACT_MARGIN, MAX_OBSTACLES};
 use sim::{EnvConfig, Params, Preset, SimError, State, SwarmEnv, Target};
@@ -80,6 +80,7 @@ fn a_map_never_reached_gives_the_open_space_bits() {
             area: [50.0, 50.0, 60.0, 60.0],
             r: [5.0, 6.0],
         },
+        flow: None,
     };
     let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2, 16)).unwrap();
     env.reset(Some(3)).unwrap();
@@ -478,4 +479,104 @@ fn the_broad_phase_changes_nothing() {
             }
         }
     }
+}
+
+#[test]
+fn poiseuille_flow_carries_swimmers_along_the_vessel() {
+    // The bend's horizontal leg: axis along y = 0, walls at y = +-25.
+    let mut m = Map::BEND;
+    m.flow = Some(Flow {
+        axis: [-30.0, 0.0, 80.0, 0.0],
+        half_width: 25.0,
+        u_max: 2.0,
+    });
+    assert_eq!(m.validate(), Ok(()));
+    let t = Target {
+        x: 100.0,
+        y: 150.0,
+        r: 5.0,
+    };
+    let p = Params::default();
+    // Heading straight up (+y) on the axis: carried 0.2 um along +x per step.
+    let mut s = State::new(&[0.0], &[0.0], &[0.0], t).unwrap();
+    s.step_in(&p, &m, core::f32::consts::FRAC_PI_2).unwrap();
+    assert!((s.x()[0] - 0.2).abs() < 1e-6 && (s.y()[0] - 1.0).abs() < 1e-6);
+    // Halfway to the wall: three quarters of u_max.
+    let mut s = State::new(&[0.0], &[12.5], &[0.0], t).unwrap();
+    s.step_in(&p, &m, core::f32::consts::FRAC_PI_2).unwrap();
+    assert!((s.x()[0] - 0.15).abs() < 1e-5);
+    // Without a flow, the same swimmer only swims.
+    let mut s = State::new(&[0.0], &[0.0], &[0.0], t).unwrap();
+    s.step_in(&p, &Map::BEND, core::f32::consts::FRAC_PI_2)
+        .unwrap();
+    assert!(s.x()[0].abs() < 1e-6);
+    // A bad flow is a clear error.
+    m.flow = Some(Flow {
+        half_width: 0.0,
+        ..m.flow.unwrap()
+    });
+    assert!(matches!(
+        m.validate(),
+        Err(MapError::BadRegion { part: "flow", .. })
+    ));
+    m.flow = Some(Flow {
+        u_max: f32::NAN,
+        half_width: 1.0,
+        ..m.flow.unwrap()
+    });
+    assert_eq!(
+        m.validate(),
+        Err(MapError::NonFinite {
+            part: "flow",
+            index: 0
+        })
+    );
+    // Through the environment too, and never across a wall.
+    let mut cfg = EnvConfig::preset(Preset::Env4Bend, 9);
+    let mut m = Map::BEND;
+    m.flow = Some(Flow {
+        axis: [-30.0, 0.0, 80.0, 0.0],
+        half_width: 25.0,
+        u_max: 3.0,
+    });
+    cfg.map = Some(m);
+    let mut env = SwarmEnv::new(cfg).unwrap();
+    env.reset(Some(1)).unwrap();
+    for k in 0..400 {
+        let before = env.state().clone();
+        env.step_state((k % 7) as f32 - 3.0).unwrap();
+        let s = env.state();
+        for i in 0..9 {
+            assert!(violates(
+                m.obstacles.as_slice(),
+                &m.bounds,
+                before.x()[i],
+                before.y()[i],
+                s.x()[i],
+                s.y()[i]
+            )
+            .is_none());
+        }
+    }
+}
+
+#[cfg(feature = "serde")]
+#[test]
+fn the_json_flow() {
+    let json = r#"{"bounds": [-30, -25, 130, 170], "start": [-10, 0],
+        "targets": {"box": [90, 140, 120, 160], "r": [5, 12]},
+        "flow": {"axis": [-30, 0, 80, 0], "half_width": 25, "u_max": 2}}"#;
+    let m: Map = serde_json::from_str(json).unwrap();
+    assert_eq!(
+        m.flow,
+        Some(Flow {
+            axis: [-30.0, 0.0, 80.0, 0.0],
+            half_width: 25.0,
+            u_max: 2.0
+        })
+    );
+    assert_eq!(
+        serde_json::from_value::<Map>(serde_json::to_value(m).unwrap()).unwrap(),
+        m
+    );
 }
