@@ -178,6 +178,7 @@ pub fn parse_exported(src: &str) -> Result<ParsedPolicy, String> {
         "FullBearing" => Encoding::FullBearing,
         "Relative" => Encoding::Relative,
         "Ego" => Encoding::Ego,
+        "EgoRays" => Encoding::EgoRays,
         other => return Err(format!("unknown encoding `{other}`")),
     };
     let unquote = |s: &str| s.trim().trim_matches('"').to_string();
