@@ -495,10 +495,7 @@ fn no_effect_disturbs_the_episode_rng_and_the_camera_leaves_physics_alone() {
             assert_eq!(a.state(), b.state());
             for k in 0..60 {
                 let theta_m = (k as f32 * 0.7).sin() * 3.0;
-                let (ra, rb) = (
-                    a.step_state(theta_m).unwrap(),
-                    b.step_state(theta_m).unwrap(),
-                );
+                let (ra, rb) = (a.step_state(theta_m).unwrap(), b.step_state(theta_m).unwrap());
                 assert_eq!(ra, rb);
                 assert_eq!(a.state(), b.state(), "the camera changed the physics");
                 if ra.terminated || ra.truncated {
