@@ -23,8 +23,8 @@
 //! # Layout
 //!
 //! - [`State`]: the swimmers and the target, and one physics step ([`State::step`]).
-//! - [`obs`]: the seven observation encodings ([`obs::Encoding::ALL`]: the five
-//!   of SPEC section 2, and `relative` and `ego`) shared by training and
+//! - [`obs`]: the eight observation encodings ([`obs::Encoding::ALL`]: the five
+//!   of SPEC section 2, and `relative`, `ego` and `ego-rays`) shared by training and
 //!   deployment, and the fixed-capacity [`Observation`].
 //! - [`SwarmEnv`], [`EnvConfig`], [`Preset`], [`Curriculum`]: the paper's
 //!   environments with Gymnasium's API: [`SwarmEnv::reset`] returns the first
@@ -34,6 +34,8 @@
 //!   buffer.
 //! - [`world`], [`World`]: the realistic world (thermal noise, speed spread, drift,
 //!   a noisy, late camera), off by default.
+//! - [`obstacles`], [`maps`], [`Map`]: static obstacles with a sliding contact
+//!   rule, and the maps (vessels) of the `env-4-*` presets; off by default.
 //!
 //! # Example
 //!
@@ -57,7 +59,9 @@
 pub mod angle;
 mod env;
 mod error;
+pub mod maps;
 pub mod obs;
+pub mod obstacles;
 mod params;
 pub mod rng;
 mod state;
@@ -65,6 +69,7 @@ pub mod world;
 
 pub use env::{Curriculum, EnvConfig, Preset, Step, SwarmEnv, TargetRule};
 pub use error::SimError;
+pub use maps::Map;
 pub use obs::Observation;
 pub use params::{Params, Target};
 pub use state::{rho_i, State, StepResult};
@@ -74,6 +79,6 @@ pub use world::World;
 pub const MAX_SWIMMERS: usize = 64;
 
 /// Longest observation of any encoding for [`MAX_SWIMMERS`] swimmers
-/// (`full-bearing`, `3 * 64 + 4 = 196` values): the capacity of an
+/// (`ego-rays`, `3 * 64 + 1 + 8 = 201` values): the capacity of an
 /// [`Observation`].
 pub const MAX_OBS: usize = obs::Encoding::max_len(MAX_SWIMMERS);
