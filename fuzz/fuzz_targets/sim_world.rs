@@ -163,7 +163,7 @@ fuzz_target!(|data: &[u8]| {
                     assert_eq!(r, ideal.reset(seed));
                 }
                 match r {
-                    Ok(()) => {
+                    Ok(_) => {
                         running = true;
                         history = vec![frame(env.state())];
                         let c = *env.world().conditions();

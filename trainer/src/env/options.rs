@@ -74,6 +74,22 @@ pub enum PresetName {
     #[value(name = "env-3-harsh")]
     #[serde(rename = "env-3-harsh")]
     Env3Harsh,
+    /// A channel with a bend (`sim::Map::BEND`), ego-rays, random start and target.
+    #[value(name = "env-4-bend")]
+    #[serde(rename = "env-4-bend")]
+    Env4Bend,
+    /// A bifurcating vessel, the target in one branch (`sim::Map::FORK`).
+    #[value(name = "env-4-fork")]
+    #[serde(rename = "env-4-fork")]
+    Env4Fork,
+    /// A field of 20 circular posts (`sim::Map::POSTS`).
+    #[value(name = "env-4-posts")]
+    #[serde(rename = "env-4-posts")]
+    Env4Posts,
+    /// A vessel maze (`sim::Map::MAZE`).
+    #[value(name = "env-4-maze")]
+    #[serde(rename = "env-4-maze")]
+    Env4Maze,
 }
 
 impl PresetName {
@@ -89,6 +105,10 @@ impl PresetName {
             PresetName::Env2Omc => Preset::Env2Omc,
             PresetName::Env3 => Preset::Env3,
             PresetName::Env3Harsh => Preset::Env3Harsh,
+            PresetName::Env4Bend => Preset::Env4Bend,
+            PresetName::Env4Fork => Preset::Env4Fork,
+            PresetName::Env4Posts => Preset::Env4Posts,
+            PresetName::Env4Maze => Preset::Env4Maze,
         }
     }
 
@@ -110,6 +130,10 @@ impl From<Preset> for PresetName {
             Preset::Env2Omc => PresetName::Env2Omc,
             Preset::Env3 => PresetName::Env3,
             Preset::Env3Harsh => PresetName::Env3Harsh,
+            Preset::Env4Bend => PresetName::Env4Bend,
+            Preset::Env4Fork => PresetName::Env4Fork,
+            Preset::Env4Posts => PresetName::Env4Posts,
+            Preset::Env4Maze => PresetName::Env4Maze,
         }
     }
 }
@@ -140,6 +164,9 @@ pub enum EncodingName {
     /// relative, turned so that the target lies along +x, with the action read as an
     /// angle from that bearing (ours).
     Ego,
+    /// ego, then distances to the walls along 8 rays from the frame's origin swimmer
+    /// (obstacle maps; ours).
+    EgoRays,
 }
 
 impl From<EncodingName> for Encoding {
@@ -152,6 +179,7 @@ impl From<EncodingName> for Encoding {
             EncodingName::FullBearing => Encoding::FullBearing,
             EncodingName::Relative => Encoding::Relative,
             EncodingName::Ego => Encoding::Ego,
+            EncodingName::EgoRays => Encoding::EgoRays,
         }
     }
 }
