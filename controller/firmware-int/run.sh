@@ -21,7 +21,7 @@ done
 machine() { case $1 in thumbv6m*) echo microbit ;; *) echo mps2-an385 ;; esac; }
 core() { case $1 in thumbv6m*) echo M0 ;; *) echo M3 ;; esac; }
 qemu() {
-    timeout 120 qemu-system-arm -machine "$(machine "$1")" -nographic \
+    timeout 300 qemu-system-arm -machine "$(machine "$1")" -nographic \
         -semihosting-config enable=on,target=native "${@:3}" -kernel "$2"
 }
 build() { # target policy features

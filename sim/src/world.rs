@@ -680,6 +680,24 @@ impl WorldState {
         self.step_with(state, params, theta_m, |_, _, x, y| (x, y))
     }
 
+    /// [`WorldState::step`] among `obstacles` (and inside `bounds`, when given):
+    /// the contact rule of [`crate::obstacles::slide`] applied to every swimmer's
+    /// whole displacement. With no obstacle and no bounds it gives
+    /// [`WorldState::step`]'s bits. This is `trainer simulate`'s path for a
+    /// scenario with obstacles; environments on a map use [`crate::SwarmEnv`].
+    pub fn step_among(
+        &mut self,
+        state: &mut State,
+        params: &Params,
+        obstacles: &[crate::obstacles::Obstacle],
+        bounds: Option<&[f32; 4]>,
+        theta_m: f32,
+    ) -> Result<StepResult, SimError> {
+        self.step_with(state, params, theta_m, |x0, y0, x1, y1| {
+            crate::obstacles::slide(obstacles, bounds, x0, y0, x1, y1)
+        })
+    }
+
     /// [`WorldState::step`] with the contact rule `contact` applied to every
     /// swimmer's whole displacement (see [`State::step_with`]).
     #[inline(always)]

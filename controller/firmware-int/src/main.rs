@@ -274,7 +274,7 @@ mod footprint {
         ab: &[bool],
         t: controller::sim::Target,
     ) -> controller::Action {
-        policy::FLOAT_POLICY.act(x, y, phi, ab, t)
+        controller::Controller::act(&policy::FLOAT_POLICY, x, y, phi, ab, t)
     }
 }
 

@@ -17,6 +17,12 @@
 //!   [`sim::MAX_SWIMMERS`]; none starts absorbed, and `phi` is wrapped into `(-pi, pi]`.
 //! - `target`: `[x, y, r]` (um), `r > 0`.
 //! - `actions`: `theta_m` of each step (rad), any finite angle (the sim does not clip).
+//! - `obstacles` (optional): static obstacles ([`sim::obstacles`]), at most
+//!   [`sim::obstacles::MAX_OBSTACLES`]: `{"circle": [x, y, r]}` (a post, `r > 0`) and
+//!   `{"segment": [x0, y0, x1, y1]}` (a wall, two distinct ends), in um. No swimmer
+//!   may start inside a post or within the contact margin
+//!   ([`sim::obstacles::CONTACT_MARGIN`]) of an obstacle. A step that would cross an
+//!   obstacle is cut at it and slides along it ([`sim::obstacles::slide`]).
 //! - `params` (optional): overrides of [`sim::Params`] by field name: `spacing`,
 //!   `speed`, `dt`, `hyd_coeff`, `rho_cap`, `max_distance`, `max_steps`. `spacing`
 //!   only matters for a grid reset and is accepted for completeness. The realistic
@@ -47,6 +53,7 @@ use std::io::Write;
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
+use sim::obstacles::{Obstacle, Obstacles, CONTACT_MARGIN};
 use sim::world::{Drift, Latency, Level, WorldState};
 use sim::{Params, State, Target, World};
 
@@ -57,6 +64,8 @@ struct RawScenario {
     swimmers: Vec<Vec<f64>>,
     target: Vec<f64>,
     actions: Vec<f64>,
+    #[serde(default)]
+    obstacles: Obstacles,
     #[serde(default)]
     params: RawParams,
 }
@@ -95,6 +104,8 @@ pub struct Scenario {
     pub world: World,
     /// Seed of the world's noise generator.
     pub seed: u64,
+    /// Static obstacles (none unless the scenario has `obstacles`).
+    pub obstacles: Obstacles,
 }
 
 /// One line of the output.
@@ -250,12 +261,14 @@ impl Scenario {
         }
         world.validate_with(&params).context("bad `params`")?;
         let state = State::new(&x, &y, &phi, target).context("bad scenario")?;
+        check_obstacles(&raw.obstacles, &x, &y)?;
         Ok(Scenario {
             state,
             params,
             actions,
             world,
             seed: p.seed.unwrap_or(0),
+            obstacles: raw.obstacles,
         })
     }
 
@@ -267,9 +280,18 @@ impl Scenario {
         world.reset(&self.world, Some(self.seed), &self.state);
         let camera_on = !world.conditions().camera_is_ideal();
         for (k, &theta_m) in self.actions.iter().enumerate() {
-            let result = world
-                .step(&mut self.state, &self.params, theta_m)
-                .with_context(|| format!("step {} (action {k})", k + 1))?;
+            let result = if self.obstacles.is_empty() {
+                world.step(&mut self.state, &self.params, theta_m)
+            } else {
+                world.step_among(
+                    &mut self.state,
+                    &self.params,
+                    self.obstacles.as_slice(),
+                    None,
+                    theta_m,
+                )
+            }
+            .with_context(|| format!("step {} (action {k})", k + 1))?;
             steps += 1;
             let s = &self.state;
             let line = StepLine {
@@ -298,6 +320,44 @@ impl Scenario {
         out.flush().context("writing to stdout")?;
         Ok(steps)
     }
+}
+
+/// Every obstacle is finite and well formed, and no swimmer starts inside one or
+/// within the contact margin of one.
+fn check_obstacles(obstacles: &Obstacles, x: &[f32], y: &[f32]) -> Result<()> {
+    for (j, o) in obstacles.as_slice().iter().enumerate() {
+        let (what, values, ok) = match *o {
+            Obstacle::Circle(c) => ("circle", vec![c.x, c.y, c.r], c.r > 0.0),
+            Obstacle::Segment(s) => (
+                "segment",
+                vec![s.x0, s.y0, s.x1, s.y1],
+                s.x0 != s.x1 || s.y0 != s.y1,
+            ),
+        };
+        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+            bail!("obstacle {j} ({what}) has a number that is not a finite 32-bit float: {v}");
+        }
+        if !ok {
+            bail!(
+                "obstacle {j} ({what}) is degenerate: {}",
+                if what == "circle" {
+                    "its radius must be positive"
+                } else {
+                    "its two ends must differ"
+                }
+            );
+        }
+        if let Some(i) = x
+            .iter()
+            .zip(y)
+            .position(|(&xi, &yi)| !(o.distance(xi, yi) > CONTACT_MARGIN))
+        {
+            bail!(
+                "swimmer {i} starts inside or touching obstacle {j} ({what}): swimmers must start at least {CONTACT_MARGIN} um clear of every obstacle"
+            );
+        }
+    }
+    Ok(())
 }
 
 /// `trainer simulate --scenario FILE`: reads, validates and replays the scenario,
@@ -514,5 +574,82 @@ mod tests {
         .contains("unknown field `extra`"));
         let many = vec!["[0,0,0]"; 65].join(",");
         assert!(err(&format!(r#"{{"swimmers": [{many}], {ok_tail}}}"#)).contains("at most 64"));
+    }
+
+    /// Positions of swimmer 0 after every step.
+    fn track(text: &str) -> Vec<(f64, f64)> {
+        lines(text)
+            .iter()
+            .map(|l| {
+                let p = &l["positions"][0];
+                (p[0].as_f64().unwrap(), p[1].as_f64().unwrap())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn obstacles_stop_and_slide_swimmers_by_hand() {
+        // One swimmer (rho = 0) heading straight up (theta_m = pi/2) at 1 um a step,
+        // a wall along y = 2.5: after 2 steps it is at y = 2, the third step is cut at
+        // the wall (less the contact margin), and it stays there.
+        let head_on = track(
+            r#"{"swimmers": [[0, 0, 0]], "target": [50, 50, 1], "actions": [1.5707964, 1.5707964, 1.5707964, 1.5707964],
+                "obstacles": [{"segment": [-10, 2.5, 10, 2.5]}]}"#,
+        );
+        assert!((head_on[1].1 - 2.0).abs() < 1e-5, "{head_on:?}");
+        for &(x, y) in &head_on[2..] {
+            assert!(y < 2.5 && y > 2.5 - 2e-3, "{head_on:?}");
+            assert!(x.abs() < 1e-5);
+        }
+        // At 45 degrees into the same wall: the part along the wall is kept, so x
+        // keeps growing by cos(45 deg) a step while y stays at the wall.
+        let c = std::f64::consts::FRAC_1_SQRT_2;
+        let slide = track(
+            r#"{"swimmers": [[0, 2, 0]], "target": [50, 50, 1], "actions": [0.7853982, 0.7853982, 0.7853982],
+                "obstacles": [{"segment": [-10, 2.5, 10, 2.5]}]}"#,
+        );
+        let (x1, y1) = slide[0];
+        assert!(y1 < 2.5 && y1 > 2.498, "{slide:?}");
+        assert!(x1 > c - 1e-3 && x1 <= c + 1e-5, "{slide:?}");
+        for w in slide.windows(2) {
+            assert!((w[1].0 - w[0].0 - c).abs() < 1e-3, "{slide:?}");
+            assert!(w[1].1 < 2.5, "{slide:?}");
+        }
+        // A post dead ahead: the swimmer never enters it.
+        for (x, y) in track(
+            r#"{"swimmers": [[0, 0, 0]], "target": [50, 50, 1], "actions": [0, 0, 0, 0, 0, 0, 0, 0],
+                "obstacles": [{"circle": [5, 0, 2]}]}"#,
+        ) {
+            assert!(((x - 5.0).powi(2) + y * y).sqrt() > 2.0, "({x}, {y})");
+        }
+        // Obstacles nowhere near: the same bits as without them.
+        let free = r#"{"swimmers": [[0, 0, 0], [6, 0, 1]], "target": [50, 50, 1], "actions": [0.3, 0.1, -0.2]"#;
+        assert_eq!(
+            lines(&format!("{free}}}")),
+            lines(&format!(
+                r#"{free}, "obstacles": [{{"circle": [-100, -100, 1]}}]}}"#
+            ))
+        );
+    }
+
+    #[test]
+    fn bad_obstacles_are_clear_errors() {
+        let err = |t: &str| format!("{:#}", Scenario::parse(t).unwrap_err());
+        let s = |o: &str| {
+            format!(
+                r#"{{"swimmers": [[0, 0, 0]], "target": [50, 50, 1], "actions": [0], "obstacles": [{o}]}}"#
+            )
+        };
+        assert!(err(&s(r#"{"circle": [0.5, 0, 1]}"#))
+            .contains("swimmer 0 starts inside or touching obstacle 0"));
+        assert!(err(&s(r#"{"segment": [-1, 0, 1, 0]}"#))
+            .contains("swimmer 0 starts inside or touching obstacle 0"));
+        assert!(err(&s(r#"{"circle": [9, 9, 0]}"#)).contains("radius must be positive"));
+        assert!(err(&s(r#"{"segment": [9, 9, 9, 9]}"#)).contains("two ends must differ"));
+        assert!(err(&s(r#"{"circle": [9, 9, 1e39]}"#)).contains("not a finite"));
+        assert!(err(&s(r#"{"square": [9, 9, 1]}"#)).contains("malformed scenario JSON"));
+        assert!(err(&s(r#"{"circle": [9, 9]}"#)).contains("malformed scenario JSON"));
+        let many = vec![r#"{"circle": [90, 90, 1]}"#; 33].join(",");
+        assert!(err(&s(&many)).contains("at most 32 obstacles"));
     }
 }
