@@ -14,6 +14,7 @@ use clap::{ArgMatches, Args, Command as ClapCommand, Parser, Subcommand};
 
 use crate::commands::table::TableOptions;
 use crate::commands::train::{Start, TrainJob};
+use crate::env::options::PresetName;
 use crate::rundir::config::{RunOptions, RunSpec};
 
 /// Learn, evaluate and export swarm navigation policies (PPO and RPO as cleanRL).
@@ -67,6 +68,10 @@ pub struct TableArgs {
     /// Only the cells whose name contains this text, e.g. "env-2-omc" or "n16-rpo".
     #[arg(long)]
     pub only: Option<String>,
+    /// Train the selected cells on this preset instead of their own (same swarm sizes and
+    /// algorithms), e.g. `--only env-2-omc --preset env-3`: the realistic world's table.
+    #[arg(long, value_enum)]
+    pub preset: Option<PresetName>,
     /// Train nothing: redraw table1.md, the curves and figures from the runs already finished.
     #[arg(long)]
     pub report_only: bool,
@@ -176,8 +181,15 @@ impl TableArgs {
             },
         )
         .into_iter()
-        .flat_map(|(flag, values)| std::iter::once(flag).chain(values))
-        .collect();
+        .flat_map(|(flag, values)| std::iter::once(flag).chain(values));
+        // The preset a sweep's cells run on is part of what its folder holds.
+        let extra = self
+            .preset
+            .map(|p| vec!["--preset".to_string(), p.name().to_string()])
+            .unwrap_or_default()
+            .into_iter()
+            .chain(extra)
+            .collect();
         TableOptions {
             seeds: self.seeds,
             jobs: self
@@ -185,6 +197,7 @@ impl TableArgs {
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
             out: self.out,
             only: self.only,
+            preset: self.preset,
             report_only: self.report_only,
             best_from: self.best_from,
             options: self.run,

@@ -714,6 +714,13 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
     let rows: Vec<&str> = csv.lines().skip(1).collect();
     assert_eq!(rows.len(), 2, "{csv}");
     assert!(rows[0].starts_with("env-0,4,ppo,1,4,") && rows[1].starts_with("env-0,4,ppo,2,4,"));
+    assert!(
+        csv.starts_with(
+            "preset,swimmers,algo,seed,paper,return_last100,eval_absorbed,eval_success,\
+             baseline_absorbed,baseline_success,eval_steps,baseline_steps,steps,train_seconds\n"
+        ),
+        "{csv}"
+    );
     let result = p.join("runs/env-0-n4-ppo-s1/table-result.json");
     let before = std::fs::read(&result).unwrap();
     // Running the finished sweep again reuses every run: nothing is retrained and its
@@ -753,7 +760,7 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
         .lines()
         .find(|l| l.starts_with("| env-0 | 4 | PPO | 4 |"))
         .expect("the cell's row");
-    assert_eq!(row.matches('|').count(), 15, "every column filled: {row}");
+    assert_eq!(row.matches('|').count(), 16, "every column filled: {row}");
 
     // A report of a folder with no finished run is an error that writes nothing.
     let empty = dir.path().join("empty");
@@ -769,4 +776,30 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
 
     // A best folder that is not a sweep's output is a clear error.
     fails_with(&report("nowhere"), "nowhere");
+
+    // The cells on another preset, in a world set by the options: recorded, and the
+    // rows name the preset the runs ran on.
+    ok(&sweep("world", &["--preset", "env-3", "--latency", "0..2"]));
+    let w = dir.path().join("world");
+    let csv = std::fs::read_to_string(w.join("runs.csv")).unwrap();
+    assert!(
+        csv.lines().nth(1).unwrap().starts_with("env-3,4,ppo,1,4,"),
+        "{csv}"
+    );
+    let settings = std::fs::read_to_string(w.join("settings.json")).unwrap();
+    assert!(
+        settings.contains("\"--preset\",\n    \"env-3\""),
+        "{settings}"
+    );
+    let cfg = std::fs::read_to_string(w.join("runs/env-3-n4-ppo-s1/config.json")).unwrap();
+    assert!(
+        cfg.contains("\"hi\": 2"),
+        "the world option reached the run: {cfg}"
+    );
+    let md = std::fs::read_to_string(w.join("table1.md")).unwrap();
+    assert!(
+        md.contains(" --preset env-3 ") && md.contains(" --latency 0..2"),
+        "{md}"
+    );
+    assert!(md.starts_with("# Table 1's cells on env-3"), "{md}");
 }

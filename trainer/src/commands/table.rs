@@ -136,6 +136,9 @@ pub struct TableOptions {
     pub out: PathBuf,
     /// Only the cells whose label contains this text (all when `None`).
     pub only: Option<String>,
+    /// Train the selected cells on this preset instead of their own (their swarm sizes
+    /// and algorithms, e.g. env-2-omc's cells in env-3's realistic world).
+    pub preset: Option<PresetName>,
     /// The options of every run (steps, evaluation episodes, the "best" settings), the
     /// seed aside (each cell sets its own).
     pub options: RunOptions,
@@ -183,6 +186,13 @@ struct RunsRow {
     baseline_absorbed: f64,
     #[serde(with = "csv_float")]
     baseline_success: f64,
+    /// Mean evaluation episode length (steps to finish; empty for a run evaluated
+    /// before this column existed).
+    #[serde(with = "csv_float")]
+    eval_steps: f64,
+    /// The baseline's, on the same episodes.
+    #[serde(with = "csv_float")]
+    baseline_steps: f64,
     steps: u64,
     #[serde(with = "csv_one_decimal")]
     train_seconds: f64,
@@ -241,16 +251,21 @@ pub struct RunResult {
     pub baseline_absorbed: f64,
     /// Baseline controller: success rate.
     pub baseline_success: f64,
-    /// Deterministic evaluation: mean episode length (steps).
-    #[serde(default)]
+    /// Deterministic evaluation: mean episode length (steps; NaN for a result written
+    /// before it was recorded).
+    #[serde(default = "not_recorded")]
     pub eval_steps: f64,
     /// Baseline controller: mean episode length (steps).
-    #[serde(default)]
+    #[serde(default = "not_recorded")]
     pub baseline_steps: f64,
     /// Environment steps trained.
     pub steps: u64,
     /// Training wall time (s).
     pub train_seconds: f64,
+}
+
+fn not_recorded() -> f64 {
+    f64::NAN
 }
 
 /// Trains (or finishes) one run and evaluates it; reuses a finished one.
@@ -368,7 +383,10 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
                 c.label().contains(o.as_str()) || c.run_name(0).contains(o.as_str())
             })
         })
-        .copied()
+        .map(|c| Cell {
+            preset: opts.preset.unwrap_or(c.preset),
+            ..*c
+        })
         .collect();
     if cells.is_empty() {
         bail!("--only {:?} matches no cell", opts.only);
@@ -484,13 +502,25 @@ fn write_outputs(
     wall: f64,
 ) -> Result<PathBuf> {
     let mut md = String::new();
-    let _ = writeln!(md, "# Table 1, reproduced\n");
+    match opts.preset {
+        None => {
+            let _ = writeln!(md, "# Table 1, reproduced\n");
+        }
+        Some(p) => {
+            let _ = writeln!(
+                md,
+                "# Table 1's cells on {p}\n\nThe selected cells of the paper's Table 1 (swarm size, algorithm) trained on \
+                 preset {p} instead of their own; `paper` is the paper's value for the cell's own preset, in the ideal world.\n"
+            );
+        }
+    }
     let _ = writeln!(
         md,
         "Produced by `trainer table --seeds {} --jobs {} --steps {}{}{}`. {}Return: mean +- std over seeds of the \
          mean undiscounted return (swimmers absorbed) of the last 100 training episodes. Eval: the policy's mean \
          action over {} episodes on seeds disjoint from training (mean absorbed, and the share of episodes with \
-         every swimmer absorbed); the classical baseline controller on the same episodes beside it. A cell is \
+         every swimmer absorbed); the classical baseline controller on the same episodes beside it; eval steps: the \
+         mean length of the evaluation episodes (steps to finish), the baseline's in brackets. A cell is \
          marked `<` where our mean return falls short of the paper's value.\n",
         opts.seeds,
         opts.jobs,
@@ -543,10 +573,10 @@ fn write_outputs(
     } else {
         ("", "")
     };
-    let _ = writeln!(md, "| preset | N | algo | paper | return (ours) | eval absorbed | eval all-in | baseline absorbed | baseline all-in | steps | train time per run |{best_head}");
+    let _ = writeln!(md, "| preset | N | algo | paper | return (ours) | eval absorbed | eval all-in | baseline absorbed | baseline all-in | eval steps (baseline) | steps | train time per run |{best_head}");
     let _ = writeln!(
         md,
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |{best_rule}"
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |{best_rule}"
     );
     let mut csv_rows: Vec<RunsRow> = Vec::new();
     for (c, cell) in cells.iter().enumerate() {
@@ -562,13 +592,15 @@ fn write_outputs(
             eval_success: r.eval_success,
             baseline_absorbed: r.baseline_absorbed,
             baseline_success: r.baseline_success,
+            eval_steps: r.eval_steps,
+            baseline_steps: r.baseline_steps,
             steps: r.steps,
             train_seconds: r.train_seconds,
         }));
         if runs.is_empty() {
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} | (no finished run) | | | | | | |",
+                "| {} | {} | {} | {} | (no finished run) | | | | | | | |",
                 cell.preset,
                 cell.swimmers,
                 cell.algo.name().to_uppercase(),
@@ -584,6 +616,8 @@ fn write_outputs(
         let (evs, _) = col(&|r| r.eval_success);
         let (ba, _) = col(&|r| r.baseline_absorbed);
         let (bas, _) = col(&|r| r.baseline_success);
+        let (est, _) = col(&|r| r.eval_steps);
+        let (bst, _) = col(&|r| r.baseline_steps);
         let (secs, _) = col(&|r| r.train_seconds);
         // Compared as shown (two decimals), so "4.00" is never marked short of 4.
         let short = if (ret * 100.0).round() < (cell.paper * 100.0).round() {
@@ -616,7 +650,7 @@ fn write_outputs(
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {ret:.2} +- {ret_sd:.2}{short} | {ev:.2} +- {ev_sd:.2} | {:.0}% | {ba:.2} | {:.0}% | {} | {secs:.0} s |{best_cols}",
+            "| {} | {} | {} | {} | {ret:.2} +- {ret_sd:.2}{short} | {ev:.2} +- {ev_sd:.2} | {:.0}% | {ba:.2} | {:.0}% | {est:.0} ({bst:.0}) | {} | {secs:.0} s |{best_cols}",
             cell.preset,
             cell.swimmers,
             cell.algo.name().to_uppercase(),

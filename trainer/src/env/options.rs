@@ -4,13 +4,15 @@
 //! Why here and not in `sim`: `sim` is `no_std` and has no command line, so the
 //! trainer-side types below wrap its presets and encodings for clap ([`PresetName`],
 //! [`EncodingName`]) and mirror [`sim::Params`] ([`PhysicsOptions`], whose defaults come
-//! from `sim::Params::default()`). The same values configure `trainer train` and every
-//! run of `trainer table`.
+//! from `sim::Params::default()`), and [`WorldOptions`] sets each effect of the realistic
+//! world ([`sim::World`]) on any preset, fixed or drawn per episode. The same values
+//! configure `trainer train` and every run of `trainer table`.
 
 use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 use sim::obs::Encoding;
-use sim::{Curriculum, EnvConfig, Params, Preset, SimError, Target, TargetRule};
+use sim::world::{Drift, Latency, Level};
+use sim::{Curriculum, EnvConfig, Params, Preset, SimError, Target, TargetRule, World};
 
 /// Parses a finite `f32` (clap accepts `NaN` and `inf` otherwise).
 pub fn finite_f32(s: &str) -> Result<f32, String> {
@@ -272,6 +274,131 @@ pub struct TargetOptions {
     pub t_d: Option<f32>,
 }
 
+/// Parses a world level: `V` (fixed) or `LO..HI` (drawn uniformly per episode), both
+/// finite and non-negative (the ranges of each effect are checked with the world).
+pub fn level(s: &str) -> Result<Level, String> {
+    let (lo, hi) = match s.split_once("..") {
+        Some((lo, hi)) => (finite_f32(lo)?, finite_f32(hi)?),
+        None => {
+            let v = finite_f32(s)?;
+            (v, v)
+        }
+    };
+    if lo < 0.0 {
+        return Err(format!("must be non-negative, got {s}"));
+    }
+    if lo > hi {
+        return Err(format!("LO..HI needs LO <= HI, got {s}"));
+    }
+    Ok(Level::range(lo, hi))
+}
+
+/// Parses a camera latency in steps: `L` or `LO..HI` (drawn per episode).
+pub fn latency(s: &str) -> Result<Latency, String> {
+    let int = |t: &str| {
+        t.trim()
+            .parse::<u32>()
+            .map_err(|e| format!("not a whole number of steps ({t}): {e}"))
+    };
+    let (lo, hi) = match s.split_once("..") {
+        Some((lo, hi)) => (int(lo)?, int(hi)?),
+        None => (int(s)?, int(s)?),
+    };
+    if lo > hi || hi as usize > sim::world::MAX_LATENCY {
+        return Err(format!(
+            "needs LO <= HI <= {} steps, got {s}",
+            sim::world::MAX_LATENCY
+        ));
+    }
+    Ok(Latency { lo, hi })
+}
+
+/// Parses a fixed drift `X,Y` (um/s).
+pub fn drift_xy(s: &str) -> Result<Drift, String> {
+    let (x, y) = s
+        .split_once(',')
+        .ok_or_else(|| format!("expected X,Y (um/s), got {s}"))?;
+    Ok(Drift::Fixed {
+        x: finite_f32(x)?,
+        y: finite_f32(y)?,
+    })
+}
+
+/// The effects of the realistic world ([`sim::World`], model and sources in `sim::world`),
+/// each a fixed level `V` or a range `LO..HI` drawn at every reset (domain randomisation).
+/// Unset options keep the preset's world (`sim::Preset::world`: off for the paper's
+/// presets, `sim::World::LAB` for env-3, `sim::World::HARSH` for env-3-harsh).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Args, Serialize, Deserialize)]
+#[command(next_help_heading = "Realistic world (V or LO..HI per episode)")]
+pub struct WorldOptions {
+    /// Translational diffusion D_t (um^2/s); 0.25 is Stokes-Einstein for a 1 um sphere in water.
+    #[arg(long, value_parser = level, value_name = "V|LO..HI")]
+    pub translational_diffusion: Option<Level>,
+    /// Rotational diffusion D_r (1/s): heading jitter N(0, 2 D_r dt) about the field's heading.
+    #[arg(long, value_parser = level, value_name = "V|LO..HI")]
+    pub rotational_diffusion: Option<Level>,
+    /// Speed spread delta: propulsion factors s_i ~ U(1 - delta, 1 + delta), delta in [0, 1).
+    #[arg(long, value_parser = level, value_name = "V|LO..HI")]
+    pub speed_spread: Option<Level>,
+    /// Background drift speed |u| (um/s) in a direction drawn per episode.
+    #[arg(long, value_parser = level, value_name = "V|LO..HI", conflicts_with = "drift")]
+    pub drift_speed: Option<Level>,
+    /// Background drift fixed at (u_x, u_y) (um/s), e.g. `--drift 0.5,-0.2`.
+    #[arg(long, value_parser = drift_xy, value_name = "X,Y", allow_hyphen_values = true)]
+    pub drift: Option<Drift>,
+    /// Camera tracking noise sigma_obs on positions (um).
+    #[arg(long, value_parser = level, value_name = "V|LO..HI")]
+    pub tracking_noise: Option<Level>,
+    /// Camera noise sigma_phi on orientations (rad).
+    #[arg(long, value_parser = level, value_name = "V|LO..HI")]
+    pub heading_noise: Option<Level>,
+    /// Camera latency L (steps of dt), at most 8.
+    #[arg(long, value_parser = latency, value_name = "L|LO..HI")]
+    pub latency: Option<Latency>,
+}
+
+impl WorldOptions {
+    /// `base` (the preset's world) with every option given put in its place.
+    pub fn apply(&self, base: World) -> World {
+        let mut w = base;
+        let set = |slot: &mut Level, v: Option<Level>| {
+            if let Some(v) = v {
+                *slot = v;
+            }
+        };
+        set(&mut w.translational_diffusion, self.translational_diffusion);
+        set(&mut w.rotational_diffusion, self.rotational_diffusion);
+        set(&mut w.speed_spread, self.speed_spread);
+        set(&mut w.tracking_noise, self.tracking_noise);
+        set(&mut w.heading_noise, self.heading_noise);
+        if let Some(speed) = self.drift_speed {
+            w.drift = Drift::Random { speed };
+        }
+        if let Some(d) = self.drift {
+            w.drift = d;
+        }
+        if let Some(l) = self.latency {
+            w.latency = l;
+        }
+        w
+    }
+}
+
+/// The command-line flag of a [`sim::World`] field named in a [`SimError`].
+fn world_flag(name: &str) -> &'static str {
+    match name {
+        "translational_diffusion" => "--translational-diffusion",
+        "rotational_diffusion" => "--rotational-diffusion",
+        "speed_spread" => "--speed-spread",
+        "drift.speed" => "--drift-speed",
+        "drift.x" | "drift.y" => "--drift",
+        "drift" => "--drift/--drift-speed",
+        "tracking_noise" => "--tracking-noise",
+        "heading_noise" => "--heading-noise",
+        _ => "--latency",
+    }
+}
+
 /// Everything about a run's environments that is not the preset or the swarm size.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Args, Serialize, Deserialize)]
 pub struct EnvOptions {
@@ -289,6 +416,9 @@ pub struct EnvOptions {
     /// Target and curriculum.
     #[command(flatten)]
     pub target: TargetOptions,
+    /// The realistic world's effects.
+    #[command(flatten)]
+    pub world: WorldOptions,
 }
 
 /// An environment option that does not fit the preset, or is out of range.
@@ -305,6 +435,14 @@ pub enum OptionError {
     /// The curriculum's constants are out of range.
     #[error("bad curriculum: {0}")]
     Curriculum(SimError),
+    /// A world option is out of its range under these physics.
+    #[error("{option}: {reason}")]
+    World {
+        /// The option, as spelt on the command line.
+        option: &'static str,
+        /// The simulator's reason.
+        reason: SimError,
+    },
     /// The simulator rejects the environment.
     #[error("bad environment configuration: {0}")]
     Env(SimError),
@@ -428,6 +566,18 @@ pub fn env_config(
             }
         }
     }
+    env.world = options.world.apply(env.world);
+    env.world
+        .validate_with(&env.params)
+        .map_err(|reason| OptionError::World {
+            option: match reason {
+                SimError::BadLevel { name, .. } | SimError::BadParameter { name, .. } => {
+                    world_flag(name)
+                }
+                _ => "--latency",
+            },
+            reason,
+        })?;
     env.validate().map_err(OptionError::Env)?;
     Ok((env, curriculum))
 }
@@ -458,5 +608,55 @@ mod tests {
         assert_eq!(Preset::Env2.curriculum_for(25), None);
         let (_, c) = env_config(Preset::Env2Omc, 25, &EnvOptions::default()).unwrap();
         assert_eq!(c.map(|c| c.t_d), Some(2000.0));
+    }
+
+    #[test]
+    fn world_options_override_the_preset_world() {
+        // Unset: the preset's world, off for the paper's presets.
+        let (env, _) = env_config(Preset::Env0, 16, &EnvOptions::default()).unwrap();
+        assert!(env.world.is_off());
+        let (env, _) = env_config(Preset::Env3, 16, &EnvOptions::default()).unwrap();
+        assert_eq!(env.world, World::LAB);
+        let mut o = EnvOptions::default();
+        o.world.translational_diffusion = Some(level("0.1..0.5").unwrap());
+        o.world.latency = Some(latency("2").unwrap());
+        o.world.drift = Some(drift_xy("0.5,-0.2").unwrap());
+        let (env, _) = env_config(Preset::Env0, 16, &o).unwrap();
+        assert_eq!(env.world.translational_diffusion, Level::range(0.1, 0.5));
+        assert_eq!(env.world.latency, Latency::fixed(2));
+        assert_eq!(env.world.drift, Drift::Fixed { x: 0.5, y: -0.2 });
+        assert!(env.world.rotational_diffusion.is_off());
+        let mut o = EnvOptions::default();
+        o.world.drift_speed = Some(level("2..4").unwrap());
+        let (env, _) = env_config(Preset::Env3, 25, &o).unwrap();
+        assert_eq!(
+            env.world,
+            World {
+                drift: Drift::Random {
+                    speed: Level::range(2.0, 4.0)
+                },
+                ..World::LAB
+            }
+        );
+    }
+
+    #[test]
+    fn bad_world_values_are_clear_errors() {
+        assert!(level("-1").unwrap_err().contains("non-negative"));
+        assert!(level("0.5..0.1").unwrap_err().contains("LO <= HI"));
+        assert!(level("nan").is_err() && level("1..inf").is_err() && level("x").is_err());
+        assert!(latency("9").unwrap_err().contains("<= 8"));
+        assert!(latency("3..1").is_err() && latency("1.5").is_err());
+        assert!(drift_xy("1").unwrap_err().contains("X,Y"));
+        let mut o = EnvOptions::default();
+        o.world.speed_spread = Some(Level::fixed(1.0));
+        let e = env_config(Preset::Env0, 4, &o).unwrap_err().to_string();
+        assert!(e.starts_with("--speed-spread: "), "{e}");
+        let mut o = EnvOptions::default();
+        // Finite, but 2 dt D_t overflows under dt = 10 s.
+        o.physics.dt = 10.0;
+        o.world.translational_diffusion = Some(Level::fixed(f32::MAX / 10.0));
+        let e = env_config(Preset::Env0, 4, &o).unwrap_err().to_string();
+        assert!(e.starts_with("--translational-diffusion: "), "{e}");
     }
 }
