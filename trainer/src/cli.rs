@@ -12,6 +12,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{ArgMatches, Args, Command as ClapCommand, Parser, Subcommand};
 
+use crate::commands::robustness::{RobustnessOptions, Subject};
 use crate::commands::table::TableOptions;
 use crate::commands::train::{Start, TrainJob};
 use crate::env::options::PresetName;
@@ -50,6 +51,52 @@ pub enum Command {
     Table(Box<TableArgs>),
     /// Draw one evaluation episode of a run (trajectories, absorbed swimmers, theta_m).
     Render(RenderArgs),
+    /// Evaluate policies and the baseline across levels of each world effect and all together.
+    Robustness(RobustnessArgs),
+}
+
+/// `trainer robustness`.
+#[derive(Debug, Clone, Args)]
+pub struct RobustnessArgs {
+    /// A run directory (holds checkpoint.bin) whose policy to evaluate; may be repeated.
+    #[arg(long, value_name = "DIR")]
+    pub run: Vec<PathBuf>,
+    /// A policy compiled into controller::policies, by name; may be repeated (drawn before the runs).
+    #[arg(long, value_name = "NAME")]
+    pub policy: Vec<String>,
+    /// Output folder: robustness.csv, robustness_all_in.png, robustness_steps.png, robustness.md.
+    #[arg(long, default_value = "results/world")]
+    pub out: PathBuf,
+    /// Episodes per controller and level.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: u32,
+    /// Evaluation seed: episode k is reset with 1_000_000 + seed * 10_000 + k, as `eval`.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Threads [default: the number of cores].
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+impl RobustnessArgs {
+    /// The evaluation as a value.
+    pub fn options(self) -> RobustnessOptions {
+        let subjects = self
+            .policy
+            .into_iter()
+            .map(Subject::Compiled)
+            .chain(self.run.into_iter().map(Subject::Run))
+            .collect();
+        RobustnessOptions {
+            subjects,
+            out: self.out,
+            episodes: self.episodes,
+            seed: self.seed,
+            jobs: self
+                .jobs
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        }
+    }
 }
 
 /// `trainer table`.

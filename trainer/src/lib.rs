@@ -8,7 +8,7 @@
 //! ```text
 //! cli                       the command line: argv in, values out (the only module that sees argv)
 //!  └ commands/              train (the loop, with its progress bar), eval, export, render,
-//!     │                     simulate, table (the Table 1 sweep), plots
+//!     │                     simulate, table (the Table 1 sweep), robustness, plots
 //!     └ rundir/             a run on disk: config (RunConfig built from a RunSpec), checkpoint,
 //!        │                  container (the file format), metrics (CSV rows), atomic writes
 //!        └ algo/            PPO/RPO: config (cleanRL's Args), trainer (one iteration, top to

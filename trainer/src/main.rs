@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{CommandFactory, FromArgMatches};
 use trainer::cli::{Cli, Command};
-use trainer::commands::{eval, export, render, simulate, table, train};
+use trainer::commands::{eval, export, render, robustness, simulate, table, train};
 
 fn run() -> Result<()> {
     let matches = Cli::command().get_matches();
@@ -56,6 +56,11 @@ fn run() -> Result<()> {
         Some(Command::Table(a)) => {
             let md = table::table(&a.options(&sub("table")))?;
             emit(&format!("wrote {}\n", md.display()))
+        }
+        Some(Command::Robustness(a)) => {
+            let out = a.out.clone();
+            let md = robustness::robustness(&a.options())?;
+            emit(&format!("{md}\nwrote {}/robustness.{{csv,md}}, robustness_all_in.png, robustness_steps.png\n", out.display()))
         }
         Some(Command::Render(a)) => {
             let text = render::render(&a.run, &a.out, a.episode, a.seed)?;

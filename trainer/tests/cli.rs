@@ -803,3 +803,48 @@ fn table_sweeps_one_cell_reuses_finished_runs_and_fills_the_best_columns() {
     );
     assert!(md.starts_with("# Table 1's cells on env-3"), "{md}");
 }
+
+#[test]
+fn robustness_evaluates_a_compiled_policy_beside_the_baseline() {
+    let dir = tempfile::tempdir().unwrap();
+    fails_with(
+        &trainer(&["robustness", "--out", "r"], dir.path()),
+        "at least one policy",
+    );
+    fails_with(
+        &trainer(
+            &["robustness", "--policy", "no_such", "--out", "r"],
+            dir.path(),
+        ),
+        "no such compiled-in policy",
+    );
+    let out = ok(&trainer(
+        &[
+            "robustness",
+            "--policy",
+            "env_2_omc_n25_rpo_ego_s1",
+            "--episodes",
+            "1",
+            "--jobs",
+            "2",
+            "--out",
+            "r",
+        ],
+        dir.path(),
+    ));
+    assert!(out.contains("Where the baseline breaks"), "{out}");
+    let r = dir.path().join("r");
+    for f in [
+        "robustness.csv",
+        "robustness.md",
+        "robustness_all_in.png",
+        "robustness_steps.png",
+    ] {
+        assert!(r.join(f).is_file(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(r.join("robustness.csv")).unwrap();
+    assert!(csv.starts_with("policy,swimmers,effect,level,episodes,all_in,mean_absorbed,steps\n"));
+    // Two controllers, 8 effects of 6 levels each.
+    assert_eq!(csv.lines().count(), 1 + 2 * 8 * 6, "{csv}");
+    assert!(csv.contains("\nbaseline,25,all,0,1,"), "{csv}");
+}

@@ -5,6 +5,7 @@ pub mod eval;
 pub mod export;
 pub mod plots;
 pub mod render;
+pub mod robustness;
 pub mod simulate;
 pub mod table;
 pub mod train;

@@ -149,6 +149,9 @@ where
         .x_label_formatter(&|v| {
             if v.abs() >= 1e5 {
                 format!("{:.1}M", v / 1e6)
+            } else if x1 - x0 <= 5.0 {
+                // Small ranges (world levels) need their decimals.
+                format!("{v:.1}")
             } else {
                 format!("{v:.0}")
             }
