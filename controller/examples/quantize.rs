@@ -120,6 +120,7 @@ fn main() {
             reference: ReferenceRollout {
                 seed: r.seed,
                 target_half_width: r.target_half_width,
+                world: r.world,
                 steps: reference.steps,
                 absorbed: reference.absorbed,
                 digest: reference.digest,

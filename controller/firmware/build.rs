@@ -97,6 +97,7 @@ fn main() {
         reference: ReferenceRollout {
             seed: ROLLOUT_SEED,
             target_half_width: None,
+            world: config.world,
             steps: reference.steps,
             absorbed: reference.absorbed,
             digest: reference.digest,
@@ -115,7 +116,8 @@ fn main() {
 }
 
 /// Firmware for the exported policy `name` of `controller::policies`: the file
-/// is used as it is, the cases come from its preset.
+/// is used as it is, the cases come from its preset, the baseline's rollout runs
+/// in the policy's reference environment (its world, noise on, included).
 fn exported(name: &str, out: &std::path::Path) {
     let p = controller::policies::find(name)
         .unwrap_or_else(|| panic!("SWARMNAV_FIRMWARE_POLICY={name}: no such exported policy"));
@@ -125,7 +127,10 @@ fn exported(name: &str, out: &std::path::Path) {
         format!("pub use controller::policies::{name}::{{META, POLICY}};\n"),
     )
     .unwrap();
-    let config = EnvConfig::preset(preset, p.meta.swimmers);
+    let config = p
+        .meta
+        .reference_config()
+        .expect("exported preset name");
     write_cases(out, preset, p.meta.swimmers, &p.policy, &config);
 }
 

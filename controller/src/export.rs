@@ -136,7 +136,8 @@ fn encoding_path(e: sim::obs::Encoding) -> &'static str {
 /// let meta = PolicyMeta { name: "tiny", preset: "env-0", swimmers: 1, encoding: Encoding::Full,
 ///     hidden: 2, algorithm: Algorithm::Ppo, seed: 1, total_steps: 10, train_return: 0.0,
 ///     eval: EvalSummary { episodes: 0, first_seed: 0, mean_absorbed: 0.0, success_rate: 0.0 },
-///     reference: ReferenceRollout { seed: 0, target_half_width: None, steps: 0, absorbed: 0,
+///     reference: ReferenceRollout { seed: 0, target_half_width: None,
+///         world: controller::sim::World::OFF, steps: 0, absorbed: 0,
 ///         digest: 0, first_actions: &[] } };
 /// let src = controller::export::write_policy_source(&p, &meta).unwrap();
 /// assert!(src.contains("pub static POLICY: controller::Policy<OBS, 2>"));
@@ -241,7 +242,7 @@ pub fn write_policy_source<W: Weight>(
              eval: controller::EvalSummary {{\n        episodes: {ee},\n        \
              first_seed: {efs},\n        mean_absorbed: {ema:?},\n        success_rate: {esr:?},\n    }},\n    \
              reference: controller::ReferenceRollout {{\n        seed: {rs},\n        \
-             target_half_width: {half_width},\n        steps: {rst},\n        absorbed: {ra},\n        \
+             target_half_width: {half_width},\n        world: {world},\n        steps: {rst},\n        absorbed: {ra},\n        \
              digest: 0x{rd:016x},\n        first_actions: {first},\n    }},\n}};\n",
         name = meta.name,
         preset = meta.preset,
@@ -259,11 +260,68 @@ pub fn write_policy_source<W: Weight>(
         ema = e.mean_absorbed,
         esr = e.success_rate,
         rs = r.seed,
+        world = world_literal(&r.world, "        "),
         rst = r.steps,
         ra = r.absorbed,
         rd = r.digest,
     );
     Ok(s)
+}
+
+/// `world` as a Rust constant expression: `controller::sim::World::OFF` for the ideal
+/// world, else a `controller::sim::World { .. }` literal of every field, one a line
+/// (continuation lines indented by `indent` and four more spaces). Floats are written
+/// with Rust's shortest round-trip form, so the compiled-in world has the exact bits.
+///
+/// ```
+/// use controller::sim::World;
+/// assert_eq!(controller::export::world_literal(&World::OFF, ""), "controller::sim::World::OFF");
+/// let lab = controller::export::world_literal(&World::LAB, "");
+/// assert!(lab.contains("speed_spread: controller::sim::world::Level { lo: 0.1, hi: 0.1 },"));
+/// assert!(lab.contains("latency: controller::sim::world::Latency { lo: 1, hi: 1 },"));
+/// ```
+pub fn world_literal(w: &sim::World, indent: &str) -> String {
+    use sim::world::{Drift, Level};
+    if *w == sim::World::OFF {
+        return "controller::sim::World::OFF".into();
+    }
+    let level = |l: &Level| {
+        format!(
+            "controller::sim::world::Level {{ lo: {:?}, hi: {:?} }}",
+            l.lo, l.hi
+        )
+    };
+    let drift = match w.drift {
+        Drift::Fixed { x, y } => {
+            format!("controller::sim::world::Drift::Fixed {{ x: {x:?}, y: {y:?} }}")
+        }
+        Drift::Random { speed } => format!(
+            "controller::sim::world::Drift::Random {{ speed: {} }}",
+            level(&speed)
+        ),
+    };
+    let fields = [
+        ("translational_diffusion", level(&w.translational_diffusion)),
+        ("rotational_diffusion", level(&w.rotational_diffusion)),
+        ("speed_spread", level(&w.speed_spread)),
+        ("drift", drift),
+        ("tracking_noise", level(&w.tracking_noise)),
+        ("heading_noise", level(&w.heading_noise)),
+        (
+            "latency",
+            format!(
+                "controller::sim::world::Latency {{ lo: {}, hi: {} }}",
+                w.latency.lo, w.latency.hi
+            ),
+        ),
+    ];
+    let mut s = String::from("controller::sim::World {\n");
+    for (name, value) in fields {
+        let _ = writeln!(s, "{indent}    {name}: {value},");
+    }
+    s.push_str(indent);
+    s.push('}');
+    s
 }
 
 const MODULES_END: &str = "// END EXPORTED MODULES";

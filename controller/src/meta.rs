@@ -51,17 +51,35 @@ pub struct EvalSummary {
 /// One evaluation episode recorded at export, replayed by the tests through `sim`
 /// to prove the compiled-in weights act exactly as the exported ones did.
 ///
-/// The episode: `sim::SwarmEnv::new(EnvConfig::preset(preset, swimmers))` (with the
-/// policy's `encoding`, which a policy trained with `--encoding` changes), then
-/// `set_target_half_width(w)` if `target_half_width` is `Some(w)`, then
-/// `reset(Some(seed))`, then until the episode ends: act on `state().view()` with
-/// [`crate::PolicyRef::act_view`] and `step(theta_m)`. See [`crate::rollout`].
+/// The episode: `sim::SwarmEnv::new(EnvConfig::preset(preset, swimmers))` with the
+/// policy's `encoding` (which a policy trained with `--encoding` changes) and the
+/// recorded `world`, then `set_target_half_width(w)` if `target_half_width` is
+/// `Some(w)`, then `reset(Some(seed))`, then until the episode ends: act on
+/// `camera_view()` with [`crate::PolicyRef::act_view`] and `step(theta_m)`. See
+/// [`crate::rollout`].
+///
+/// # Noise in a replay
+///
+/// With a realistic `world` the episode has thermal noise, drift and a noisy, late
+/// camera, all drawn from `sim`'s own seeded generator (`sim::world::Noise`, reseeded
+/// by `reset(Some(seed))`), in f32 with `libm`: the host, the tests and the firmware
+/// draw the same numbers, so the replay is bit for bit with the noise on. The camera
+/// model lives in `sim` because in a replay it is part of the simulated world: the
+/// firmware's replay harness simulates the camera and hands the policy the frame a
+/// camera would. On a real rig the camera *is* the noise and the delay: the
+/// controller is handed the latest frame, as here. Whatever a policy needs beyond one
+/// frame (a history of frames, a filter, a latency compensator) would be state of
+/// the controller, in `controller`, fed the same frames in both settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReferenceRollout<'a> {
     /// Seed given to `reset`.
     pub seed: u64,
     /// Curriculum half-width used for the target (um), for curriculum presets.
     pub target_half_width: Option<f32>,
+    /// The realistic world the episode ran in ([`sim::World::OFF`]: the paper's
+    /// ideal world); the run's own, which a run trained with world options changes
+    /// from its preset's.
+    pub world: sim::World,
     /// Steps until the episode ended.
     pub steps: u32,
     /// Swimmers absorbed at the end.
@@ -85,7 +103,8 @@ pub struct ReferenceRollout<'a> {
 ///     train_return: 3.5,
 ///     eval: EvalSummary { episodes: 100, first_seed: 1_000_000, mean_absorbed: 3.6, success_rate: 0.7 },
 ///     reference: ReferenceRollout {
-///         seed: 1_000_000, target_half_width: None, steps: 120, absorbed: 4,
+///         seed: 1_000_000, target_half_width: None, world: controller::sim::World::OFF,
+///         steps: 120, absorbed: 4,
 ///         digest: 0x1234, first_actions: &[],
 ///     },
 /// };
@@ -122,6 +141,30 @@ impl PolicyMeta<'_> {
     /// Observation length implied by `encoding` and `swimmers`.
     pub const fn obs_len(&self) -> usize {
         self.encoding.len(self.swimmers)
+    }
+
+    /// The environment of the reference episode ([`ReferenceRollout`]): the preset's
+    /// with the policy's encoding, the recorded world and target half-width. `None`
+    /// for a preset name `sim` does not know. Every replay (the tests, the firmware)
+    /// builds its environment here, so they all run the episode the export recorded.
+    ///
+    /// ```
+    /// let p = &controller::policies::ALL[0];
+    /// let config = p.meta.reference_config().unwrap();
+    /// assert_eq!(config.world, p.meta.reference.world);
+    /// assert!(controller::sim::SwarmEnv::new(config).is_ok());
+    /// ```
+    pub fn reference_config(&self) -> Option<sim::EnvConfig> {
+        let preset = sim::Preset::from_name(self.preset)?;
+        let mut config = sim::EnvConfig::preset(preset, self.swimmers);
+        config.encoding = self.encoding;
+        config.world = self.reference.world;
+        if let (Some(w), sim::TargetRule::Random { half_width, .. }) =
+            (self.reference.target_half_width, &mut config.target)
+        {
+            *half_width = w;
+        }
+        Some(config)
     }
 }
 

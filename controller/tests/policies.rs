@@ -6,7 +6,7 @@
 mod support;
 
 use controller::sim::obs::Encoding;
-use controller::sim::{EnvConfig, Preset, SwarmEnv};
+use controller::sim::SwarmEnv;
 use controller::{
     export, rollout, Algorithm, EvalSummary, PolicyMeta, PolicyRef, ReferenceRollout,
 };
@@ -16,15 +16,12 @@ use support::test_policy;
 fn exported_policies_replay_their_reference_rollout() {
     for p in controller::policies::ALL {
         let m = p.meta;
-        let preset = Preset::from_name(m.preset)
+        // The preset's physics and target rule, the policy's own observations, the
+        // recorded world (its noise included) and half-width.
+        let config = m
+            .reference_config()
             .unwrap_or_else(|| panic!("{}: unknown preset {}", m.name, m.preset));
-        // The preset's physics and target rule, the policy's own observations.
-        let mut config = EnvConfig::preset(preset, m.swimmers);
-        config.encoding = m.encoding;
         let mut env = SwarmEnv::new(config).unwrap();
-        if let Some(w) = m.reference.target_half_width {
-            env.set_target_half_width(w).unwrap();
-        }
         let mut first = vec![0u32; m.reference.first_actions.len()];
         let r = rollout(&p.policy, &mut env, m.reference.seed, &mut first).unwrap();
         assert_eq!(
@@ -76,6 +73,7 @@ fn test_meta<'a>(name: &'a str, tp: &controller::OwnedPolicy, first: &'a [u32]) 
         reference: ReferenceRollout {
             seed: 9,
             target_half_width: Some(37.5),
+            world: controller::sim::World::LAB,
             steps: 77,
             absorbed: 1,
             digest: 0xdead_beef_0123_4567,
@@ -147,6 +145,12 @@ fn exported_source_holds_the_exact_bits() {
     assert!(src.contains("encoding: controller::sim::obs::Encoding::FullBearing,"));
     assert!(src.contains("algorithm: controller::Algorithm::Rpo,"));
     assert!(src.contains("target_half_width: Some(37.5),"));
+    assert!(src.contains(
+        "        world: controller::sim::World {\n            translational_diffusion: controller::sim::world::Level { lo: 0.25, hi: 0.25 },\n"
+    ));
+    assert!(src.contains(
+        "            drift: controller::sim::world::Drift::Random { speed: controller::sim::world::Level { lo: 0.0, hi: 1.0 } },\n"
+    ));
     assert!(src.contains("digest: 0xdeadbeef01234567,"));
     assert!(src.contains("0x40490fdb, 0x3f800000,"));
     // w1 is OBS rows of H values.

@@ -7,7 +7,8 @@
 
 use controller::{rollout, Controller, OwnedPolicy, PolicyMeta, PolicyRef};
 use sim::obs::Encoding;
-use sim::{EnvConfig, Preset, SwarmEnv};
+use sim::world::{Drift, Latency, Level};
+use sim::{SwarmEnv, World};
 
 /// How a replay differed from the recorded reference.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -28,8 +29,9 @@ impl std::fmt::Display for Mismatch {
     }
 }
 
-/// Rebuilds the reference environment from `meta` (`EnvConfig::preset(preset,
-/// swimmers)` with the policy's encoding, the recorded target half-width, reset with the recorded seed), runs the
+/// Rebuilds the reference environment from `meta` ([`PolicyMeta::reference_config`]:
+/// `EnvConfig::preset(preset, swimmers)` with the policy's encoding, the recorded world
+/// and target half-width), resets it with the recorded seed, runs the
 /// episode with `policy`, and compares steps, absorbed count, the recorded first
 /// actions and the digest of every action.
 ///
@@ -40,19 +42,15 @@ pub fn replay(policy: &dyn Controller, meta: &PolicyMeta<'_>) -> Result<(), Mism
         name: meta.name.to_string(),
         what,
     };
-    let preset = Preset::from_name(meta.preset)
-        .ok_or_else(|| fail(format!("unknown preset `{}`", meta.preset)))?;
     let r = &meta.reference;
-    // The preset's physics and target rule; the observations are the policy's own
-    // (a policy trained with `--encoding` differs from its preset there, and the
-    // controller encodes the swarm itself anyway).
-    let mut config = EnvConfig::preset(preset, meta.swimmers);
-    config.encoding = meta.encoding;
+    // The preset's physics and target rule, the recorded world (noise, drift and the
+    // camera, drawn from sim's seeded generator) and half-width; the observations are
+    // the policy's own (a policy trained with `--encoding` differs from its preset
+    // there, and the controller encodes the swarm itself anyway).
+    let config = meta
+        .reference_config()
+        .ok_or_else(|| fail(format!("unknown preset `{}`", meta.preset)))?;
     let mut env = SwarmEnv::new(config).map_err(|e| fail(format!("environment: {e}")))?;
-    if let Some(w) = r.target_half_width {
-        env.set_target_half_width(w)
-            .map_err(|e| fail(format!("target half-width: {e}")))?;
-    }
     let mut first = vec![0u32; r.first_actions.len()];
     let got =
         rollout(policy, &mut env, r.seed, &mut first).map_err(|e| fail(format!("rollout: {e}")))?;
@@ -102,6 +100,8 @@ pub struct ParsedPolicy {
     pub ref_seed: u64,
     /// Reference target half-width.
     pub ref_half_width: Option<f32>,
+    /// The world of the reference episode.
+    pub ref_world: World,
     /// Reference steps.
     pub ref_steps: u32,
     /// Reference absorbed count.
@@ -152,6 +152,43 @@ where
 fn hex_u64(text: &str) -> Result<u64, String> {
     u64::from_str_radix(text.trim().trim_start_matches("0x"), 16)
         .map_err(|e| format!("`{text}`: {e}"))
+}
+
+/// Reads the `world:` expression `controller::export::world_literal` writes.
+fn parse_world(text: &str) -> Result<World, String> {
+    if text.trim() == "controller::sim::World::OFF" {
+        return Ok(World::OFF);
+    }
+    // Every number in field order: two per level, two for the drift, two for latency.
+    let v: Vec<f32> = text
+        .split(|c: char| !(c.is_ascii_alphanumeric() || c == '.' || c == '-'))
+        .filter_map(|t| t.parse::<f32>().ok().filter(|x| x.is_finite()))
+        .collect();
+    let [td0, td1, rd0, rd1, ss0, ss1, d0, d1, tn0, tn1, hn0, hn1, l0, l1] = v[..] else {
+        return Err(format!(
+            "world: expected 14 numbers, got {}: `{text}`",
+            v.len()
+        ));
+    };
+    let drift = if text.contains("Drift::Random") {
+        Drift::Random {
+            speed: Level::range(d0, d1),
+        }
+    } else {
+        Drift::Fixed { x: d0, y: d1 }
+    };
+    Ok(World {
+        translational_diffusion: Level::range(td0, td1),
+        rotational_diffusion: Level::range(rd0, rd1),
+        speed_spread: Level::range(ss0, ss1),
+        drift,
+        tracking_noise: Level::range(tn0, tn1),
+        heading_noise: Level::range(hn0, hn1),
+        latency: Latency {
+            lo: l0 as u32,
+            hi: l1 as u32,
+        },
+    })
 }
 
 /// Reads an exported policy file (the format of `controller::export`) back into arrays.
@@ -217,6 +254,7 @@ pub fn parse_exported(src: &str) -> Result<ParsedPolicy, String> {
         },
         ref_seed: number(field(&reference, "seed")?)?,
         ref_half_width,
+        ref_world: parse_world(field(&reference, "world")?)?,
         ref_steps: number(field(&reference, "steps")?)?,
         ref_absorbed: number(field(&reference, "absorbed")?)?,
         ref_digest: hex_u64(field(&reference, "digest")?)?,
@@ -251,6 +289,7 @@ impl ParsedPolicy {
             reference: controller::ReferenceRollout {
                 seed: self.ref_seed,
                 target_half_width: self.ref_half_width,
+                world: self.ref_world,
                 steps: self.ref_steps,
                 absorbed: self.ref_absorbed,
                 digest: self.ref_digest,

@@ -142,3 +142,30 @@ fn a_curriculum_export_replays_at_the_final_half_width() {
         "another target square gives another episode"
     );
 }
+
+#[test]
+fn a_noisy_world_export_replays_bit_for_bit_and_another_world_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut ck = tiny_checkpoint(Preset::Env3, 4, Algo::Rpo);
+    // A world unlike env-3's own: the export records the run's.
+    let world = sim::World {
+        drift: sim::world::Drift::Fixed { x: 0.5, y: -0.25 },
+        latency: sim::world::Latency { lo: 0, hi: 3 },
+        ..sim::World::HARSH
+    };
+    ck.config.train.env.world = world;
+    ck.trainer = Trainer::new(ck.config.train.clone()).unwrap();
+    let parsed = export_and_parse(&ck, dir.path(), "fresh_world");
+    assert_eq!(parsed.ref_world, world);
+    let policy = parsed.policy().unwrap();
+    replay(&policy, &parsed.meta()).expect("replays with the noise on");
+    let mut wrong = parsed.clone();
+    wrong.ref_world = sim::World::LAB;
+    assert!(
+        replay(&policy, &wrong.meta()).is_err(),
+        "another world gives another episode"
+    );
+    let mut ideal = parsed.clone();
+    ideal.ref_world = sim::World::OFF;
+    assert!(replay(&policy, &ideal.meta()).is_err());
+}

@@ -311,17 +311,19 @@ fn main() -> ! {
         ));
     }
 
-    // The reference rollouts, entirely on the MCU.
+    // The reference rollouts, entirely on the MCU, in the environment the export
+    // recorded: its world's noise, drift and late camera are simulated here, drawn
+    // from sim's seeded generator exactly as on the host. (On a rig the camera's
+    // frames are the noise; the controller acts on them the same way.)
     let meta = &policy::META;
-    let preset = Preset::from_name(meta.preset).unwrap_or(Preset::Env2Om);
-    let rollouts_ok = match SwarmEnv::new(EnvConfig::preset(preset, meta.swimmers)) {
+    let config = meta.reference_config().unwrap_or_else(|| {
+        let mut c = EnvConfig::preset(Preset::Env2Om, meta.swimmers);
+        c.world = meta.reference.world;
+        c
+    });
+    let rollouts_ok = match SwarmEnv::new(config) {
         Ok(mut env) => {
             let b = rollout(&baseline, &mut env, cases::BASELINE_ROLLOUT_SEED, &mut []);
-            if let Some(w) = meta.reference.target_half_width {
-                if env.set_target_half_width(w).is_err() {
-                    failures += 1;
-                }
-            }
             let mut first = [0u32; 8];
             let r = rollout(p, &mut env, meta.reference.seed, &mut first);
             match (r, b) {

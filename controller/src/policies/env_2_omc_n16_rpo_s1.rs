@@ -1244,6 +1244,7 @@ pub const META: controller::PolicyMeta<'static> = controller::PolicyMeta {
     reference: controller::ReferenceRollout {
         seed: 1010000,
         target_half_width: Some(100.0),
+        world: controller::sim::World::OFF,
         steps: 500,
         absorbed: 5,
         digest: 0x545c9f2e8f7a2837,

@@ -1490,6 +1490,7 @@ pub const META: controller::PolicyMeta<'static> = controller::PolicyMeta {
     reference: controller::ReferenceRollout {
         seed: 1010000,
         target_half_width: Some(100.0),
+        world: controller::sim::World::OFF,
         steps: 285,
         absorbed: 25,
         digest: 0x4342265cf43ecf50,

@@ -654,7 +654,7 @@ pub fn write_quant_source(q: &QuantRef<'_>, meta: &QuantMeta<'_>) -> String {
          calibration_first_seed: {},\n    calibration_max_error: {:?},\n    \
          calibration_mean_error: {:?},\n    eval: {},\n    float_eval: {},\n    \
          reference: controller::ReferenceRollout {{\n        seed: {},\n        \
-         target_half_width: {half_width},\n        steps: {},\n        absorbed: {},\n        \
+         target_half_width: {half_width},\n        world: {world},\n        steps: {},\n        absorbed: {},\n        \
          digest: 0x{:016x},\n        first_actions: {first},\n    }},\n}};\n",
         meta.name,
         meta.source,
@@ -669,6 +669,7 @@ pub fn write_quant_source(q: &QuantRef<'_>, meta: &QuantMeta<'_>) -> String {
         r.steps,
         r.absorbed,
         r.digest,
+        world = crate::export::world_literal(&r.world, "        "),
     );
     s
 }

@@ -4,13 +4,16 @@
 //!
 //! # The reference rollout
 //!
-//! [`controller::PolicyMeta`] records the preset and swarm size, not every physical
-//! constant, so the reference episode runs in the environment the metadata describes:
-//! `EnvConfig::preset(preset, swimmers)` (observations aside: the controller encodes the
-//! swarm itself, with the policy's encoding), the target half-width `d_f` for a curriculum
-//! run, reset with the evaluation's first seed ([`crate::commands::eval::episode_seed`]). The
-//! replay test in `tests` rebuilds exactly that environment. A run trained with other
-//! physics still exports (its evaluation figures use its own environment), with a note.
+//! [`controller::PolicyMeta`] records the preset, swarm size and the run's world, not
+//! every physical constant, so the reference episode runs in the environment the metadata
+//! describes ([`controller::PolicyMeta::reference_config`]): `EnvConfig::preset(preset,
+//! swimmers)` (observations aside: the controller encodes the swarm itself, with the
+//! policy's encoding) in the run's own world (its noise on: the replays draw the same
+//! numbers), the target half-width `d_f` for a curriculum run, reset with the
+//! evaluation's first seed ([`crate::commands::eval::episode_seed`]). The replays in
+//! `tests`, `controller`'s tests and the firmware rebuild exactly that environment. A run
+//! trained with other physics still exports (its evaluation figures use its own
+//! environment), with a note.
 //!
 //! # Registration
 //!
@@ -37,17 +40,19 @@ use crate::rundir::checkpoint::Checkpoint;
 pub const FIRST_ACTIONS: usize = 16;
 
 /// The reference episode the metadata describes, run with `policy`: the preset's
-/// environment, the half-width `half_width` if set, reset with `seed`.
+/// environment in `world`, the half-width `half_width` if set, reset with `seed`.
 pub fn reference_rollout(
     policy: &PolicyRef<'_>,
     preset: sim::Preset,
     swimmers: usize,
+    world: sim::World,
     half_width: Option<f32>,
     seed: u64,
     first_actions: &mut [u32],
 ) -> Result<controller::RolloutSummary> {
-    let mut env = SwarmEnv::new(EnvConfig::preset(preset, swimmers))
-        .context("cannot build the reference environment")?;
+    let mut config = EnvConfig::preset(preset, swimmers);
+    config.world = world;
+    let mut env = SwarmEnv::new(config).context("cannot build the reference environment")?;
     if let Some(w) = half_width {
         env.set_target_half_width(w)
             .context("cannot set the reference target half-width")?;
@@ -86,10 +91,12 @@ pub fn export_checkpoint(
     let half_width = cfg.train.curriculum.map(|c| c.d_f);
     let mut first = [0u32; FIRST_ACTIONS];
     let ref_seed = episode_seed(seed, 0);
+    let world = cfg.train.env.world;
     let r = reference_rollout(
         &policy,
         cfg.preset.preset(),
         cfg.swimmers,
+        world,
         half_width,
         ref_seed,
         &mut first,
@@ -98,12 +105,14 @@ pub fn export_checkpoint(
     let reference = ReferenceRollout {
         seed: ref_seed,
         target_half_width: half_width,
+        world,
         steps: r.steps,
         absorbed: r.absorbed,
         digest: r.digest,
         first_actions: &first[..used],
     };
     let mut meta_env = EnvConfig::preset(cfg.preset.preset(), cfg.swimmers);
+    meta_env.world = world;
     if let (Some(w), sim::TargetRule::Random { half_width, .. }) =
         (reference.target_half_width, &mut meta_env.target)
     {

@@ -881,6 +881,7 @@ pub const META: controller::quant::QuantMeta<'static> = controller::quant::Quant
     reference: controller::ReferenceRollout {
         seed: 1010000,
         target_half_width: Some(100.0),
+        world: controller::sim::World::OFF,
         steps: 500,
         absorbed: 5,
         digest: 0x75804c931a70fecd,

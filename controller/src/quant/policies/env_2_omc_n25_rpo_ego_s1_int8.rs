@@ -950,6 +950,7 @@ pub const META: controller::quant::QuantMeta<'static> = controller::quant::Quant
     reference: controller::ReferenceRollout {
         seed: 1010000,
         target_half_width: Some(100.0),
+        world: controller::sim::World::OFF,
         steps: 284,
         absorbed: 25,
         digest: 0x7b84e6358afc0ca4,
