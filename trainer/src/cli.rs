@@ -61,7 +61,7 @@ pub struct RobustnessArgs {
     /// A run directory (holds checkpoint.bin) whose policy to evaluate; may be repeated.
     #[arg(long, value_name = "DIR")]
     pub run: Vec<PathBuf>,
-    /// A policy compiled into controller::policies, by name; may be repeated (drawn before the runs).
+    /// A policy compiled into controller::policies, by name; may be repeated.
     #[arg(long, value_name = "NAME")]
     pub policy: Vec<String>,
     /// Output folder: robustness.csv, robustness_all_in.png, robustness_steps.png, robustness.md.
@@ -79,14 +79,35 @@ pub struct RobustnessArgs {
 }
 
 impl RobustnessArgs {
-    /// The evaluation as a value.
-    pub fn options(self) -> RobustnessOptions {
-        let subjects = self
+    /// The evaluation as a value; `matches` are the subcommand's, so that the policies
+    /// keep the order they were named in (the order of their curves).
+    pub fn options(self, matches: &ArgMatches) -> RobustnessOptions {
+        let at = |id: &str| -> Vec<usize> {
+            matches
+                .indices_of(id)
+                .map(|i| i.collect())
+                .unwrap_or_default()
+        };
+        let (run_at, policy_at) = (at("run"), at("policy"));
+        let mut subjects: Vec<(usize, Subject)> = self
             .policy
             .into_iter()
-            .map(Subject::Compiled)
-            .chain(self.run.into_iter().map(Subject::Run))
+            .enumerate()
+            .map(|(k, p)| {
+                (
+                    policy_at.get(k).copied().unwrap_or(usize::MAX),
+                    Subject::Compiled(p),
+                )
+            })
+            .chain(self.run.into_iter().enumerate().map(|(k, r)| {
+                (
+                    run_at.get(k).copied().unwrap_or(usize::MAX),
+                    Subject::Run(r),
+                )
+            }))
             .collect();
+        subjects.sort_by_key(|(i, _)| *i);
+        let subjects = subjects.into_iter().map(|(_, s)| s).collect();
         RobustnessOptions {
             subjects,
             out: self.out,

@@ -59,7 +59,7 @@ fn run() -> Result<()> {
         }
         Some(Command::Robustness(a)) => {
             let out = a.out.clone();
-            let md = robustness::robustness(&a.options())?;
+            let md = robustness::robustness(&a.options(&sub("robustness")))?;
             emit(&format!("{md}\nwrote {}/robustness.{{csv,md}}, robustness_all_in.png, robustness_steps.png\n", out.display()))
         }
         Some(Command::Render(a)) => {
