@@ -12,8 +12,10 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{ArgMatches, Args, Command as ClapCommand, Parser, Subcommand};
 
+use crate::commands::robustness::{RobustnessOptions, Subject};
 use crate::commands::table::TableOptions;
 use crate::commands::train::{Start, TrainJob};
+use crate::env::options::PresetName;
 use crate::rundir::config::{RunOptions, RunSpec};
 
 /// Learn, evaluate and export swarm navigation policies (PPO and RPO as cleanRL).
@@ -49,6 +51,73 @@ pub enum Command {
     Table(Box<TableArgs>),
     /// Draw one evaluation episode of a run (trajectories, absorbed swimmers, theta_m).
     Render(RenderArgs),
+    /// Evaluate policies and the baseline across levels of each world effect and all together.
+    Robustness(RobustnessArgs),
+}
+
+/// `trainer robustness`.
+#[derive(Debug, Clone, Args)]
+pub struct RobustnessArgs {
+    /// A run directory (holds checkpoint.bin) whose policy to evaluate; may be repeated.
+    #[arg(long, value_name = "DIR")]
+    pub run: Vec<PathBuf>,
+    /// A policy compiled into controller::policies, by name; may be repeated.
+    #[arg(long, value_name = "NAME")]
+    pub policy: Vec<String>,
+    /// Output folder: robustness.csv, robustness_all_in.png, robustness_steps.png, robustness.md.
+    #[arg(long, default_value = "results/world")]
+    pub out: PathBuf,
+    /// Episodes per controller and level.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: u32,
+    /// Evaluation seed: episode k is reset with 1_000_000 + seed * 10_000 + k, as `eval`.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Threads [default: the number of cores].
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+impl RobustnessArgs {
+    /// The evaluation as a value; `matches` are the subcommand's, so that the policies
+    /// keep the order they were named in (the order of their curves).
+    pub fn options(self, matches: &ArgMatches) -> RobustnessOptions {
+        let at = |id: &str| -> Vec<usize> {
+            matches
+                .indices_of(id)
+                .map(|i| i.collect())
+                .unwrap_or_default()
+        };
+        let (run_at, policy_at) = (at("run"), at("policy"));
+        let mut subjects: Vec<(usize, Subject)> = self
+            .policy
+            .into_iter()
+            .enumerate()
+            .map(|(k, p)| {
+                (
+                    policy_at.get(k).copied().unwrap_or(usize::MAX),
+                    Subject::Compiled(p),
+                )
+            })
+            .chain(self.run.into_iter().enumerate().map(|(k, r)| {
+                (
+                    run_at.get(k).copied().unwrap_or(usize::MAX),
+                    Subject::Run(r),
+                )
+            }))
+            .collect();
+        subjects.sort_by_key(|(i, _)| *i);
+        let subjects = subjects.into_iter().map(|(_, s)| s).collect();
+        RobustnessOptions {
+            subjects,
+            out: self.out,
+            episodes: self.episodes,
+            seed: self.seed,
+            jobs: self
+                .jobs
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        }
+    }
 }
 
 /// `trainer table`.
@@ -67,6 +136,10 @@ pub struct TableArgs {
     /// Only the cells whose name contains this text, e.g. "env-2-omc" or "n16-rpo".
     #[arg(long)]
     pub only: Option<String>,
+    /// Train the selected cells on this preset instead of their own (same swarm sizes and
+    /// algorithms), e.g. `--only env-2-omc --preset env-3`: the realistic world's table.
+    #[arg(long, value_enum)]
+    pub preset: Option<PresetName>,
     /// Train nothing: redraw table1.md, the curves and figures from the runs already finished.
     #[arg(long)]
     pub report_only: bool,
@@ -176,8 +249,15 @@ impl TableArgs {
             },
         )
         .into_iter()
-        .flat_map(|(flag, values)| std::iter::once(flag).chain(values))
-        .collect();
+        .flat_map(|(flag, values)| std::iter::once(flag).chain(values));
+        // The preset a sweep's cells run on is part of what its folder holds.
+        let extra = self
+            .preset
+            .map(|p| vec!["--preset".to_string(), p.name().to_string()])
+            .unwrap_or_default()
+            .into_iter()
+            .chain(extra)
+            .collect();
         TableOptions {
             seeds: self.seeds,
             jobs: self
@@ -185,6 +265,7 @@ impl TableArgs {
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
             out: self.out,
             only: self.only,
+            preset: self.preset,
             report_only: self.report_only,
             best_from: self.best_from,
             options: self.run,
