@@ -73,6 +73,14 @@ pub struct TableArgs {
     /// A second sweep's output folder (our own settings) whose results fill the "best" columns.
     #[arg(long, value_name = "DIR")]
     pub best_from: Option<PathBuf>,
+    /// Train nothing: write a Slurm job-array script to FILE, one array task per run of the
+    /// sweep (each `trainer table ... --cell K`); merge afterwards with --report-only.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["report_only", "cell"])]
+    pub sbatch: Option<PathBuf>,
+    /// Run only run K of the sweep (0-based: cells in table order, seeds within each), as a
+    /// Slurm array task does: trains or resumes it and records its result, writes no table.
+    #[arg(long, value_name = "K", conflicts_with = "report_only")]
+    pub cell: Option<usize>,
     /// The options of every run (`trainer train`'s, e.g. `--encoding ego` or `--shaping 0.1`).
     #[command(flatten)]
     pub run: RunOptions,
@@ -178,6 +186,16 @@ impl TableArgs {
         .into_iter()
         .flat_map(|(flag, values)| std::iter::once(flag).chain(values))
         .collect();
+        // The sweep as given, for the array tasks of --sbatch: everything but the options
+        // that say what this invocation does.
+        let sweep = given(
+            matches,
+            &Self::augment_args(ClapCommand::new("table")),
+            |id| !["sbatch", "cell", "report_only", "jobs"].contains(&id),
+        )
+        .into_iter()
+        .flat_map(|(flag, values)| std::iter::once(flag).chain(values))
+        .collect();
         TableOptions {
             seeds: self.seeds,
             jobs: self
@@ -189,6 +207,9 @@ impl TableArgs {
             best_from: self.best_from,
             options: self.run,
             extra,
+            sbatch: self.sbatch,
+            cell: self.cell,
+            sweep,
         }
     }
 }

@@ -148,6 +148,13 @@ pub struct TableOptions {
     pub best_from: Option<PathBuf>,
     /// Train nothing: redraw the outputs from the runs already finished.
     pub report_only: bool,
+    /// Train nothing: write a Slurm job-array script here ([`sbatch_script`]).
+    pub sbatch: Option<PathBuf>,
+    /// Run only this run of the sweep's list ([`sweep_runs`]), an array task's share.
+    pub cell: Option<usize>,
+    /// The sweep's options as given on the command line (`--out results --seeds 2 ...`),
+    /// for the array tasks' command line; never parsed here.
+    pub sweep: Vec<String>,
 }
 
 /// What a sweep was run with, stored as `<out>/settings.json`.
@@ -303,6 +310,73 @@ fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<(RunResult, bo
     Ok((r, true))
 }
 
+/// The sweep's runs in order, `(index into cells, seed)`: cell by cell in table order, the
+/// seeds within each. Run `K` of this list is what `--cell K` trains.
+fn sweep_runs(cells: &[Cell], opts: &TableOptions) -> Vec<(usize, u64)> {
+    (0..cells.len())
+        .flat_map(|c| seeds(opts).map(move |s| (c, s)))
+        .collect()
+}
+
+/// Quotes `s` for a POSIX shell.
+fn shell_quote(s: &str) -> String {
+    if !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c))
+    {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
+/// The Slurm batch script of a sweep of `runs` runs: a job array with one task per run,
+/// each `trainer table <the sweep's options> --cell $SLURM_ARRAY_TASK_ID --jobs 1`, run
+/// from `cwd` with the trainer binary `exe`.
+///
+/// A task that is killed or times out leaves its last checkpoint; resubmitting (or
+/// Slurm's requeue) continues from it, and a finished run is reused, so submitting the
+/// script twice trains nothing twice. Logs go to `<out>/slurm/`.
+pub fn sbatch_script(opts: &TableOptions, runs: usize, exe: &Path, cwd: &Path) -> String {
+    let out = opts.out.display().to_string();
+    let args: Vec<String> = opts.sweep.iter().map(|a| shell_quote(a)).collect();
+    format!(
+        "#!/bin/bash\n\
+         # Written by `trainer table --sbatch`: the sweep as a Slurm job array, one task per run.\n\
+         # Submit with `sbatch FILE`; merge the results with `trainer table <the same options> --report-only`.\n\
+         #SBATCH --job-name=swarmnav-table\n\
+         #SBATCH --array=0-{last}\n\
+         #SBATCH --ntasks=1\n\
+         #SBATCH --cpus-per-task=1\n\
+         #SBATCH --output={log}/%A_%a.out\n\
+         #SBATCH --open-mode=append\n\
+         #SBATCH --requeue\n\
+         set -euo pipefail\n\
+         cd {cwd}\n\
+         exec {exe} table {args} --cell \"$SLURM_ARRAY_TASK_ID\" --jobs 1\n",
+        last = runs.saturating_sub(1),
+        log = shell_quote(&format!("{}/slurm", cwd.join(&out).display())),
+        cwd = shell_quote(&cwd.display().to_string()),
+        exe = shell_quote(&exe.display().to_string()),
+        args = args.join(" "),
+    )
+}
+
+/// Writes the sweep's batch script to `path` (atomically) and creates its log folder.
+fn write_sbatch(path: &Path, opts: &TableOptions, runs: usize) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("cannot find the trainer binary's path")?;
+    let cwd = std::env::current_dir().context("cannot read the current directory")?;
+    let logs = opts.out.join("slurm");
+    std::fs::create_dir_all(&logs)
+        .with_context(|| format!("cannot create the log folder {}", logs.display()))?;
+    write_atomic(path, sbatch_script(opts, runs, &exe, &cwd).as_bytes())?;
+    eprintln!(
+        "{runs} array tasks; submit with `sbatch {}`, then merge with --report-only",
+        path.display()
+    );
+    Ok(path.to_path_buf())
+}
+
 /// The seeds of every cell.
 fn seeds(opts: &TableOptions) -> std::ops::Range<u64> {
     let first = opts.options.hyper.ppo.seed;
@@ -373,9 +447,28 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
     if cells.is_empty() {
         bail!("--only {:?} matches no cell", opts.only);
     }
-    let jobs: Vec<(usize, u64)> = (0..cells.len())
-        .flat_map(|c| seeds(opts).map(move |s| (c, s)))
-        .collect();
+    let jobs = sweep_runs(&cells, opts);
+    if let Some(path) = &opts.sbatch {
+        return write_sbatch(path, opts, jobs.len());
+    }
+    if let Some(k) = opts.cell {
+        let Some(&(c, seed)) = jobs.get(k) else {
+            bail!(
+                "--cell {k}: the sweep has {} runs, numbered 0 to {}",
+                jobs.len(),
+                jobs.len() - 1
+            );
+        };
+        let (r, _) = run_one(&cells[c], seed, opts)?;
+        eprintln!(
+            "run {k} of {}: {} return {:.2}, eval {:.2}",
+            jobs.len(),
+            r.run,
+            r.return_last100,
+            r.eval_absorbed
+        );
+        return Ok(opts.out.join("runs").join(&r.run));
+    }
     let start = Instant::now();
     let bar = ProgressBar::new(jobs.len() as u64);
     bar.set_style(
@@ -856,6 +949,112 @@ mod tests {
             parse_episodes_csv(text),
             vec![(348.0, 0.0, 348.0), (668.0, 3.0, 320.0)]
         );
+    }
+
+    /// A tiny sweep of env-0 n=4 (PPO and RPO) with 2 seeds in `out`.
+    fn tiny_sweep(out: &Path, cell: Option<usize>) -> TableOptions {
+        use clap::{Args, FromArgMatches};
+        let argv = [
+            "x",
+            "--steps",
+            "256",
+            "--num-steps",
+            "64",
+            "--eval-episodes",
+            "2",
+            "--checkpoint-every",
+            "1",
+        ];
+        let m = RunOptions::augment_args(clap::Command::new("x")).get_matches_from(argv);
+        TableOptions {
+            seeds: 2,
+            jobs: 1,
+            out: out.to_path_buf(),
+            only: Some("env-0-n4-".into()),
+            options: RunOptions::from_arg_matches(&m).unwrap(),
+            extra: Vec::new(),
+            best_from: None,
+            report_only: false,
+            sbatch: None,
+            cell,
+            sweep: vec![
+                "--out".into(),
+                out.display().to_string(),
+                "--only".into(),
+                "env-0 n=4".into(),
+            ],
+        }
+    }
+
+    fn result_without_time(dir: &Path) -> serde_json::Value {
+        let text = std::fs::read_to_string(dir.join("table-result.json")).unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        v.as_object_mut().unwrap().remove("train_seconds");
+        v
+    }
+
+    #[test]
+    fn a_cell_task_resumes_a_killed_run_and_is_safe_to_run_twice() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (fresh, killed) = (tmp.path().join("fresh"), tmp.path().join("killed"));
+        // Run 3 of the list is the second cell's (RPO) second seed.
+        let dir = table(&tiny_sweep(&fresh, Some(3))).unwrap();
+        assert_eq!(dir, fresh.join("runs/env-0-n4-rpo-s2"));
+        // A task killed after one iteration leaves its checkpoint; the next task resumes it.
+        let cells: Vec<Cell> = CELLS
+            .iter()
+            .filter(|c| c.run_name(0).contains("env-0-n4-"))
+            .copied()
+            .collect();
+        let opts = tiny_sweep(&killed, Some(3));
+        let run = killed.join("runs/env-0-n4-rpo-s2");
+        let stopped = train(&TrainJob {
+            start: Start::New {
+                spec: Box::new(cells[1].spec(2, &opts.options)),
+                out: Some(run.clone()),
+                force: false,
+            },
+            stop_after: Some(1),
+            progress: false,
+        })
+        .unwrap();
+        assert!(!stopped.complete);
+        assert_eq!(table(&opts).unwrap(), run);
+        assert_eq!(result_without_time(&run), result_without_time(&dir));
+        // Twice: the finished run is reused, not trained again.
+        let before = std::fs::read(run.join("checkpoint.bin")).unwrap();
+        table(&opts).unwrap();
+        assert_eq!(std::fs::read(run.join("checkpoint.bin")).unwrap(), before);
+        let err = table(&tiny_sweep(&killed, Some(4))).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "--cell 4: the sweep has 4 runs, numbered 0 to 3"
+        );
+    }
+
+    #[test]
+    fn the_sbatch_script_runs_one_cell_per_array_task() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("sweep");
+        let script_path = tmp.path().join("sweep.sbatch");
+        let mut opts = tiny_sweep(&out, None);
+        opts.sbatch = Some(script_path.clone());
+        assert_eq!(table(&opts).unwrap(), script_path);
+        let script = std::fs::read_to_string(&script_path).unwrap();
+        assert!(script.starts_with("#!/bin/bash\n"));
+        assert!(script.contains("#SBATCH --array=0-3\n"), "{script}");
+        assert!(script.contains("#SBATCH --requeue\n"));
+        assert!(script.contains(" table --out "));
+        assert!(script.contains(" --only 'env-0 n=4' --cell \"$SLURM_ARRAY_TASK_ID\" --jobs 1\n"));
+        assert!(
+            out.join("slurm").is_dir(),
+            "the log folder exists before sbatch runs"
+        );
+        assert!(
+            !out.join("runs").read_dir().unwrap().any(|_| true),
+            "nothing trained"
+        );
+        assert_eq!(shell_quote("it's"), "'it'\\''s'");
     }
 
     #[test]
