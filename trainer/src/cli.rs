@@ -88,13 +88,21 @@ pub struct TableArgs {
 
 /// `trainer render`.
 #[derive(Debug, Clone, Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["run", "policy"])))]
 pub struct RenderArgs {
     /// Run directory (holds checkpoint.bin).
     #[arg(long)]
-    pub run: PathBuf,
-    /// Output picture: .png, or .svg.
+    pub run: Option<PathBuf>,
+    /// A policy compiled into the controller crate instead of a run, by name (e.g.
+    /// env_2_omc_n25_rpo_ego_s1): its preset, encoding and reference target half-width.
+    #[arg(long, value_name = "NAME")]
+    pub policy: Option<String>,
+    /// Output picture: .png, .svg, or .gif (an animation of the episode).
     #[arg(long)]
     pub out: PathBuf,
+    /// Picture format [default: from the --out file name].
+    #[arg(long, value_enum)]
+    pub format: Option<crate::commands::render::Format>,
     /// Evaluation episode index k (its reset seed follows `eval`'s scheme).
     #[arg(long, default_value_t = 0)]
     pub episode: u32,

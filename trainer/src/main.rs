@@ -58,7 +58,12 @@ fn run() -> Result<()> {
             emit(&format!("wrote {}\n", md.display()))
         }
         Some(Command::Render(a)) => {
-            let text = render::render(&a.run, &a.out, a.episode, a.seed)?;
+            let source = match (a.run, a.policy) {
+                (Some(run), _) => render::Source::Run(run),
+                (None, Some(name)) => render::Source::Policy(name),
+                (None, None) => anyhow::bail!("render needs --run DIR or --policy NAME"),
+            };
+            let text = render::render(&source, &a.out, a.episode, a.seed, a.format)?;
             emit(&format!("{text}\n"))
         }
     }

@@ -1,6 +1,7 @@
 //! What the `trainer` binary does, one module per subcommand. Each takes values
 //! (configurations, paths, counts) and checkpoints, never the command line, so that
 //! `table` can run `train`'s code for each cell and tests can call any of them.
+pub mod animation;
 pub mod eval;
 pub mod export;
 pub mod plots;

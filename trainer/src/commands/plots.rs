@@ -12,9 +12,9 @@ use anyhow::{anyhow, Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The font is a valid TTF shipped by the `dejavu` crate: failure here would
@@ -103,7 +103,7 @@ fn draw_file(
     }
 }
 
-const COLOURS: [RGBColor; 8] = [
+pub(crate) const COLOURS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -224,6 +224,9 @@ pub struct Trajectory {
     pub target: (f32, f32, f32),
     /// Field angle of each step.
     pub theta_m: Vec<f32>,
+    /// Walls as segments `((x0, y0), (x1, y1))` (um), for environments with obstacles
+    /// (none yet): the animation draws them ([`super::animation`]).
+    pub walls: Vec<((f32, f32), (f32, f32))>,
 }
 
 fn draw_episode<DB: DrawingBackend>(
@@ -425,6 +428,7 @@ mod tests {
             absorbed: vec![vec![false, false], vec![true, false]],
             target: (1.0, 0.0, 0.5),
             theta_m: vec![0.0],
+            walls: Vec::new(),
         };
         episode(&dir.path().join("e.png"), "episode", &t).unwrap();
         assert!(episode(&dir.path().join("x.png"), "empty", &Trajectory::default()).is_err());
