@@ -47,8 +47,21 @@ pub enum Command {
     Export(ExportArgs),
     /// Train and evaluate every cell of the paper's Table 1 and write results/.
     Table(Box<TableArgs>),
-    /// Draw one evaluation episode of a run (trajectories, absorbed swimmers, theta_m).
+    /// Draw one evaluation episode of a run (trajectories, absorbed swimmers, theta_m), or animate it.
     Render(RenderArgs),
+    /// Draw one run's learning curves (return, episode length, losses, entropy).
+    Plot(PlotArgs),
+}
+
+/// `trainer plot`.
+#[derive(Debug, Clone, Args)]
+pub struct PlotArgs {
+    /// Run directory (holds episodes.csv and metrics.csv).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Output picture: .png, or .svg.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// `trainer table`.

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{CommandFactory, FromArgMatches};
 use trainer::cli::{Cli, Command};
-use trainer::commands::{eval, export, render, simulate, table, train};
+use trainer::commands::{curves, eval, export, render, simulate, table, train};
 
 fn run() -> Result<()> {
     let matches = Cli::command().get_matches();
@@ -56,6 +56,10 @@ fn run() -> Result<()> {
         Some(Command::Table(a)) => {
             let md = table::table(&a.options(&sub("table")))?;
             emit(&format!("wrote {}\n", md.display()))
+        }
+        Some(Command::Plot(a)) => {
+            let text = curves::plot_run(&a.run, &a.out)?;
+            emit(&format!("{text}\n"))
         }
         Some(Command::Render(a)) => {
             let source = match (a.run, a.policy) {
