@@ -60,9 +60,11 @@ def _check_preset(preset: Any) -> str:
     return preset
 
 
-def _check_count(name: str, value: Any) -> int:
+def _check_count(name: str, value: Any, most: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise TypeError(f"{name} must be an int, got {type(value).__name__}")
+    if not 1 <= int(value) <= most:
+        raise ValueError(f"{name} must be between 1 and {most}, got {value}")
     return int(value)
 
 
@@ -94,7 +96,7 @@ class SwarmEnv(gym.Env):
 
     def __init__(self, preset: str = "env-0", swimmers: int = 4, render_mode=None, **options):
         self._raw = _swarmnav.RawEnv(
-            _check_preset(preset), _check_count("swimmers", swimmers), _options_json(options)
+            _check_preset(preset), _check_count("swimmers", swimmers, MAX_SWIMMERS), _options_json(options)
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -187,8 +189,8 @@ class SwarmVecEnv(VectorEnv):
     def __init__(self, preset: str = "env-0", num_envs: int = 2, swimmers: int = 4, **options):
         self._raw = _swarmnav.RawVecEnv(
             _check_preset(preset),
-            _check_count("swimmers", swimmers),
-            _check_count("num_envs", num_envs),
+            _check_count("swimmers", swimmers, MAX_SWIMMERS),
+            _check_count("num_envs", num_envs, 4096),
             _options_json(options),
         )
         self.num_envs = int(num_envs)

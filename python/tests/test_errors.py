@@ -13,6 +13,7 @@ import swarmnav
     ({"preset": 0}, TypeError, "preset must be a str"),
     ({"swimmers": 0}, ValueError, "swimmers must be between 1 and 64, got 0"),
     ({"swimmers": 65}, ValueError, "swimmers must be between 1 and 64, got 65"),
+    ({"swimmers": 2**70}, ValueError, "swimmers must be between 1 and 64"),
     ({"swimmers": "4"}, TypeError, "swimmers must be an int"),
     ({"swimmers": True}, TypeError, "swimmers must be an int"),
     ({"sped": 1.0, "colour": 2}, ValueError, "unknown options colour, sped; the options are"),

@@ -75,5 +75,7 @@ def test_vector_env_bad_input():
         vec.reset(seed=[1, 2, 3])
     with pytest.raises(ValueError, match="num_envs"):
         swarmnav.make_vec("env-0", 0)
+    with pytest.raises(ValueError, match="num_envs must be between 1 and 4096"):
+        swarmnav.make_vec("env-0", 2**64)
     with pytest.raises(TypeError, match="num_envs"):
         swarmnav.make_vec("env-0", 2.5)
