@@ -49,10 +49,12 @@ pub enum Command {
     Export(ExportArgs),
     /// Train and evaluate every cell of the paper's Table 1 and write results/.
     Table(Box<TableArgs>),
-    /// Draw one evaluation episode of a run (trajectories, absorbed swimmers, theta_m).
+    /// Draw one evaluation episode of a run (trajectories, absorbed swimmers, theta_m), or animate it.
     Render(RenderArgs),
     /// Evaluate policies and the baseline across levels of each world effect and all together.
     Robustness(RobustnessArgs),
+    /// Draw one run's learning curves (return, episode length, losses, entropy).
+    Plot(PlotArgs),
 }
 
 /// `trainer robustness`.
@@ -120,6 +122,17 @@ impl RobustnessArgs {
     }
 }
 
+/// `trainer plot`.
+#[derive(Debug, Clone, Args)]
+pub struct PlotArgs {
+    /// Run directory (holds episodes.csv and metrics.csv).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Output picture: .png, or .svg.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
 /// `trainer table`.
 #[derive(Debug, Clone, Args)]
 #[command(allow_negative_numbers = true, args_override_self = true)]
@@ -146,6 +159,14 @@ pub struct TableArgs {
     /// A second sweep's output folder (our own settings) whose results fill the "best" columns.
     #[arg(long, value_name = "DIR")]
     pub best_from: Option<PathBuf>,
+    /// Train nothing: write a Slurm job-array script to FILE, one array task per run of the
+    /// sweep (each `trainer table ... --cell K`); merge afterwards with --report-only.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["report_only", "cell"])]
+    pub sbatch: Option<PathBuf>,
+    /// Run only run K of the sweep (0-based: cells in table order, seeds within each), as a
+    /// Slurm array task does: trains or resumes it and records its result, writes no table.
+    #[arg(long, value_name = "K", conflicts_with = "report_only")]
+    pub cell: Option<usize>,
     /// The options of every run (`trainer train`'s, e.g. `--encoding ego` or `--shaping 0.1`).
     #[command(flatten)]
     pub run: RunOptions,
@@ -153,13 +174,21 @@ pub struct TableArgs {
 
 /// `trainer render`.
 #[derive(Debug, Clone, Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["run", "policy"])))]
 pub struct RenderArgs {
     /// Run directory (holds checkpoint.bin).
     #[arg(long)]
-    pub run: PathBuf,
-    /// Output picture: .png, or .svg.
+    pub run: Option<PathBuf>,
+    /// A policy compiled into the controller crate instead of a run, by name (e.g.
+    /// env_2_omc_n25_rpo_ego_s1): its preset, encoding and reference target half-width.
+    #[arg(long, value_name = "NAME")]
+    pub policy: Option<String>,
+    /// Output picture: .png, .svg, or .gif (an animation of the episode).
     #[arg(long)]
     pub out: PathBuf,
+    /// Picture format [default: from the --out file name].
+    #[arg(long, value_enum)]
+    pub format: Option<crate::commands::render::Format>,
     /// Evaluation episode index k (its reset seed follows `eval`'s scheme).
     #[arg(long, default_value_t = 0)]
     pub episode: u32,
@@ -258,6 +287,16 @@ impl TableArgs {
             .into_iter()
             .chain(extra)
             .collect();
+        // The sweep as given, for the array tasks of --sbatch: everything but the options
+        // that say what this invocation does.
+        let sweep = given(
+            matches,
+            &Self::augment_args(ClapCommand::new("table")),
+            |id| !["sbatch", "cell", "report_only", "jobs"].contains(&id),
+        )
+        .into_iter()
+        .flat_map(|(flag, values)| std::iter::once(flag).chain(values))
+        .collect();
         TableOptions {
             seeds: self.seeds,
             jobs: self
@@ -270,6 +309,9 @@ impl TableArgs {
             best_from: self.best_from,
             options: self.run,
             extra,
+            sbatch: self.sbatch,
+            cell: self.cell,
+            sweep,
         }
     }
 }

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{CommandFactory, FromArgMatches};
 use trainer::cli::{Cli, Command};
-use trainer::commands::{eval, export, render, robustness, simulate, table, train};
+use trainer::commands::{curves, eval, export, render, robustness, simulate, table, train};
 
 fn run() -> Result<()> {
     let matches = Cli::command().get_matches();
@@ -62,8 +62,17 @@ fn run() -> Result<()> {
             let md = robustness::robustness(&a.options(&sub("robustness")))?;
             emit(&format!("{md}\nwrote {}/robustness.{{csv,md}}, robustness_all_in.png, robustness_steps.png\n", out.display()))
         }
+        Some(Command::Plot(a)) => {
+            let text = curves::plot_run(&a.run, &a.out)?;
+            emit(&format!("{text}\n"))
+        }
         Some(Command::Render(a)) => {
-            let text = render::render(&a.run, &a.out, a.episode, a.seed)?;
+            let source = match (a.run, a.policy) {
+                (Some(run), _) => render::Source::Run(run),
+                (None, Some(name)) => render::Source::Policy(name),
+                (None, None) => anyhow::bail!("render needs --run DIR or --policy NAME"),
+            };
+            let text = render::render(&source, &a.out, a.episode, a.seed, a.format)?;
             emit(&format!("{text}\n"))
         }
     }
