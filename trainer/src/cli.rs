@@ -12,6 +12,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{ArgMatches, Args, Command as ClapCommand, Parser, Subcommand};
 
+use crate::commands::speed::SpeedOptions;
 use crate::commands::table::TableOptions;
 use crate::commands::train::{Start, TrainJob};
 use crate::rundir::config::{RunOptions, RunSpec};
@@ -49,6 +50,9 @@ pub enum Command {
     Table(Box<TableArgs>),
     /// Draw one evaluation episode of a run (trajectories, absorbed swimmers, theta_m).
     Render(RenderArgs),
+    /// Fastest delivery: steps to deliver every swimmer under the lower bound, a planner,
+    /// the baseline and the policies, on the same episodes; writes results/speed/.
+    Speed(Box<SpeedOptions>),
 }
 
 /// `trainer table`.

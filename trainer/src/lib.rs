@@ -8,12 +8,13 @@
 //! ```text
 //! cli                       the command line: argv in, values out (the only module that sees argv)
 //!  └ commands/              train (the loop, with its progress bar), eval, export, render,
-//!     │                     simulate, table (the Table 1 sweep), plots
+//!     │                     simulate, table (the Table 1 sweep), plots, speed (fastest delivery)
 //!     └ rundir/             a run on disk: config (RunConfig built from a RunSpec), checkpoint,
 //!        │                  container (the file format), metrics (CSV rows), atomic writes
 //!        └ algo/            PPO/RPO: config (cleanRL's Args), trainer (one iteration, top to
 //!           │               bottom), rollout, gae, update (losses, hand-derived gradients),
 //!           │               nn, kernels, optim (Adam), policy (the actor in the controller's layout)
+//!           │  plan         the planning reference (search over theta_m on copies of the state)
 //!           └ env/          the vector environment with gymnasium's wrappers, normalisation,
 //!              │            and the environment options (presets, encodings, physics, target)
 //!              └ sim, controller (crates)
@@ -30,4 +31,5 @@ pub mod algo;
 pub mod cli;
 pub mod commands;
 pub mod env;
+pub mod plan;
 pub mod rundir;

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{CommandFactory, FromArgMatches};
 use trainer::cli::{Cli, Command};
-use trainer::commands::{eval, export, render, simulate, table, train};
+use trainer::commands::{eval, export, render, simulate, speed, table, train};
 
 fn run() -> Result<()> {
     let matches = Cli::command().get_matches();
@@ -55,6 +55,10 @@ fn run() -> Result<()> {
         }
         Some(Command::Table(a)) => {
             let md = table::table(&a.options(&sub("table")))?;
+            emit(&format!("wrote {}\n", md.display()))
+        }
+        Some(Command::Speed(a)) => {
+            let md = speed::speed(&a)?;
             emit(&format!("wrote {}\n", md.display()))
         }
         Some(Command::Render(a)) => {

@@ -6,5 +6,6 @@ pub mod export;
 pub mod plots;
 pub mod render;
 pub mod simulate;
+pub mod speed;
 pub mod table;
 pub mod train;

@@ -1,0 +1,364 @@
+//! A planning reference for fastest delivery: a controller that knows the model
+//! exactly and searches over `theta_m` on copies of the simulator's state, and the
+//! lower bound no controller can beat.
+//!
+//! # Why
+//!
+//! A learned policy and the classical baseline can only be called fast or slow against
+//! something. The lower bound ([`lower_bound`]) says what physics allows at best: every
+//! swimmer moves exactly `v dt` per step, so none can be absorbed before
+//! `(|p_i - c| - r) / (v dt)` steps. The planner says what a controller with full
+//! knowledge of the model reaches within a bounded search per step; the gap between the
+//! two is what the single global control costs (hydrodynamic coupling turns the swimmers
+//! that touch by up to 90 degrees, so they cannot all head straight in at once).
+//!
+//! # The search (lookahead rollout)
+//!
+//! At every control step, from the true state:
+//!
+//! 1. candidates: the baseline's angle `a_b` ([`controller::Baseline`]: the nearest free
+//!    swimmer straight in), a fan `a_b + k * fan_step` for `k = -fan..=fan`, and for the
+//!    `straight_in` free swimmers farthest from the target the angle that sends each
+//!    straight in, `bearing_i + rho_i pi/2`;
+//! 2. each candidate is held for `hold` steps on a copy of the state, then the baseline
+//!    steers the copy for up to `horizon` more steps (by default to the episode's end);
+//!    the baseline's angle is also tried held for one step only, which is exactly the
+//!    baseline's own continuation;
+//! 3. the candidate's cost is the steps the copy took plus, when swimmers are still
+//!    free at the horizon, the terminal cost `max_i d_i + sum_weight * mean_i d_i` over
+//!    the free swimmers, `d_i = max(0, |p_i - c| - r) / (v dt)` (the max term is the
+//!    lower bound of what is left); a copy that leaves the 200 um range costs
+//!    [`OUT_OF_RANGE_COST`];
+//! 4. the first step of the cheapest candidate is applied (the baseline's on ties), and
+//!    the search starts again at the next step.
+//!
+//! This is the rollout algorithm of approximate dynamic programming with the baseline
+//! as base policy: with the horizon reaching the episode's end a candidate's cost is
+//! exactly what it would take, and the baseline's own continuation is always among the
+//! candidates. Holding a candidate for several steps lets the search compare sustained
+//! turns, which one-step deviations (quickly undone by the baseline) cannot show.
+//!
+//! Variants compared on tuning episodes (evaluation seed 7, not the reported seed 1;
+//! `cargo run --release -p trainer --example plan_tune -- env-2 16 20`), env-2, 16
+//! swimmers, 20 episodes, mean steps (baseline 169.2, lower bound 74.2): horizon 20
+//! with the terminal cost 348 (40% all-in), horizon 60: 160 (95%), horizon 120: 143,
+//! to the end (500): 143; held 3 steps 127, 5 steps 125 (the default), 8 steps 127,
+//! 12 steps 176 (85% all-in); a wider fan (6 x 0.15 rad) 124, a narrower one (2 x 0.3)
+//! 142, 12 straight-in candidates 123, none 128; also rolling out under a
+//! farthest-first rule ([`PlannerConfig::farthest_base`]) 143 against 143 at 4.8 times
+//! the cost. env-2-omc, 25 swimmers, 10 episodes: baseline 234, planner 181.
+//!
+//! # Cost
+//!
+//! At most `(2 fan + 2 + straight_in) * (hold + horizon)` simulator steps and as many
+//! baseline calls per control step ([`PlannerConfig::max_sim_steps`]; 8,585 with the
+//! defaults, 16 swimmers about 13 ms); rollouts stop when the copy's episode ends, so
+//! the mean is far lower (about 1,300 with 16 swimmers, 1,900 with 25: 1-4 ms of one
+//! core). `trainer speed` measures and reports both.
+
+use core::f32::consts::FRAC_PI_2;
+
+use clap::Args;
+use controller::Baseline;
+use serde::{Deserialize, Serialize};
+use sim::{Params, SimError, State};
+
+use crate::env::options::finite_f32;
+
+/// The cost of a candidate whose copy ran out of range (terminated with swimmers
+/// left): larger than any finishing time.
+pub const OUT_OF_RANGE_COST: f64 = 1.0e9;
+
+/// The planner's search, each setting with its default.
+#[derive(Debug, Clone, Copy, PartialEq, Args, Serialize, Deserialize)]
+#[command(next_help_heading = "Planner")]
+pub struct PlannerConfig {
+    /// Steps the baseline steers each candidate's copy after the candidate (0: stop
+    /// after the candidate itself).
+    #[arg(long, default_value_t = PlannerConfig::DEFAULT.horizon)]
+    pub horizon: u32,
+    /// Steps each candidate angle is held before the baseline takes over (at least 1).
+    #[arg(long, default_value_t = PlannerConfig::DEFAULT.hold)]
+    pub hold: u32,
+    /// Fan half-size: candidates a_b + k * fan_step for k = -fan..=fan.
+    #[arg(long, default_value_t = PlannerConfig::DEFAULT.fan)]
+    pub fan: u32,
+    /// Angle between neighbouring fan candidates (rad).
+    #[arg(long, value_parser = finite_f32, default_value_t = PlannerConfig::DEFAULT.fan_step)]
+    pub fan_step: f32,
+    /// Straight-in candidates: for this many of the free swimmers farthest from the
+    /// target, the angle that sends each straight in.
+    #[arg(long, default_value_t = PlannerConfig::DEFAULT.straight_in)]
+    pub straight_in: usize,
+    /// Weight of the mean remaining distance in the terminal cost (beside the max).
+    #[arg(long, value_parser = finite_f32, default_value_t = PlannerConfig::DEFAULT.sum_weight)]
+    pub sum_weight: f32,
+    /// Also roll every candidate out under the farthest-first rule (the farthest free
+    /// swimmer straight in) and keep the cheaper of the two rollouts (doubles the cost).
+    #[arg(long, action = clap::ArgAction::Set, default_value_t = PlannerConfig::DEFAULT.farthest_base)]
+    pub farthest_base: bool,
+}
+
+impl PlannerConfig {
+    /// The defaults (chosen on evaluation seeds other than the reported ones).
+    pub const DEFAULT: PlannerConfig = PlannerConfig {
+        horizon: 500,
+        hold: 5,
+        fan: 4,
+        fan_step: 0.2,
+        straight_in: 6,
+        sum_weight: 0.25,
+        farthest_base: false,
+    };
+
+    /// Checks every field; the error names the option.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.hold == 0 {
+            return Err("--hold must be at least 1".into());
+        }
+        if !(self.fan_step.is_finite() && self.fan_step > 0.0) {
+            return Err(format!(
+                "--fan-step must be positive, got {}",
+                self.fan_step
+            ));
+        }
+        if !(self.sum_weight.is_finite() && self.sum_weight >= 0.0) {
+            return Err(format!(
+                "--sum-weight must be non-negative, got {}",
+                self.sum_weight
+            ));
+        }
+        if self.fan > 64 || self.straight_in > sim::MAX_SWIMMERS {
+            return Err(format!(
+                "--fan must be at most 64 and --straight-in at most {}",
+                sim::MAX_SWIMMERS
+            ));
+        }
+        if self.horizon > 10_000 {
+            return Err(format!(
+                "--horizon must be at most 10000, got {}",
+                self.horizon
+            ));
+        }
+        Ok(())
+    }
+
+    /// Candidates per control step, at most.
+    pub fn max_candidates(&self) -> usize {
+        2 * self.fan as usize + 2 + self.straight_in
+    }
+
+    /// Simulator steps per control step, at most.
+    pub fn max_sim_steps(&self) -> u64 {
+        let bases = if self.farthest_base { 2 } else { 1 };
+        bases * self.max_candidates() as u64 * (self.hold as u64 + self.horizon as u64)
+    }
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        PlannerConfig::DEFAULT
+    }
+}
+
+/// `ceil(max_i (|p_i - c| - r) / (v dt))` over the free swimmers of `state`: no
+/// controller delivers every swimmer in fewer steps (each moves exactly `v dt` per
+/// step). 0 when every swimmer is in.
+///
+/// ```
+/// use sim::{Params, State, Target};
+/// let s = State::new(&[0.0, 0.0], &[0.0, -3.0], &[0.0; 2], Target { x: 10.0, y: 0.0, r: 2.0 }).unwrap();
+/// // The farther swimmer is sqrt(109) - 2 = 8.44 um out: 9 steps of 1 um.
+/// assert_eq!(trainer::plan::lower_bound(&s, &Params::default()), 9);
+/// ```
+pub fn lower_bound(state: &State, params: &Params) -> u32 {
+    let step = params.speed as f64 * params.dt as f64;
+    let t = state.target;
+    let far = state
+        .x()
+        .iter()
+        .zip(state.y())
+        .zip(state.absorbed())
+        .filter(|(_, &a)| !a)
+        .map(|((&x, &y), _)| {
+            let d = (x as f64 - t.x as f64).hypot(y as f64 - t.y as f64) - t.r as f64;
+            d.max(0.0)
+        })
+        .fold(0.0f64, f64::max);
+    // A swimmer on the rim is in after one more step at most; one strictly inside
+    // would be absorbed already.
+    (far / step).ceil() as u32
+}
+
+/// The planner (see the [module docs](self)).
+#[derive(Debug, Clone, Copy)]
+pub struct Planner {
+    config: PlannerConfig,
+    params: Params,
+    baseline: Baseline,
+}
+
+impl Planner {
+    /// A planner for the physics `params`.
+    pub fn new(config: PlannerConfig, params: Params) -> Result<Planner, String> {
+        config.validate()?;
+        params.validate().map_err(|e| format!("bad physics: {e}"))?;
+        Ok(Planner {
+            config,
+            params,
+            baseline: Baseline::from_params(&params),
+        })
+    }
+
+    /// The search's settings.
+    pub fn config(&self) -> &PlannerConfig {
+        &self.config
+    }
+
+    /// The field angle to apply in `state` (rad, in `(-pi, pi]`), and the simulator
+    /// steps the search took.
+    pub fn plan(&self, state: &State) -> Result<(f32, u64), SimError> {
+        let a_b = self.baseline.act_view(&state.view()).theta_m;
+        // (angle, steps held). First the baseline itself (held one step, then the
+        // baseline again: its own continuation), so that ties keep its choice.
+        let hold = self.config.hold;
+        let mut candidates: Vec<(f32, u32)> = Vec::with_capacity(self.config.max_candidates());
+        candidates.push((a_b, 1));
+        if hold > 1 {
+            candidates.push((a_b, hold));
+        }
+        let fan = self.config.fan as i32;
+        for k in (-fan..=fan).filter(|&k| k != 0) {
+            candidates.push((
+                sim::angle::wrap(a_b + k as f32 * self.config.fan_step),
+                hold,
+            ));
+        }
+        candidates.extend(self.straight_in(state).into_iter().map(|a| (a, hold)));
+        let mut best = (f64::INFINITY, a_b);
+        let mut sim_steps = 0u64;
+        for &(a, hold) in &candidates {
+            let (mut cost, steps) = self.cost(state, a, hold, false)?;
+            sim_steps += steps;
+            if self.config.farthest_base {
+                let (c, steps) = self.cost(state, a, hold, true)?;
+                sim_steps += steps;
+                cost = cost.min(c);
+            }
+            // Strictly cheaper only: the baseline's angle, first, wins ties.
+            if cost < best.0 {
+                best = (cost, a);
+            }
+        }
+        Ok((best.1, sim_steps))
+    }
+
+    /// The farthest-first rule: the angle that sends the free swimmer farthest from
+    /// the target straight in (0 when none is free).
+    fn farthest_first(&self, state: &State) -> f32 {
+        let t = state.target;
+        let far = state
+            .x()
+            .iter()
+            .zip(state.y())
+            .zip(state.absorbed())
+            .enumerate()
+            .filter(|(_, (_, &a))| !a)
+            .map(|(i, ((&x, &y), _))| ((x - t.x) * (x - t.x) + (y - t.y) * (y - t.y), i))
+            .fold(None, |best: Option<(f32, usize)>, c| match best {
+                Some(b) if b.0 >= c.0 => Some(b),
+                _ => Some(c),
+            });
+        far.map_or(0.0, |(_, i)| self.straight_in_angle(state, i))
+    }
+
+    /// The angle that sends swimmer `i` straight at the target centre:
+    /// `bearing_i + rho_i pi/2`.
+    fn straight_in_angle(&self, state: &State, i: usize) -> f32 {
+        let t = state.target;
+        let (x, y) = (state.x()[i], state.y()[i]);
+        let rho = sim::rho_i(
+            state.x(),
+            state.y(),
+            i,
+            self.params.hyd_coeff,
+            self.params.rho_cap,
+        );
+        sim::angle::wrap(libm::atan2f(t.y - y, t.x - x) + rho * FRAC_PI_2)
+    }
+
+    /// The angles that send each of the `straight_in` free swimmers farthest from the
+    /// target straight at its centre.
+    fn straight_in(&self, state: &State) -> Vec<f32> {
+        let t = state.target;
+        let mut free: Vec<(f32, usize)> = state
+            .x()
+            .iter()
+            .zip(state.y())
+            .zip(state.absorbed())
+            .enumerate()
+            .filter(|(_, (_, &a))| !a)
+            .map(|(i, ((&x, &y), _))| ((x - t.x) * (x - t.x) + (y - t.y) * (y - t.y), i))
+            .collect();
+        free.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        free.iter()
+            .take(self.config.straight_in)
+            .map(|&(_, i)| self.straight_in_angle(state, i))
+            .collect()
+    }
+
+    /// Cost of applying `a` in `state` (see the module docs) and the steps simulated.
+    fn cost(
+        &self,
+        state: &State,
+        a: f32,
+        hold: u32,
+        farthest: bool,
+    ) -> Result<(f64, u64), SimError> {
+        let mut s = state.clone();
+        let start = s.steps;
+        let mut taken = 0u64;
+        let mut out_of_range = false;
+        for k in 0..(hold + self.config.horizon) {
+            let theta = if k < hold {
+                a
+            } else if farthest {
+                self.farthest_first(&s)
+            } else {
+                self.baseline.act_view(&s.view()).theta_m
+            };
+            let r = s.step(&self.params, theta)?;
+            taken += 1;
+            if r.terminated || r.truncated {
+                // Terminated with swimmers left: the swarm's mean went out of range.
+                out_of_range = r.terminated && s.absorbed_count() < s.len();
+                break;
+            }
+        }
+        let elapsed = (s.steps - start) as f64;
+        let free = s.absorbed().iter().filter(|&&x| !x).count();
+        if free == 0 {
+            return Ok((elapsed, taken));
+        }
+        if out_of_range {
+            return Ok((OUT_OF_RANGE_COST, taken));
+        }
+        let step = self.params.speed as f64 * self.params.dt as f64;
+        let t = s.target;
+        let (mut max, mut sum) = (0.0f64, 0.0f64);
+        for ((&x, &y), _) in s
+            .x()
+            .iter()
+            .zip(s.y())
+            .zip(s.absorbed())
+            .filter(|(_, &a)| !a)
+        {
+            let d =
+                ((x as f64 - t.x as f64).hypot(y as f64 - t.y as f64) - t.r as f64).max(0.0) / step;
+            max = max.max(d);
+            sum += d;
+        }
+        let mean = sum / free as f64;
+        Ok((elapsed + max + self.config.sum_weight as f64 * mean, taken))
+    }
+}
