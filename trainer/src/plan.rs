@@ -362,3 +362,89 @@ impl Planner {
         Ok((elapsed + max + self.config.sum_weight as f64 * mean, taken))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use controller::rollout;
+    use sim::{EnvConfig, Preset, SwarmEnv};
+
+    #[test]
+    fn bad_settings_are_errors() {
+        let p = Params::default();
+        let d = PlannerConfig::DEFAULT;
+        assert!(Planner::new(PlannerConfig { hold: 0, ..d }, p).is_err());
+        assert!(Planner::new(
+            PlannerConfig {
+                fan_step: f32::NAN,
+                ..d
+            },
+            p
+        )
+        .is_err());
+        assert!(Planner::new(
+            PlannerConfig {
+                sum_weight: -1.0,
+                ..d
+            },
+            p
+        )
+        .is_err());
+        assert!(Planner::new(
+            PlannerConfig {
+                horizon: 20_000,
+                ..d
+            },
+            p
+        )
+        .is_err());
+        let bad = Params {
+            speed: -1.0,
+            ..Params::default()
+        };
+        assert!(Planner::new(d, bad).is_err());
+        assert_eq!(d.max_candidates(), 16);
+        assert_eq!(d.max_sim_steps(), 16 * 505);
+    }
+
+    #[test]
+    fn the_planner_is_never_slower_than_the_bound_and_beats_the_baseline_here() {
+        let env = EnvConfig::preset(Preset::Env0, 9);
+        let planner = Planner::new(PlannerConfig::DEFAULT, env.params).unwrap();
+        let mut e = SwarmEnv::new(env).unwrap();
+        e.reset(Some(5)).unwrap();
+        let bound = lower_bound(e.state(), &env.params);
+        let mut max_steps = 0;
+        loop {
+            let (a, n) = planner.plan(e.state()).unwrap();
+            assert!(n <= PlannerConfig::DEFAULT.max_sim_steps());
+            max_steps = max_steps.max(n);
+            let r = e.step_state(a).unwrap();
+            if r.terminated || r.truncated {
+                break;
+            }
+        }
+        let planned = e.state().steps;
+        assert_eq!(e.state().absorbed_count(), 9);
+        let base = rollout(&Baseline::from_params(&env.params), &mut e, 5, &mut []).unwrap();
+        assert!(
+            bound <= planned && planned < base.steps,
+            "{bound} {planned} {}",
+            base.steps
+        );
+        assert!(max_steps > 0);
+    }
+
+    #[test]
+    fn lower_bound_is_zero_when_all_are_in() {
+        let t = sim::Target {
+            x: 1.0,
+            y: 0.0,
+            r: 0.9,
+        };
+        let mut s = State::new(&[0.0], &[0.0], &[0.0], t).unwrap();
+        assert_eq!(lower_bound(&s, &Params::default()), 1);
+        s.step(&Params::default(), 0.0).unwrap();
+        assert_eq!(lower_bound(&s, &Params::default()), 0);
+    }
+}
