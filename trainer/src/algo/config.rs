@@ -321,6 +321,9 @@ pub struct TrainConfig {
     /// Coefficient of the distance-based reward shaping (0 = the paper's reward only);
     /// see [`crate::env::vecenv::VecEnv::with_shaping`].
     pub shaping: f32,
+    /// Cost subtracted from the learner's reward every step (0 = the paper's reward);
+    /// see [`crate::env::vecenv::VecEnv::with_step_cost`].
+    pub step_cost: f32,
 }
 
 impl TrainConfig {
@@ -333,6 +336,7 @@ impl TrainConfig {
             env: EnvConfig::preset(preset, swimmers),
             curriculum: preset.curriculum_for(swimmers),
             shaping: 0.0,
+            step_cost: 0.0,
         }
     }
 }

@@ -283,6 +283,11 @@ pub struct EnvOptions {
     /// swimmers to the target disc. Episodic returns stay swimmers absorbed.
     #[arg(long, value_parser = finite_f32, default_value_t = 0.0, help_heading = "Environment")]
     pub shaping: f32,
+    /// Per-step cost c (0 = the paper's reward): the learner's reward is reduced by c every
+    /// step until the episode ends, so a faster delivery earns more (ours, issue 13).
+    /// Episodic returns stay swimmers absorbed.
+    #[arg(long, value_parser = finite_f32, default_value_t = 0.0, help_heading = "Environment")]
+    pub step_cost: f32,
     /// Physical constants.
     #[command(flatten)]
     pub physics: PhysicsOptions,
@@ -327,6 +332,12 @@ pub fn env_config(
         return Err(invalid(
             "--shaping",
             format!("must be non-negative, got {}", options.shaping),
+        ));
+    }
+    if options.step_cost.is_nan() || options.step_cost < 0.0 {
+        return Err(invalid(
+            "--step-cost",
+            format!("must be non-negative, got {}", options.step_cost),
         ));
     }
     if let Some(e) = options.encoding {

@@ -59,6 +59,8 @@ pub struct VecEnv {
     obs_len: usize,
     /// Coefficient of the distance-based shaping term (0: none).
     shaping: f32,
+    /// Cost subtracted from the learner's reward every step (0: none).
+    step_cost: f32,
     /// Shaping potential of each environment's current state.
     potential: Vec<f32>,
     #[serde(skip)]
@@ -111,6 +113,7 @@ impl VecEnv {
             episodes_finished: 0,
             obs_len,
             shaping: 0.0,
+            step_cost: 0.0,
             potential: vec![0.0; num_envs],
             raw: vec![0.0; obs_len],
         })
@@ -133,6 +136,24 @@ impl VecEnv {
             });
         }
         self.shaping = c;
+        Ok(self)
+    }
+
+    /// Subtracts `c` from the reward the learner sees at every step (not from the
+    /// recorded episodic return), so that an episode that delivers the same swimmers
+    /// sooner earns more: the time-aware reward of issue 13. `c = 0` is the paper's
+    /// reward. The cost stops with the episode, whichever way it ends; running out of
+    /// range forfeits the swimmers not yet in, so for `c` below one swimmer per
+    /// remaining step fleeing does not pay.
+    pub fn with_step_cost(mut self, c: f32) -> Result<Self, SimError> {
+        if !(c.is_finite() && c >= 0.0) {
+            return Err(SimError::BadParameter {
+                name: "step_cost",
+                value: c,
+                why: "must be finite and non-negative",
+            });
+        }
+        self.step_cost = c;
         Ok(self)
     }
 
@@ -232,6 +253,9 @@ impl VecEnv {
                 learner_reward += (self.shaping * (next - self.potential[i])) as f64;
                 self.potential[i] = next;
             }
+            if self.step_cost > 0.0 {
+                learner_reward -= self.step_cost as f64;
+            }
             self.episode_return[i] += r.reward as f32;
             self.episode_length[i] += 1;
             self.observe_normalized(i, obs)?;
@@ -330,5 +354,33 @@ mod tests {
         }
         assert_eq!(hw(&v), c.half_width(1));
         assert!(VecEnv::new(EnvConfig::preset(Preset::Env0, 4), 1, 0.99, Some(c)).is_err());
+    }
+
+    #[test]
+    fn step_cost_lowers_the_learners_reward_only() {
+        let cfg = EnvConfig::preset(Preset::Env0, 4);
+        let run = |c: f32| {
+            let mut v = VecEnv::new(cfg, 1, 0.99, None)
+                .unwrap()
+                .with_step_cost(c)
+                .unwrap();
+            let mut obs = vec![0.0; v.obs_len()];
+            v.reset(1, &mut obs).unwrap();
+            let mut out = [StepOutcome {
+                reward: 0.0,
+                done: false,
+            }];
+            // Away from the target: no swimmer is absorbed in these steps.
+            v.step(&[-2.0], &mut obs, &mut out, |_| {}).unwrap();
+            (out[0].reward, v.episode_return[0])
+        };
+        assert_eq!(run(0.0), (0.0, 0.0));
+        let (reward, ret) = run(0.05);
+        assert!(reward < 0.0, "{reward}");
+        assert_eq!(ret, 0.0);
+        assert!(VecEnv::new(cfg, 1, 0.99, None)
+            .unwrap()
+            .with_step_cost(-1.0)
+            .is_err());
     }
 }

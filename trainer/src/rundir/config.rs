@@ -137,6 +137,7 @@ impl RunConfig {
             env,
             curriculum,
             shaping: options.env.shaping,
+            step_cost: options.env.step_cost,
         };
         // The trainer's own checks (hyperparameter ranges, a fixed target over a swimmer).
         Trainer::new(train.clone())?;

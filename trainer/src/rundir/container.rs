@@ -32,8 +32,8 @@ pub const MAGIC: [u8; 8] = *b"SWNVCKPT";
 /// a serialized type changes shape.
 ///
 /// 4: `num_envs` became optional (`--num-envs` unset: the preset's), and the run's
-/// preset an enum.
-pub const FORMAT_VERSION: u32 = 4;
+/// preset an enum. 5: the run's `step_cost` (`--step-cost`).
+pub const FORMAT_VERSION: u32 = 5;
 
 const HEADER: usize = 24;
 
