@@ -51,10 +51,10 @@
 //! # Cost
 //!
 //! At most `(2 fan + 2 + straight_in) * (hold + horizon)` simulator steps and as many
-//! baseline calls per control step ([`PlannerConfig::max_sim_steps`]; 8,585 with the
-//! defaults, 16 swimmers about 13 ms); rollouts stop when the copy's episode ends, so
-//! the mean is far lower (about 1,300 with 16 swimmers, 1,900 with 25: 1-4 ms of one
-//! core). `trainer speed` measures and reports both.
+//! baseline calls per control step ([`PlannerConfig::max_sim_steps`]: 8,080 with the
+//! defaults); rollouts stop when the copy's episode ends, so the mean is far lower
+//! (about 1,300 over the speed table's episodes, 2-3 ms of wall time per control step
+//! on a loaded 2-core machine). `trainer speed` measures and reports both.
 
 use core::f32::consts::FRAC_PI_2;
 

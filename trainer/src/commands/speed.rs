@@ -588,11 +588,12 @@ fn write_outputs(
          curriculum's final half-width). Steps: the mean over the episodes of the steps until every \
          swimmer is in; an episode that does not deliver every swimmer counts with its length (500 when \
          truncated); all-in: the share of episodes with every swimmer in. lower bound: \
-         ceil(max_i (|p_i - c| - r) / (v dt)) at reset. planner: one-step lookahead over at most {} \
-         candidate angles (the baseline's, a fan of +-{} x {} rad around it, the straight-in angles of \
-         the {} free swimmers farthest out), each held {} step(s) and then steered by the baseline for \
-         up to {} steps, scored by steps taken + max remaining distance / (v dt) + {} x mean remaining \
-         distance / (v dt). paper: the preset's own settings, seed 1; best: `--encoding ego`, seed 1 \
+         ceil(max_i (|p_i - c| - r) / (v dt)) at reset. planner: at every step, at most {} \
+         candidates (the baseline's angle, a fan of +-{} x {} rad around it, the straight-in angles of \
+         the {} free swimmers farthest out), each held {} step(s) on a copy of the state (the baseline's \
+         angle also held 1 step) and then steered by the baseline for up to {} steps, scored by the \
+         steps taken, plus max remaining distance / (v dt) + {} x mean remaining distance / (v dt) if \
+         swimmers remain; the first step of the cheapest is applied (`trainer/src/plan.rs`). paper: the preset's own settings, seed 1; best: `--encoding ego`, seed 1 \
          (RPO for env-2-omc, PPO otherwise). Per-episode figures: `episodes.csv`.\n",
         opts.out.display(),
         opts.only.as_ref().map(|o| format!(" --only {o}")).unwrap_or_default(),
