@@ -13,6 +13,7 @@ use anyhow::{bail, Result};
 use clap::{ArgMatches, Args, Command as ClapCommand, Parser, Subcommand};
 
 use crate::commands::robustness::{RobustnessOptions, Subject};
+use crate::commands::speed::SpeedOptions;
 use crate::commands::table::TableOptions;
 use crate::commands::train::{Start, TrainJob};
 use crate::env::options::PresetName;
@@ -55,6 +56,9 @@ pub enum Command {
     Robustness(RobustnessArgs),
     /// Draw one run's learning curves (return, episode length, losses, entropy).
     Plot(PlotArgs),
+    /// Fastest delivery: steps to deliver every swimmer under the lower bound, a planner,
+    /// the baseline and the policies, on the same episodes; writes results/speed/.
+    Speed(Box<SpeedOptions>),
 }
 
 /// `trainer robustness`.

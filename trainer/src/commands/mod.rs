@@ -9,5 +9,6 @@ pub mod plots;
 pub mod render;
 pub mod robustness;
 pub mod simulate;
+pub mod speed;
 pub mod table;
 pub mod train;
