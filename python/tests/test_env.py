@@ -33,7 +33,9 @@ def test_check_env_on_every_preset(preset):
 
 def test_every_preset_every_size_has_the_encodings_length():
     lengths = {"full": lambda n: 3 * n + 3, "positions": lambda n: 2 * n + 3,
-               "mean": lambda n: 6, "mean-free": lambda n: 6, "full-bearing": lambda n: 3 * n + 4}
+               "mean": lambda n: 6, "mean-free": lambda n: 6, "full-bearing": lambda n: 3 * n + 4,
+               "relative": lambda n: 3 * n + 1, "ego": lambda n: 3 * n + 1,
+               "ego-rays": lambda n: 3 * n + 1 + 8}
     for preset in swarmnav.PRESETS:
         for n in (1, 4, 9, 25):
             env = swarmnav.make(preset, swimmers=n)
