@@ -144,9 +144,14 @@ before=$(md5sum slurm/runs/*/checkpoint.bin)
 # --- Compare, timing aside --------------------------------------------------------
 # runs.csv: every column but the last (train_seconds). table1.md: the header paragraph
 # (jobs, training and wall time) and the last column of each row (train time per run).
-strip_csv() { cut -d, -f1-11 "$1"; }
+# The column is found by name in the header: runs.csv gains columns as the sweep learns
+# new figures, and train_seconds stays the last.
+header=$(head -n 1 local/runs.csv)
+col=$(tr , '\n' <<<"$header" | grep -n -x train_seconds | cut -d: -f1)
+[ -n "$col" ] || fail "runs.csv has no train_seconds column: $header"
+[ "$col" -eq "$(tr , '\n' <<<"$header" | wc -l)" ] || fail "train_seconds is not runs.csv's last column: $header"
+strip_csv() { cut -d, -f1-$((col - 1)) "$1"; }
 strip_md() { grep -v '^Produced by' "$1" | sed -E 's/\| [0-9.]+ s \|$/|/'; }
-[ "$(head -n 1 local/runs.csv | cut -d, -f12)" = train_seconds ] || fail "runs.csv's 12th column is not train_seconds"
 [ "$(wc -l <local/runs.csv)" -eq 5 ] || fail "local runs.csv has $(($(wc -l <local/runs.csv) - 1)) runs, not 4"
 diff <(strip_csv local/runs.csv) <(strip_csv slurm/runs.csv) >&2 || fail "runs.csv differs between the local and the Slurm sweep"
 diff <(strip_md local/table1.md) <(strip_md slurm/table1.md) >&2 || fail "table1.md differs between the local and the Slurm sweep"
