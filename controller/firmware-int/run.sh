@@ -38,7 +38,11 @@ for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
     for policy in env_2_omc_n16_rpo_s1_int8 env_2_omc_n25_rpo_ego_s1_int8; do
         bin=target/$target/release/swarmnav-firmware-int
         echo "== $policy on the Cortex-$(core $target) ($target, qemu $(machine $target)): host-vs-firmware check"
-        build $target $policy "" || { status=1; continue; }
+        # The M0 board has 16 KiB of RAM: too little for sim's SwarmEnv (the world's
+        # camera frames alone are ~7 KiB), so its image checks the recorded cases only
+        # and the M3 image replays the reference episode.
+        case $target in thumbv6m*) check_features=no-episode ;; *) check_features="" ;; esac
+        build $target $policy "$check_features" || { status=1; continue; }
         qemu $target "$bin" || { echo "run.sh: firmware check FAILED for $policy on $target" >&2; status=1; }
         # The check image runs sim's whole episode loop on the MCU too.
         ../scripts/check-no-panic.sh "$bin" llvm-nm-22 swarmnav_firmware_int::act || status=1

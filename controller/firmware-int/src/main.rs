@@ -324,6 +324,7 @@ fn check(what: &str, k: usize, a: controller::quant::QAction, theta: i32, status
 #[cfg(not(feature = "footprint"))]
 #[entry]
 fn main() -> ! {
+    #[cfg(not(feature = "no-episode"))]
     use controller::sim::{EnvConfig, Preset, SwarmEnv};
     let mut failures = 0u32;
     let p = &policy::POLICY;
@@ -353,12 +354,26 @@ fn main() -> ! {
         failures += u32::from(!check("short", k, p.act_fixed(&short), 0, want));
     }
 
-    // The reference episode, entirely on the MCU.
+    // The reference episode, entirely on the MCU (not on the 16 KiB-RAM M0 board:
+    // `SwarmEnv` with the realistic world's camera frames does not fit there).
+    #[cfg(not(feature = "no-episode"))]
     let meta = &policy::META;
+    #[cfg(not(feature = "no-episode"))]
     let r = &meta.reference;
+    #[cfg(not(feature = "no-episode"))]
     let preset = Preset::from_name(meta.preset).unwrap_or(Preset::Env2Omc);
+    #[cfg(not(feature = "no-episode"))]
     let mut config = EnvConfig::preset(preset, p.swimmers);
-    config.encoding = p.encoding;
+    #[cfg(not(feature = "no-episode"))]
+    {
+        config.encoding = p.encoding;
+    }
+    #[cfg(feature = "no-episode")]
+    let same = {
+        print("reference rollout: not on this board (RAM)\n");
+        true
+    };
+    #[cfg(not(feature = "no-episode"))]
     let same = match SwarmEnv::new(config) {
         Ok(mut env) => {
             if let Some(w) = r.target_half_width {
