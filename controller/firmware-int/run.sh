@@ -72,7 +72,7 @@ for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
                 name = $4; for (i = 5; i <= NF; i++) name = name " " $i
                 size = $2 + 0
                 if (name ~ /quant::policies::.*::POLICY/) w += size
-                else if (name ~ /swarmnav_firmware_int::(print|exit|footprint|__cortex_m_rt_main)|^Reset$|^main$|DefaultPreInit|HardFault|__INTERRUPTS|__EXCEPTIONS|from_utf8|div_rem|__udivsi3|__aeabi_uidiv|cortex_m_semihosting|cortex_m::peripheral|memclr|memset/) h += size
+                else if (name ~ /swarmnav_firmware_int::(harness::|footprint|__cortex_m_rt_main)|^Reset$|^main$|DefaultPreInit|HardFault|__INTERRUPTS|__EXCEPTIONS|from_utf8|div_rem|__udivsi3|__aeabi_uidiv|cortex_m_semihosting|cortex_m::peripheral|memclr|memset/) h += size
                 else c += size
             }
             END { printf "%d %d %d", w, h, c }')

@@ -62,7 +62,7 @@ for n in 16 25; do
             name = $4; for (i = 5; i <= NF; i++) name = name " " $i
             size = $2 + 0
             if (name ~ /policy::POLICY/) w += size
-            else if (name ~ /swarmnav_firmware::(print|exit|__cortex_m_rt_main)|^Reset$|^main$|DefaultPreInit|HardFault|__INTERRUPTS|__EXCEPTIONS|from_utf8|u64_div_rem|__udivmoddi4|__aeabi_uldivmod|cortex_m_semihosting|cortex_m::peripheral/) h += size
+            else if (name ~ /swarmnav_firmware::(harness::|__cortex_m_rt_main)|^Reset$|^main$|DefaultPreInit|HardFault|__INTERRUPTS|__EXCEPTIONS|from_utf8|u64_div_rem|__udivmoddi4|__aeabi_uldivmod|cortex_m_semihosting|cortex_m::peripheral/) h += size
             else c += size
         }
         END { printf "%d %d %d", w, h, c }')

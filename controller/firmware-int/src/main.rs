@@ -20,7 +20,6 @@
 #![no_main]
 
 use cortex_m_rt::entry;
-use cortex_m_semihosting::hio;
 
 #[allow(dead_code, unused_imports)]
 mod policy {
@@ -32,95 +31,16 @@ mod cases {
     include!(concat!(env!("OUT_DIR"), "/cases.rs"));
 }
 
-const PAINT: u32 = 0x5AA5_C33C;
 /// Bytes painted below the stack pointer (the M0 board has 16 KiB of RAM).
 const PAINT_BYTES: usize = 8 * 1024;
-/// Gap left under main's frame before painting starts.
-const GAP: usize = 64;
 
-fn print(s: &str) {
-    if let Ok(mut out) = hio::hstdout() {
-        let _ = out.write_all(s.as_bytes());
-    }
-}
-
-/// Decimal output of a `u32` (no 64-bit division routine in the image).
-fn print_u32(mut v: u32) {
-    let mut buf = [0u8; 10];
-    let mut len = 0;
-    for slot in buf.iter_mut().rev() {
-        *slot = b'0' + (v % 10) as u8;
-        v /= 10;
-        len += 1;
-        if v == 0 {
-            break;
-        }
-    }
-    let digits = buf.get(buf.len().saturating_sub(len)..).unwrap_or(&[]);
-    if let Ok(s) = core::str::from_utf8(digits) {
-        print(s);
-    }
-}
-
-fn print_i32(v: i32) {
-    if v < 0 {
-        print("-");
-    }
-    print_u32(v.unsigned_abs());
-}
-
+/// Output, exit and stack painting, shared with the M4F image.
+#[allow(dead_code)]
+#[path = "../../firmware/src/harness.rs"]
+mod harness;
+use harness::{exit, paint, print, print_i32, print_u32, used};
 #[cfg(not(feature = "footprint"))]
-fn print_hex(v: u64) {
-    let mut buf = [0u8; 16];
-    for (k, b) in buf.iter_mut().enumerate() {
-        let nib = (v >> ((15 - k as u32) * 4)) as u8 & 0xf;
-        *b = if nib < 10 {
-            b'0' + nib
-        } else {
-            b'a' + nib - 10
-        };
-    }
-    print("0x");
-    if let Ok(s) = core::str::from_utf8(&buf) {
-        print(s);
-    }
-}
-
-/// Ends qemu with `code` (semihosting SYS_EXIT_EXTENDED).
-fn exit(code: u32) -> ! {
-    let block = [0x20026usize, code as usize];
-    // SAFETY: semihosting call 0x20 with its two-word parameter block.
-    unsafe {
-        cortex_m_semihosting::syscall(0x20, &block);
-    }
-    loop {
-        cortex_m::asm::nop();
-    }
-}
-
-/// Fills the `PAINT_BYTES` below `sp - GAP` with `PAINT`.
-#[inline(always)]
-fn paint(sp: usize) -> usize {
-    let bottom = sp - GAP - PAINT_BYTES;
-    let mut p = bottom;
-    while p < sp - GAP {
-        // SAFETY: RAM below the live stack, unused until the measured call.
-        unsafe { core::ptr::write_volatile(p as *mut u32, PAINT) };
-        p += 4;
-    }
-    bottom
-}
-
-/// Bytes of stack below `sp` touched since `paint`.
-#[inline(always)]
-fn used(sp: usize, bottom: usize) -> usize {
-    let mut p = bottom;
-    // SAFETY: reads the painted region.
-    while p < sp - GAP && unsafe { core::ptr::read_volatile(p as *const u32) } == PAINT {
-        p += 4;
-    }
-    sp - p
-}
+use harness::print_hex;
 
 /// The deployment call, never inlined (its whole frame is measured).
 #[cfg(not(any(feature = "float", feature = "encoder")))]

@@ -15,7 +15,6 @@
 #![no_main]
 
 use cortex_m_rt::entry;
-use cortex_m_semihosting::hio;
 
 use controller::sim::Target;
 #[cfg(not(feature = "footprint"))]
@@ -35,86 +34,12 @@ mod cases {
     include!(concat!(env!("OUT_DIR"), "/cases.rs"));
 }
 
-const PAINT: u32 = 0x5AA5_C33C;
-/// Bytes painted below the current stack pointer.
+/// Bytes painted below the current stack pointer (see `harness`).
 const PAINT_BYTES: usize = 16 * 1024;
-/// Gap left under main's frame before painting starts.
-const GAP: usize = 64;
 
-fn print(s: &str) {
-    if let Ok(mut out) = hio::hstdout() {
-        let _ = out.write_all(s.as_bytes());
-    }
-}
-
-fn print_u64(mut v: u64) {
-    let mut buf = [0u8; 20];
-    let mut len = 0;
-    for slot in buf.iter_mut().rev() {
-        *slot = b'0' + (v % 10) as u8;
-        v /= 10;
-        len += 1;
-        if v == 0 {
-            break;
-        }
-    }
-    let digits = buf.get(buf.len().saturating_sub(len)..).unwrap_or(&[]);
-    if let Ok(s) = core::str::from_utf8(digits) {
-        print(s);
-    }
-}
-
-fn print_hex(v: u64) {
-    let mut buf = [0u8; 16];
-    for (k, b) in buf.iter_mut().enumerate() {
-        let nib = (v >> ((15 - k as u32) * 4)) as u8 & 0xf;
-        *b = if nib < 10 {
-            b'0' + nib
-        } else {
-            b'a' + nib - 10
-        };
-    }
-    print("0x");
-    if let Ok(s) = core::str::from_utf8(&buf) {
-        print(s);
-    }
-}
-
-/// Ends qemu with `code` (semihosting SYS_EXIT_EXTENDED).
-fn exit(code: u32) -> ! {
-    let block = [0x20026usize, code as usize];
-    // SAFETY: semihosting call 0x20 with its two-word parameter block.
-    unsafe {
-        cortex_m_semihosting::syscall(0x20, &block);
-    }
-    loop {
-        cortex_m::asm::nop();
-    }
-}
-
-/// Fills the `PAINT_BYTES` below `sp - GAP` with `PAINT`.
-#[inline(always)]
-fn paint(sp: usize) -> usize {
-    let bottom = sp - GAP - PAINT_BYTES;
-    let mut p = bottom;
-    while p < sp - GAP {
-        // SAFETY: RAM below the live stack, unused until the measured call.
-        unsafe { core::ptr::write_volatile(p as *mut u32, PAINT) };
-        p += 4;
-    }
-    bottom
-}
-
-/// Bytes of stack below `sp` touched since `paint`.
-#[inline(always)]
-fn used(sp: usize, bottom: usize) -> usize {
-    let mut p = bottom;
-    // SAFETY: reads the painted region.
-    while p < sp - GAP && unsafe { core::ptr::read_volatile(p as *const u32) } == PAINT {
-        p += 4;
-    }
-    sp - p
-}
+#[allow(dead_code)]
+mod harness;
+use harness::{exit, paint, print, print_hex, print_u32, used};
 
 #[cfg(not(feature = "footprint"))]
 fn state(
@@ -161,15 +86,15 @@ fn check(what: &str, k: usize, a: Action, bits: u32, status: u8) -> bool {
         print("MISMATCH ");
         print(what);
         print(" case ");
-        print_u64(k as u64);
+        print_u32(k as u32);
         print(": got ");
         print_hex(a.theta_m.to_bits() as u64);
         print(" status ");
-        print_u64(a.status as u64);
+        print_u32(a.status as u32);
         print(", host ");
         print_hex(bits as u64);
         print(" status ");
-        print_u64(status as u64);
+        print_u32(status as u32);
         print("\n");
     }
     ok
@@ -238,11 +163,11 @@ fn main() -> ! {
     print("footprint: theta_m bits ");
     print_hex(u64::from(a.theta_m.to_bits()));
     print(", status ");
-    print_u64(a.status as u64);
+    print_u32(a.status as u32);
     print(", peak stack of act ");
-    print_u64(stack as u64);
+    print_u32(stack as u32);
     print(" B (policy + fallback), systick ticks per act ");
-    print_u64(u64::from(ticks.unwrap_or(0)));
+    print_u32(ticks.unwrap_or(0));
     print("\n");
     exit(u32::from(!a.is_ok()))
 }
@@ -338,9 +263,9 @@ fn main() -> ! {
                         && b.digest == cases::BASELINE_ROLLOUT_DIGEST
                         && b.steps == cases::BASELINE_ROLLOUT_STEPS;
                     print("reference rollout: ");
-                    print_u64(r.steps as u64);
+                    print_u32(r.steps as u32);
                     print(" steps, ");
-                    print_u64(r.absorbed as u64);
+                    print_u32(r.absorbed as u32);
                     print(" absorbed, digest ");
                     print_hex(r.digest);
                     print(if same {
@@ -358,20 +283,20 @@ fn main() -> ! {
     failures += u32::from(!rollouts_ok);
 
     print("swimmers ");
-    print_u64(cases::N as u64);
+    print_u32(cases::N as u32);
     print(", cases ");
-    print_u64(cases::K as u64);
+    print_u32(cases::K as u32);
     print(", peak stack: policy act ");
-    print_u64(policy_stack as u64);
+    print_u32(policy_stack as u32);
     print(" B, baseline act ");
-    print_u64(baseline_stack as u64);
+    print_u32(baseline_stack as u32);
     print(" B\n");
     if failures == 0 {
         print("firmware: all theta_m bits match the host\n");
         exit(0);
     }
     print("firmware: ");
-    print_u64(failures as u64);
+    print_u32(failures as u32);
     print(" mismatches\n");
     exit(1)
 }
