@@ -39,8 +39,6 @@ const PAINT_BYTES: usize = 8 * 1024;
 #[path = "../../firmware/src/harness.rs"]
 mod harness;
 use harness::{exit, paint, print, print_i32, print_u32, used};
-#[cfg(not(feature = "footprint"))]
-use harness::print_hex;
 
 /// The deployment call, never inlined (its whole frame is measured).
 #[cfg(not(any(feature = "float", feature = "encoder")))]
@@ -311,7 +309,7 @@ fn main() -> ! {
                     print(" steps, ");
                     print_u32(got.absorbed);
                     print(" absorbed, digest ");
-                    print_hex(got.digest);
+                    harness::print_hex(got.digest);
                     print(if same {
                         " (matches host)\n"
                     } else {
