@@ -232,7 +232,6 @@ impl State {
 
         let step_len = params.speed * params.dt;
         let theta_hyd = theta_m - FRAC_PI_2;
-        let target = self.target;
         // Every move is computed before any is stored, so a swarm pushed out of
         // f32's range (positions or angles near f32::MAX) is an error that
         // leaves the state untouched instead of a state holding inf or NaN.
@@ -256,6 +255,16 @@ impl State {
                 return Err(SimError::OutOfRange { index: i });
             }
         }
+        Ok(self.commit(&moved, params))
+    }
+
+    /// Stores the moves computed for one step (`moved[i]` is swimmer `i`'s new
+    /// `(x, y, phi)`; absorbed swimmers keep their place), absorbs every swimmer
+    /// that lands in the target, counts the step and reports the end flags. Both
+    /// step paths (this file's ideal one and the realistic world's) end here.
+    #[inline]
+    pub(crate) fn commit(&mut self, moved: &[(f32, f32, f32)], params: &Params) -> StepResult {
+        let target = self.target;
         let mut reward = 0u32;
         let rows = self
             .x
@@ -263,7 +272,7 @@ impl State {
             .zip(self.y.iter_mut())
             .zip(self.phi.iter_mut());
         for (((x, y), phi), (absorbed, &(nx, ny, nphi))) in
-            rows.zip(self.absorbed.iter_mut().zip(&moved))
+            rows.zip(self.absorbed.iter_mut().zip(moved))
         {
             if *absorbed {
                 continue;
@@ -276,11 +285,11 @@ impl State {
         }
         self.steps = self.steps.saturating_add(1);
         let (terminated, truncated) = self.end_flags(params);
-        Ok(StepResult {
+        StepResult {
             reward,
             terminated,
             truncated,
-        })
+        }
     }
 
     /// `(terminated, truncated)` for the current state.

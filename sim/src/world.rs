@@ -879,7 +879,6 @@ pub(crate) fn step_world_with(
     let sigma_t = libm::sqrtf(2.0 * dt * now.translational_diffusion);
     let (drift_x, drift_y) = (now.drift.0 * dt, now.drift.1 * dt);
     let drifts = now.drift != (0.0, 0.0);
-    let target = state.target;
     // Every normal of the step in one batch, in the order they are used.
     let per = usize::from(sigma_r > 0.0) + 2 * usize::from(sigma_t > 0.0);
     let free = state.absorbed().iter().filter(|&&a| !a).count();
@@ -922,24 +921,5 @@ pub(crate) fn step_world_with(
             return Err(SimError::OutOfRange { index: i });
         }
     }
-    let mut reward = 0u32;
-    let (x, y, phi, absorbed) = state.columns_mut();
-    let rows = x.iter_mut().zip(y.iter_mut()).zip(phi.iter_mut());
-    for (((x, y), phi), (absorbed, &(nx, ny, nphi))) in rows.zip(absorbed.iter_mut().zip(&moved)) {
-        if *absorbed {
-            continue;
-        }
-        (*x, *y, *phi) = (nx, ny, nphi);
-        if target.contains(nx, ny) {
-            *absorbed = true;
-            reward += 1;
-        }
-    }
-    state.steps = state.steps.saturating_add(1);
-    let (terminated, truncated) = state.end_flags(params);
-    Ok(StepResult {
-        reward,
-        terminated,
-        truncated,
-    })
+    Ok(state.commit(&moved, params))
 }
