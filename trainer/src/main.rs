@@ -5,7 +5,9 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{CommandFactory, FromArgMatches};
 use trainer::cli::{Cli, Command};
-use trainer::commands::{curves, eval, export, render, robustness, simulate, speed, table, train};
+use trainer::commands::{
+    bench, curves, eval, export, render, robustness, simulate, speed, table, train,
+};
 
 fn run() -> Result<()> {
     let matches = Cli::command().get_matches();
@@ -66,6 +68,7 @@ fn run() -> Result<()> {
             let text = curves::plot_run(&a.run, &a.out)?;
             emit(&format!("{text}\n"))
         }
+        Some(Command::Bench(a)) => emit(&bench::bench(&a.options())?),
         Some(Command::Speed(a)) => {
             let md = speed::speed(&a)?;
             emit(&format!("wrote {}\n", md.display()))
