@@ -31,6 +31,63 @@ pub enum TargetRule {
     },
 }
 
+/// How a random target's centre is drawn from its bound `w` (the rule's
+/// `half_width`, or the curriculum's `d(e)`), around the swarm's mean initial
+/// position (the origin). The radius is drawn after the centre in every case.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum TargetSampling {
+    /// Per axis: `x_t, y_t ~ U(-w, w)` each, a square of half-width `w` (SPEC,
+    /// the paper's "within a 100um distance ... along both x and y coordinate axes").
+    #[default]
+    Square,
+    /// Uniform over the disc of radius `w`: distance `w * sqrt(u)`, `u ~ U(0, 1)`,
+    /// then direction `~ U(-pi, pi)` (the paper's "within a 100um radius").
+    Disc,
+    /// Distance and direction each uniform: `d ~ U(0, w)`, then direction
+    /// `~ U(-pi, pi)`; near targets are more likely than on the disc.
+    Distance,
+}
+
+impl TargetSampling {
+    /// Every rule, the default first.
+    pub const ALL: [TargetSampling; 3] = [
+        TargetSampling::Square,
+        TargetSampling::Disc,
+        TargetSampling::Distance,
+    ];
+
+    /// The name as the trainer's command line spells it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            TargetSampling::Square => "square",
+            TargetSampling::Disc => "disc",
+            TargetSampling::Distance => "distance",
+        }
+    }
+
+    /// A centre drawn by this rule with bound `w`.
+    fn centre(self, rng: &mut EpisodeRng, w: f32) -> (f32, f32) {
+        match self {
+            TargetSampling::Square => {
+                let x = rng::uniform(rng, -w, w);
+                (x, rng::uniform(rng, -w, w))
+            }
+            TargetSampling::Disc | TargetSampling::Distance => {
+                let u = rng::uniform(rng, 0.0, 1.0);
+                let d = if self == TargetSampling::Disc {
+                    w * libm::sqrtf(u)
+                } else {
+                    w * u
+                };
+                let (s, c) = libm::sincosf(rng::uniform(rng, -PI, PI));
+                (d * c, d * s)
+            }
+        }
+    }
+}
+
 impl TargetRule {
     /// The paper's fixed target `(10.56, 41.63, 9.36)`.
     pub const PAPER_FIXED: TargetRule = TargetRule::Fixed(Target {
@@ -378,6 +435,10 @@ pub struct EnvConfig {
     /// none: the paper's open space, on exactly the paper's code path.
     #[cfg_attr(feature = "serde", serde(default))]
     pub map: Option<Map>,
+    /// How a random target's centre is drawn (open space only; a map draws its
+    /// own); default per axis, SPEC's reading.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub target_sampling: TargetSampling,
 }
 
 impl EnvConfig {
@@ -407,6 +468,7 @@ impl EnvConfig {
             target,
             world: preset.world(),
             map,
+            target_sampling: TargetSampling::Square,
         }
     }
 
@@ -573,7 +635,14 @@ impl SwarmEnv {
                 r_max,
             } => match (&cfg.map, &self.reach) {
                 (Some(map), Some(reach)) => crate::maps::draw_target(map, reach, &mut rng, &state)?,
-                _ => draw_target(&mut rng, &state, half_width, r_min, r_max)?,
+                _ => draw_target(
+                    &mut rng,
+                    &state,
+                    cfg.target_sampling,
+                    half_width,
+                    r_min,
+                    r_max,
+                )?,
             },
         };
         // A grid state always encodes (it has swimmers and equal-length columns),
@@ -717,13 +786,13 @@ fn half_width_ok(d: f32) -> bool {
 fn draw_target(
     rng: &mut EpisodeRng,
     state: &State,
+    sampling: TargetSampling,
     half_width: f32,
     r_min: f32,
     r_max: f32,
 ) -> Result<Target, SimError> {
     for _ in 0..MAX_TARGET_DRAWS {
-        let x = rng::uniform(rng, -half_width, half_width);
-        let y = rng::uniform(rng, -half_width, half_width);
+        let (x, y) = sampling.centre(rng, half_width);
         let r = rng::uniform(rng, r_min, r_max);
         let t = Target { x, y, r };
         if !state
@@ -955,5 +1024,97 @@ mod tests {
             })
         ));
         assert!(env.set_target_half_width(50.0).is_ok());
+    }
+
+    extern crate std;
+
+    /// Centres of the first targets of `episodes` resets under `sampling` with bound
+    /// `w`: one swimmer (at the origin) and radius 0.01, so that a redraw (a target
+    /// over the swimmer) is rare enough not to bias the distribution.
+    fn centres(sampling: TargetSampling, w: f32, episodes: u64) -> std::vec::Vec<(f32, f32)> {
+        let mut cfg = EnvConfig::preset(Preset::Env2, 1);
+        cfg.target = TargetRule::Random {
+            half_width: w,
+            r_min: 0.01,
+            r_max: 0.01,
+        };
+        cfg.target_sampling = sampling;
+        let mut env = SwarmEnv::new(cfg).unwrap();
+        env.set_target_half_width(w).unwrap();
+        (0..episodes)
+            .map(|s| {
+                env.reset(Some(s)).unwrap();
+                (env.state().target.x, env.state().target.y)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn target_sampling_rules_draw_where_they_say() {
+        let n = 4000;
+        let w = 100.0;
+        use std::vec::Vec;
+        let dist =
+            |c: &[(f32, f32)]| -> Vec<f32> { c.iter().map(|&(x, y)| libm::hypotf(x, y)).collect() };
+        let mean = |v: &[f32]| v.iter().map(|&d| d as f64).sum::<f64>() / v.len() as f64;
+        // Square: inside the square, and some corners beyond the radius w.
+        let sq = centres(TargetSampling::Square, w, n);
+        assert!(sq.iter().all(|&(x, y)| x.abs() <= w && y.abs() <= w));
+        assert!(dist(&sq).iter().any(|&d| d > w * 1.2));
+        // Disc: within the radius; uniform over the area, so the mean distance is
+        // 2w/3 and a quarter of the centres lie within w/2. Standard error of the
+        // mean about 0.4 um for 4000 draws; the bounds are 5 of them.
+        let disc = dist(&centres(TargetSampling::Disc, w, n));
+        assert!(disc.iter().all(|&d| d <= w * (1.0 + 1e-6)));
+        assert!(
+            (mean(&disc) - 2.0 * w as f64 / 3.0).abs() < 2.0,
+            "{}",
+            mean(&disc)
+        );
+        let inner = disc.iter().filter(|&&d| d < w / 2.0).count() as f64 / n as f64;
+        assert!((inner - 0.25).abs() < 0.035, "{inner}");
+        // Distance: d ~ U(0, w): mean w/2, half within w/2.
+        let d = dist(&centres(TargetSampling::Distance, w, n));
+        assert!(d.iter().all(|&x| x <= w * (1.0 + 1e-6)));
+        assert!((mean(&d) - w as f64 / 2.0).abs() < 2.5, "{}", mean(&d));
+        let inner = d.iter().filter(|&&x| x < w / 2.0).count() as f64 / n as f64;
+        assert!((inner - 0.5).abs() < 0.04, "{inner}");
+        // Directions cover every quadrant about equally.
+        for c in [
+            centres(TargetSampling::Disc, w, n),
+            centres(TargetSampling::Distance, w, n),
+        ] {
+            for q in 0..4 {
+                let k = c
+                    .iter()
+                    .filter(|&&(x, y)| (x >= 0.0) == (q % 2 == 0) && (y >= 0.0) == (q < 2))
+                    .count() as f64;
+                assert!((k / n as f64 - 0.25).abs() < 0.035, "quadrant {q}: {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn square_sampling_is_the_default_and_the_old_draw() {
+        let cfg = EnvConfig::preset(Preset::Env2, 9);
+        assert_eq!(cfg.target_sampling, TargetSampling::Square);
+        // The centre is x then y, each U(-w, w) from the episode's stream after the
+        // orientations, exactly as before the option existed.
+        let mut env = SwarmEnv::new(cfg).unwrap();
+        env.reset(Some(7)).unwrap();
+        let mut rng = EpisodeRng::seed_from_u64(7);
+        for _ in 0..9 {
+            rng::uniform(&mut rng, -PI, PI);
+        }
+        let x = rng::uniform(&mut rng, -100.0, 100.0);
+        let y = rng::uniform(&mut rng, -100.0, 100.0);
+        let r = rng::uniform(&mut rng, 5.0, 20.0);
+        let t = env.state().target;
+        // The first draw may have been rejected (a swimmer inside); seed 7 is not.
+        assert_eq!((t.x, t.y, t.r), (x, y, r));
+        assert_eq!(
+            TargetSampling::ALL.map(TargetSampling::name),
+            ["square", "disc", "distance"]
+        );
     }
 }

@@ -67,7 +67,7 @@ pub mod rng;
 mod state;
 pub mod world;
 
-pub use env::{Curriculum, EnvConfig, Preset, Step, SwarmEnv, TargetRule};
+pub use env::{Curriculum, EnvConfig, Preset, Step, SwarmEnv, TargetRule, TargetSampling};
 pub use error::SimError;
 pub use maps::Map;
 pub use obs::Observation;
