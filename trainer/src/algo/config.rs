@@ -309,6 +309,22 @@ impl AlgoConfig {
     }
 }
 
+/// What of a policy's sampled action `a` (rad) reaches the swarm. Either way the
+/// log-probability is that of the unclipped sample, as in cleanRL, and the deployed
+/// controller clamps its mean action to `[-pi, pi]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionRange {
+    /// Clipped to the Box `[-pi, pi]`, as cleanRL's `ClipAction` wrapper does (SPEC): a
+    /// Gaussian's mass beyond `+-pi` all lands on `+-pi`, the field pointing along `-x`.
+    #[default]
+    Clip,
+    /// Wrapped into `(-pi, pi]`: the field angle is periodic, so a sample beyond `pi`
+    /// turns the swarm as the same direction does, and the policy's Gaussian can
+    /// straddle the jump at `+-pi`.
+    Wrap,
+}
+
 /// Everything that defines a training run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -324,6 +340,9 @@ pub struct TrainConfig {
     /// Cost subtracted from the learner's reward every step (0 = the paper's reward);
     /// see [`crate::env::vecenv::VecEnv::with_step_cost`].
     pub step_cost: f32,
+    /// What of a sampled action reaches the swarm (clipped, SPEC; or wrapped).
+    #[serde(default)]
+    pub action_range: ActionRange,
 }
 
 impl TrainConfig {
@@ -337,6 +356,7 @@ impl TrainConfig {
             curriculum: preset.curriculum_for(swimmers),
             shaping: 0.0,
             step_cost: 0.0,
+            action_range: ActionRange::Clip,
         }
     }
 }

@@ -91,7 +91,8 @@ impl Trainer {
         }
         let mut envs = VecEnv::new(config.env, ppo.num_envs(), ppo.gamma, config.curriculum)?
             .with_shaping(config.shaping)?
-            .with_step_cost(config.step_cost)?;
+            .with_step_cost(config.step_cost)?
+            .with_action_range(config.action_range);
         let obs_len = envs.obs_len();
         let mut rng = Pcg64::seed_from_u64(ppo.seed);
         // cleanRL builds the critic before the actor.

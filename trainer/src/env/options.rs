@@ -8,11 +8,14 @@
 //! world ([`sim::World`]) on any preset, fixed or drawn per episode. The same values
 //! configure `trainer train` and every run of `trainer table`.
 
+use crate::algo::config::ActionRange;
 use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 use sim::obs::Encoding;
 use sim::world::{Drift, Latency, Level};
-use sim::{Curriculum, EnvConfig, Params, Preset, SimError, Target, TargetRule, World};
+use sim::{
+    Curriculum, EnvConfig, Params, Preset, SimError, Target, TargetRule, TargetSampling, World,
+};
 
 /// Parses a finite `f32` (clap accepts `NaN` and `inf` otherwise).
 pub fn finite_f32(s: &str) -> Result<f32, String> {
@@ -300,6 +303,34 @@ pub struct TargetOptions {
     /// 25 swimmers and more; env-2-omc only].
     #[arg(long, value_parser = finite_f32)]
     pub t_d: Option<f32>,
+    /// Random target: how the centre is drawn from its bound (--half-width, or the
+    /// curriculum's d(e)) [default: square, per axis; random-target presets without a map].
+    #[arg(long, value_enum)]
+    #[serde(default)]
+    pub target_sampling: Option<TargetSamplingName>,
+}
+
+/// How a random target's centre is drawn ([`sim::TargetSampling`]) on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[value(rename_all = "kebab-case")]
+#[serde(rename_all = "kebab-case")]
+pub enum TargetSamplingName {
+    /// x_t, y_t ~ U(-w, w) each (SPEC; the paper's "along both x and y coordinate axes").
+    Square,
+    /// Uniform over the disc of radius w (the paper's "within a 100um radius").
+    Disc,
+    /// Distance ~ U(0, w) and direction ~ U(-pi, pi).
+    Distance,
+}
+
+impl From<TargetSamplingName> for TargetSampling {
+    fn from(t: TargetSamplingName) -> TargetSampling {
+        match t {
+            TargetSamplingName::Square => TargetSampling::Square,
+            TargetSamplingName::Disc => TargetSampling::Disc,
+            TargetSamplingName::Distance => TargetSampling::Distance,
+        }
+    }
 }
 
 /// Parses a world level: `V` (fixed) or `LO..HI` (drawn uniformly per episode), both
@@ -443,6 +474,11 @@ pub struct EnvOptions {
     /// Episodic returns stay swimmers absorbed.
     #[arg(long, value_parser = finite_f32, default_value_t = 0.0, help_heading = "Environment")]
     pub step_cost: f32,
+    /// What of a sampled action reaches the swarm: clip (to [-pi, pi], cleanRL's
+    /// ClipAction; SPEC) or wrap (into (-pi, pi], the angle being periodic).
+    #[arg(long, value_enum, default_value_t, help_heading = "Environment")]
+    #[serde(default)]
+    pub action_range: ActionRange,
     /// Physical constants.
     #[command(flatten)]
     pub physics: PhysicsOptions,
@@ -517,6 +553,7 @@ pub fn env_config(
                 ("--half-width", t.half_width),
                 ("--r-min", t.r_min),
                 ("--r-max", t.r_max),
+                ("--target-sampling", t.target_sampling.map(|_| 0.0)),
             ];
             if let Some((flag, _)) = random.iter().find(|(_, v)| v.is_some()) {
                 return Err(invalid(
@@ -560,6 +597,18 @@ pub fn env_config(
             }
             *r_min = t.r_min.unwrap_or(*r_min);
             *r_max = t.r_max.unwrap_or(*r_max);
+            if let Some(sampling) = t.target_sampling {
+                if env.map.is_some() {
+                    return Err(invalid(
+                        "--target-sampling",
+                        format!(
+                            "applies to open space; {} draws its targets in its map's target region",
+                            preset.name()
+                        ),
+                    ));
+                }
+                env.target_sampling = sampling.into();
+            }
             if *r_min <= 0.0 {
                 return Err(invalid("--r-min", format!("must be positive, got {r_min}")));
             }
@@ -697,5 +746,30 @@ mod tests {
         o.world.translational_diffusion = Some(Level::fixed(f32::MAX / 10.0));
         let e = env_config(Preset::Env0, 4, &o).unwrap_err().to_string();
         assert!(e.starts_with("--translational-diffusion: "), "{e}");
+    }
+
+    #[test]
+    fn target_sampling_applies_to_open_random_targets_only() {
+        let (env, _) = env_config(Preset::Env2, 16, &EnvOptions::default()).unwrap();
+        assert_eq!(env.target_sampling, TargetSampling::Square);
+        let mut o = EnvOptions::default();
+        o.target.target_sampling = Some(TargetSamplingName::Distance);
+        let (env, c) = env_config(Preset::Env2Omc, 25, &o).unwrap();
+        assert_eq!(env.target_sampling, TargetSampling::Distance);
+        assert!(c.is_some(), "the curriculum still sets the bound");
+        let e = env_config(Preset::Env0, 4, &o).unwrap_err().to_string();
+        assert!(
+            e.starts_with("--target-sampling applies to random-target presets"),
+            "{e}"
+        );
+        let e = env_config(Preset::Env4Bend, 4, &o).unwrap_err().to_string();
+        assert!(
+            e.starts_with("--target-sampling applies to open space"),
+            "{e}"
+        );
+        for t in TargetSamplingName::value_variants() {
+            let name = t.to_possible_value().unwrap().get_name().to_string();
+            assert_eq!(name, TargetSampling::from(*t).name());
+        }
     }
 }

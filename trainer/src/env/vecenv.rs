@@ -7,7 +7,8 @@
 //! environment keeps its own observation and reward statistics; this module does the same.
 //! The order of one step of environment `i` follows the wrapper stack:
 //!
-//! 1. the action is clipped to `[-pi, pi]`, turned into a field angle
+//! 1. the action is clipped to `[-pi, pi]` (or wrapped into `(-pi, pi]`, [`ActionRange`]),
+//!    turned into a field angle
 //!    ([`sim::obs::field_angle`]: itself, except for the `ego` encoding) and the swarm steps;
 //! 2. the raw reward (swimmers absorbed) is added to the episode's return and length;
 //! 3. the new observation updates the running statistics, then is normalised and clipped;
@@ -22,6 +23,7 @@ use core::f32::consts::PI;
 use serde::{Deserialize, Serialize};
 use sim::{Curriculum, EnvConfig, SimError, SwarmEnv, TargetRule};
 
+use crate::algo::config::ActionRange;
 use crate::env::normalize::{RewardScaler, RunningMeanStd};
 
 /// One finished episode, as gymnasium's `RecordEpisodeStatistics` reports it.
@@ -61,6 +63,8 @@ pub struct VecEnv {
     shaping: f32,
     /// Cost subtracted from the learner's reward every step (0: none).
     step_cost: f32,
+    /// What of each action reaches the swarm.
+    action_range: ActionRange,
     /// Shaping potential of each environment's current state.
     potential: Vec<f32>,
     #[serde(skip)]
@@ -114,6 +118,7 @@ impl VecEnv {
             obs_len,
             shaping: 0.0,
             step_cost: 0.0,
+            action_range: ActionRange::Clip,
             potential: vec![0.0; num_envs],
             raw: vec![0.0; obs_len],
         })
@@ -155,6 +160,12 @@ impl VecEnv {
         }
         self.step_cost = c;
         Ok(self)
+    }
+
+    /// Sets what of each action reaches the swarm (clipped by default).
+    pub fn with_action_range(mut self, range: ActionRange) -> Self {
+        self.action_range = range;
+        self
     }
 
     /// True when every per-environment vector has one entry per environment,
@@ -243,7 +254,10 @@ impl VecEnv {
         mut on_episode: impl FnMut(EpisodeRecord),
     ) -> Result<(), SimError> {
         for i in 0..self.envs.len() {
-            let a = actions[i].clamp(-PI, PI);
+            let a = match self.action_range {
+                ActionRange::Clip => actions[i].clamp(-PI, PI),
+                ActionRange::Wrap => sim::angle::wrap(actions[i]),
+            };
             let env = &self.envs[i];
             let theta_m = sim::obs::field_angle(env.config().encoding, &env.camera_view(), a);
             let r = self.envs[i].step_state(theta_m)?;
@@ -382,5 +396,45 @@ mod tests {
             .unwrap()
             .with_step_cost(-1.0)
             .is_err());
+    }
+
+    #[test]
+    fn action_range_clips_or_wraps_what_reaches_the_swarm() {
+        let cfg = EnvConfig::preset(Preset::Env0, 4);
+        // The swarm after one step of `action` through the wrapper, and after one step
+        // of the field angle `theta_m` straight into the simulator.
+        let wrapped = |range: ActionRange, action: f32| {
+            let mut v = VecEnv::new(cfg, 1, 0.99, None)
+                .unwrap()
+                .with_action_range(range);
+            let mut obs = vec![0.0; v.obs_len()];
+            v.reset(3, &mut obs).unwrap();
+            let mut out = [StepOutcome {
+                reward: 0.0,
+                done: false,
+            }];
+            v.step(&[action], &mut obs, &mut out, |_| {}).unwrap();
+            v.envs[0].state().clone()
+        };
+        let direct = |theta_m: f32| {
+            let mut e = SwarmEnv::new(cfg).unwrap();
+            e.reset(Some(3)).unwrap();
+            e.step(theta_m).unwrap();
+            e.state().clone()
+        };
+        // Inside the Box both readings pass the action as it is.
+        assert_eq!(wrapped(ActionRange::Clip, 1.25), direct(1.25));
+        assert_eq!(wrapped(ActionRange::Wrap, 1.25), direct(1.25));
+        // 4 rad: clipped it is pi (the field along -x); wrapped it is 4 - 2 pi.
+        assert_eq!(wrapped(ActionRange::Clip, 4.0), direct(PI));
+        let w = 4.0 - 2.0 * PI;
+        assert!((sim::angle::wrap(4.0) - w).abs() < 1e-6);
+        assert_eq!(
+            wrapped(ActionRange::Wrap, 4.0),
+            direct(sim::angle::wrap(4.0))
+        );
+        assert_ne!(wrapped(ActionRange::Wrap, 4.0), direct(PI));
+        assert_eq!(wrapped(ActionRange::Clip, -7.0), direct(-PI));
+        assert_eq!(ActionRange::default(), ActionRange::Clip);
     }
 }

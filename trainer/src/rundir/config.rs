@@ -138,6 +138,7 @@ impl RunConfig {
             curriculum,
             shaping: options.env.shaping,
             step_cost: options.env.step_cost,
+            action_range: options.env.action_range,
         };
         // The trainer's own checks (hyperparameter ranges, a fixed target over a swimmer).
         Trainer::new(train.clone())?;

@@ -32,8 +32,9 @@ pub const MAGIC: [u8; 8] = *b"SWNVCKPT";
 /// a serialized type changes shape.
 ///
 /// 4: `num_envs` became optional (`--num-envs` unset: the preset's), and the run's
-/// preset an enum. 5: the run's `step_cost` (`--step-cost`).
-pub const FORMAT_VERSION: u32 = 5;
+/// preset an enum. 5: the run's `step_cost` (`--step-cost`). 6: the environment's
+/// `target_sampling` (`--target-sampling`) and the run's `action_range` (`--action-range`).
+pub const FORMAT_VERSION: u32 = 6;
 
 const HEADER: usize = 24;
 
