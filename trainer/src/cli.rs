@@ -10,8 +10,9 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use clap::{ArgMatches, Args, Command as ClapCommand, Parser, Subcommand};
+use clap::{ArgMatches, Args, Command as ClapCommand, FromArgMatches, Parser, Subcommand};
 
+use crate::commands::paper_gap::PaperGapOptions;
 use crate::commands::robustness::{RobustnessOptions, Subject};
 use crate::commands::speed::SpeedOptions;
 use crate::commands::table::TableOptions;
@@ -59,6 +60,37 @@ pub enum Command {
     /// Fastest delivery: steps to deliver every swimmer under the lower bound, a planner,
     /// the baseline and the policies, on the same episodes; writes results/speed/.
     Speed(Box<SpeedOptions>),
+    /// The readings of the paper's setup SPEC did not adopt, on the random-target cells:
+    /// trains what is missing and writes <out>.md and <out>.csv.
+    PaperGap(PaperGapArgs),
+}
+
+/// `trainer paper-gap`.
+#[derive(Debug, Clone, Args)]
+pub struct PaperGapArgs {
+    /// Output: the runs in `<out>/runs/`, the report in `<out>.md` and `<out>.csv`.
+    #[arg(long, default_value = "results/paper_gap")]
+    pub out: PathBuf,
+    /// Only the hypotheses whose name contains this text (e.g. "spec" or "envs").
+    #[arg(long)]
+    pub only: Option<String>,
+    /// Train nothing: write the report from the runs already finished.
+    #[arg(long)]
+    pub report_only: bool,
+}
+
+impl PaperGapArgs {
+    /// The sweep as a value: every hypothesis starts from the run options' defaults.
+    pub fn options(self) -> Result<PaperGapOptions> {
+        let defaults = RunOptions::augment_args(ClapCommand::new("options"))
+            .try_get_matches_from(["options"])?;
+        Ok(PaperGapOptions {
+            out: self.out,
+            base: RunOptions::from_arg_matches(&defaults)?,
+            only: self.only,
+            report_only: self.report_only,
+        })
+    }
 }
 
 /// `trainer robustness`.

@@ -5,7 +5,9 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{CommandFactory, FromArgMatches};
 use trainer::cli::{Cli, Command};
-use trainer::commands::{curves, eval, export, render, robustness, simulate, speed, table, train};
+use trainer::commands::{
+    curves, eval, export, paper_gap, render, robustness, simulate, speed, table, train,
+};
 
 fn run() -> Result<()> {
     let matches = Cli::command().get_matches();
@@ -65,6 +67,10 @@ fn run() -> Result<()> {
         Some(Command::Plot(a)) => {
             let text = curves::plot_run(&a.run, &a.out)?;
             emit(&format!("{text}\n"))
+        }
+        Some(Command::PaperGap(a)) => {
+            let md = paper_gap::paper_gap(&a.options()?)?;
+            emit(&format!("wrote {}\n", md.display()))
         }
         Some(Command::Speed(a)) => {
             let md = speed::speed(&a)?;

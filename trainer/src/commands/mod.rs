@@ -5,6 +5,7 @@ pub mod animation;
 pub mod curves;
 pub mod eval;
 pub mod export;
+pub mod paper_gap;
 pub mod plots;
 pub mod render;
 pub mod robustness;

@@ -327,7 +327,7 @@ fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<(RunResult, bo
 
 /// The sweep's runs in order, `(index into cells, seed)`: cell by cell in table order, the
 /// seeds within each. Run `K` of this list is what `--cell K` trains.
-fn sweep_runs(cells: &[Cell], opts: &TableOptions) -> Vec<(usize, u64)> {
+pub(crate) fn sweep_runs(cells: &[Cell], opts: &TableOptions) -> Vec<(usize, u64)> {
     (0..cells.len())
         .flat_map(|c| seeds(opts).map(move |s| (c, s)))
         .collect()
@@ -398,15 +398,28 @@ fn seeds(opts: &TableOptions) -> std::ops::Range<u64> {
     first..first.saturating_add(opts.seeds)
 }
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
+pub(crate) fn mean_std(v: &[f64]) -> (f64, f64) {
     let n = v.len().max(1) as f64;
     let m = v.iter().sum::<f64>() / n;
     let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
     (m, var.sqrt())
 }
 
-/// Runs the sweep and writes every output. Returns the path of `table1.md`.
-pub fn table(opts: &TableOptions) -> Result<PathBuf> {
+/// What [`train_all`] hands back: the finished runs by `(index into cells, seed)`, and
+/// the runs that failed, in the same order.
+pub(crate) struct SweepOutcome {
+    /// The finished runs.
+    pub results: BTreeMap<(usize, u64), RunResult>,
+    /// One line per failed run (`<run>: <error>`).
+    pub errors: Vec<String>,
+    /// Wall time of every invocation that trained, added up (s).
+    pub wall_seconds: f64,
+}
+
+/// Checks the sweep's counts, creates its folder and checks (and, unless `--report-only`,
+/// records) its settings: a folder holds one sweep's settings, so that runs of other
+/// settings are never mixed into one table.
+pub(crate) fn open_sweep(opts: &TableOptions) -> Result<SweepSettings> {
     if opts.seeds == 0 {
         bail!("--seeds must be at least 1");
     }
@@ -420,7 +433,7 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
     let steps = opts.options.hyper.ppo.total_timesteps;
-    let mut settings = SweepSettings {
+    let settings = SweepSettings {
         seeds: opts.seeds,
         steps,
         extra: opts.extra.clone(),
@@ -442,6 +455,12 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
             serde_json::to_string_pretty(&settings)?.as_bytes(),
         )?;
     }
+    Ok(settings)
+}
+
+/// Runs the sweep and writes every output. Returns the path of `table1.md`.
+pub fn table(opts: &TableOptions) -> Result<PathBuf> {
+    let settings = open_sweep(opts)?;
     if let Some(b) = &opts.best_from {
         if !b.join("settings.json").exists() {
             bail!(
@@ -487,6 +506,42 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
         );
         return Ok(opts.out.join("runs").join(&r.run));
     }
+    let SweepOutcome {
+        results,
+        errors,
+        wall_seconds: wall,
+    } = train_all(opts, &cells, &jobs, settings)?;
+    if opts.report_only && results.is_empty() {
+        // Redrawing from nothing would overwrite a table with empty rows.
+        bail!(
+            "--report-only: no finished run under {} (the run directories are not in the \
+             repository; rerun the sweep without --report-only to rebuild them); nothing written",
+            opts.out.join("runs").display()
+        );
+    }
+    let md = write_outputs(opts, &cells, &results, wall)?;
+    if !errors.is_empty() && !opts.report_only {
+        bail!(
+            "{} run(s) failed (the table shows the rest):\n{}",
+            errors.len(),
+            errors.join("\n")
+        );
+    }
+    Ok(md)
+}
+
+/// Trains (or reuses) the runs `jobs` (`(index into cells, seed)`) of the sweep opened
+/// by [`open_sweep`] on `opts.jobs` threads, with a progress bar, and adds this
+/// invocation's wall time to the settings if it trained anything. With `--report-only`
+/// nothing is trained and unfinished runs are skipped. A failed run is reported, not
+/// fatal: the others go on.
+pub(crate) fn train_all(
+    opts: &TableOptions,
+    cells: &[Cell],
+    jobs: &[(usize, u64)],
+    mut settings: SweepSettings,
+) -> Result<SweepOutcome> {
+    let settings_path = opts.out.join("settings.json");
     let start = Instant::now();
     let bar = ProgressBar::new(jobs.len() as u64);
     bar.set_style(
@@ -509,7 +564,7 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
     // Keyed like the results, so that the report lists failures in the table's order.
     let errors: Mutex<BTreeMap<(usize, u64), String>> = Mutex::new(BTreeMap::new());
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(opts.jobs.min(jobs.len()))
+        .num_threads(opts.jobs.min(jobs.len()).max(1))
         .thread_name(|i| format!("table-{i}"))
         .build()
         .context("cannot start the sweep's threads")?;
@@ -559,33 +614,17 @@ pub fn table(opts: &TableOptions) -> Result<PathBuf> {
             serde_json::to_string_pretty(&settings)?.as_bytes(),
         )?;
     }
-    let wall = settings.wall_seconds;
-    let results = results
-        .into_inner()
-        .map_err(|_| anyhow!("a run thread panicked"))?;
-    let errors: Vec<String> = errors
-        .into_inner()
-        .map_err(|_| anyhow!("a run thread panicked"))?
-        .into_values()
-        .collect();
-
-    if opts.report_only && results.is_empty() {
-        // Redrawing from nothing would overwrite a table with empty rows.
-        bail!(
-            "--report-only: no finished run under {} (the run directories are not in the \
-             repository; rerun the sweep without --report-only to rebuild them); nothing written",
-            opts.out.join("runs").display()
-        );
-    }
-    let md = write_outputs(opts, &cells, &results, wall)?;
-    if !errors.is_empty() && !opts.report_only {
-        bail!(
-            "{} run(s) failed (the table shows the rest):\n{}",
-            errors.len(),
-            errors.join("\n")
-        );
-    }
-    Ok(md)
+    Ok(SweepOutcome {
+        results: results
+            .into_inner()
+            .map_err(|_| anyhow!("a run thread panicked"))?,
+        errors: errors
+            .into_inner()
+            .map_err(|_| anyhow!("a run thread panicked"))?
+            .into_values()
+            .collect(),
+        wall_seconds: settings.wall_seconds,
+    })
 }
 
 fn write_outputs(
@@ -793,7 +832,7 @@ fn cell_episodes(opts: &TableOptions, cell: &Cell) -> Vec<Vec<(f64, f64, f64)>> 
 
 /// `(global_step, return, length)` of every row of an `episodes.csv`, read by column
 /// name ([`crate::rundir::metrics::EpisodeRow`]'s); rows that do not parse are skipped.
-fn parse_episodes_csv(text: &str) -> Vec<(f64, f64, f64)> {
+pub(crate) fn parse_episodes_csv(text: &str) -> Vec<(f64, f64, f64)> {
     from_csv::<CurveRow>(text)
         .into_iter()
         .map(|r| (r.global_step, r.ret, r.length))
