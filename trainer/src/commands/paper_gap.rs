@@ -418,7 +418,8 @@ fn write_report(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) ->
             );
         }
     }
-    let _ = writeln!(md, "\n{}", seed_spread(opts, cells));
+    let _ = writeln!(md, "\n{}", verdict(opts, hyps, cells));
+    let _ = writeln!(md, "{}", seed_spread(opts, cells));
     let md_path = opts.out.with_extension("md");
     let csv_path = opts.out.with_extension("csv");
     if let Some(dir) = md_path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -432,6 +433,69 @@ fn write_report(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) ->
     )?;
     write_atomic(&md_path, md.as_bytes())?;
     Ok(md_path)
+}
+
+/// Which readings reach the paper's value, and how far each falls short, per cell:
+/// by the mean over seeds, by the best seed, and by the TensorBoard reading.
+fn verdict(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) -> String {
+    let mut text = String::from("## Verdict (computed from the rows above)\n\n");
+    for cell in cells {
+        let mut rows: Vec<(f64, f64, f64, &str, usize, u64)> = hyps
+            .iter()
+            .filter_map(|h| {
+                let runs = finished(opts, h, cell);
+                if runs.is_empty() {
+                    return None;
+                }
+                let ret: Vec<f64> = runs.iter().map(|r| r.result.return_last100).collect();
+                let best = ret.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let tb = runs
+                    .iter()
+                    .map(|r| r.tensorboard_final)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                Some((mean_std(&ret).0, best, tb, h.name, runs.len(), h.seeds))
+            })
+            .collect();
+        if rows.is_empty() {
+            continue;
+        }
+        rows.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let reach = |f: fn(&(f64, f64, f64, &str, usize, u64)) -> f64| -> Vec<&str> {
+            rows.iter()
+                .filter(|r| f(r) >= cell.paper)
+                .map(|r| r.3)
+                .collect()
+        };
+        let say = |v: Vec<&str>| {
+            if v.is_empty() {
+                "none".to_string()
+            } else {
+                v.join(", ")
+            }
+        };
+        let _ = writeln!(
+            text,
+            "- **{}** (paper {}): readings whose mean return reaches it: {}; whose best seed does: {}; \
+             whose best TB-smoothed final value does: {}. By mean return, best first: {}.",
+            cell.label(),
+            cell.paper,
+            say(reach(|r| r.0)),
+            say(reach(|r| r.1)),
+            say(reach(|r| r.2)),
+            rows.iter()
+                .map(|r| format!(
+                    "{} {:.2} ({:.0}% of the paper, {} of {} seeds)",
+                    r.3,
+                    r.0,
+                    100.0 * r.0 / cell.paper,
+                    r.4,
+                    r.5
+                ))
+                .collect::<Vec<_>>()
+                .join("; "),
+        );
+    }
+    text
 }
 
 /// Where the paper's single value falls among the seeds of SPEC's setting.
@@ -587,5 +651,27 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(err.contains("matches no hypothesis"), "{err}");
+    }
+
+    /// "The positional state information can be centred to the mean initial position
+    /// of swimmers": in both cells the reset grid's mean is exactly the origin, so that
+    /// centring subtracts zero and leaves every observation bit for bit: SPEC's row.
+    #[test]
+    fn centring_on_the_mean_initial_position_is_the_identity_here() {
+        for cell in gap_cells() {
+            let cfg = sim::EnvConfig::preset(cell.preset.preset(), cell.swimmers);
+            let mut env = sim::SwarmEnv::new(cfg).unwrap();
+            for seed in 0..20 {
+                env.reset(Some(seed)).unwrap();
+                let s = env.state();
+                let (mx, my) = sim::obs::mean_position(s.x(), s.y());
+                assert_eq!((mx.to_bits(), my.to_bits()), (0, 0), "{}", cell.label());
+                assert!(s
+                    .x()
+                    .iter()
+                    .chain(s.y())
+                    .all(|&v| (v - mx).to_bits() == v.to_bits()));
+            }
+        }
     }
 }
