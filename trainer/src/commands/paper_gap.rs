@@ -418,7 +418,25 @@ fn write_report(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) ->
             );
         }
     }
-    let _ = writeln!(md, "\n{}", verdict(opts, hyps, cells));
+    let _ = writeln!(
+        md,
+        "\nNotes on the readings:\n\n\
+         - Seeds: each hypothesis plans 5 seeds (SPEC's 10, for the spread below), 8M steps 2 (a run costs 8 \
+         of the others); `seeds` says how many finished. A sweep stopped early leaves every hypothesis with \
+         about the same seeds, since runs go seed round by seed round.\n\
+         - Centring \"to the mean initial position of swimmers\": the reset grid's mean is exactly the origin \
+         in both cells (a test checks it bit for bit), so that centring subtracts zero: it is the `spec` row. \
+         Centring on the swarm's current mean at every step would be a new observation encoding (sim, the \
+         controller and its integer encoder); it is not run here.\n\
+         - Action range: by default the sampled action is clipped to the Box [-pi, pi] before the swarm sees \
+         it and the log-probability is the unclipped sample's, as cleanRL's `ClipAction`; `action-wrap` \
+         wraps it instead. The evaluation's controller clamps its mean action to [-pi, pi] in both.\n\
+         - Target sampling: `d` is 100 um, or the curriculum's d(e) for env-2-omc; a target over a swimmer \
+         is drawn again under every rule.\n\
+         - Parallel envs keep the total steps, so the updates are fewer (1M / (2048 N)).\n\
+         - Train time is wall time on a machine shared with other jobs: it says little about cost.\n"
+    );
+    let _ = writeln!(md, "{}", verdict(opts, hyps, cells));
     let _ = writeln!(md, "{}", seed_spread(opts, cells));
     let md_path = opts.out.with_extension("md");
     let csv_path = opts.out.with_extension("csv");
@@ -438,9 +456,18 @@ fn write_report(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) ->
 /// Which readings reach the paper's value, and how far each falls short, per cell:
 /// by the mean over seeds, by the best seed, and by the TensorBoard reading.
 fn verdict(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) -> String {
+    /// One hypothesis on one cell, summarised.
+    struct Line {
+        name: &'static str,
+        mean: f64,
+        best: f64,
+        tb_best: f64,
+        done: usize,
+        planned: u64,
+    }
     let mut text = String::from("## Verdict (computed from the rows above)\n\n");
     for cell in cells {
-        let mut rows: Vec<(f64, f64, f64, &str, usize, u64)> = hyps
+        let mut lines: Vec<Line> = hyps
             .iter()
             .filter_map(|h| {
                 let runs = finished(opts, h, cell);
@@ -448,25 +475,29 @@ fn verdict(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) -> Stri
                     return None;
                 }
                 let ret: Vec<f64> = runs.iter().map(|r| r.result.return_last100).collect();
-                let best = ret.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                let tb = runs
-                    .iter()
-                    .map(|r| r.tensorboard_final)
-                    .fold(f64::NEG_INFINITY, f64::max);
-                Some((mean_std(&ret).0, best, tb, h.name, runs.len(), h.seeds))
+                Some(Line {
+                    name: h.name,
+                    mean: mean_std(&ret).0,
+                    best: ret.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                    tb_best: runs
+                        .iter()
+                        .map(|r| r.tensorboard_final)
+                        .fold(f64::NEG_INFINITY, f64::max),
+                    done: runs.len(),
+                    planned: h.seeds,
+                })
             })
             .collect();
-        if rows.is_empty() {
+        if lines.is_empty() {
             continue;
         }
-        rows.sort_by(|a, b| b.0.total_cmp(&a.0));
-        let reach = |f: fn(&(f64, f64, f64, &str, usize, u64)) -> f64| -> Vec<&str> {
-            rows.iter()
-                .filter(|r| f(r) >= cell.paper)
-                .map(|r| r.3)
-                .collect()
-        };
-        let say = |v: Vec<&str>| {
+        lines.sort_by(|a, b| b.mean.total_cmp(&a.mean));
+        let reach = |f: fn(&Line) -> f64| {
+            let v: Vec<&str> = lines
+                .iter()
+                .filter(|l| f(l) >= cell.paper)
+                .map(|l| l.name)
+                .collect();
             if v.is_empty() {
                 "none".to_string()
             } else {
@@ -479,17 +510,18 @@ fn verdict(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) -> Stri
              whose best TB-smoothed final value does: {}. By mean return, best first: {}.",
             cell.label(),
             cell.paper,
-            say(reach(|r| r.0)),
-            say(reach(|r| r.1)),
-            say(reach(|r| r.2)),
-            rows.iter()
-                .map(|r| format!(
+            reach(|l| l.mean),
+            reach(|l| l.best),
+            reach(|l| l.tb_best),
+            lines
+                .iter()
+                .map(|l| format!(
                     "{} {:.2} ({:.0}% of the paper, {} of {} seeds)",
-                    r.3,
-                    r.0,
-                    100.0 * r.0 / cell.paper,
-                    r.4,
-                    r.5
+                    l.name,
+                    l.mean,
+                    100.0 * l.mean / cell.paper,
+                    l.done,
+                    l.planned
                 ))
                 .collect::<Vec<_>>()
                 .join("; "),
