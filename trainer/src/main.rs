@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::{CommandFactory, FromArgMatches};
 use trainer::cli::{Cli, Command};
 use trainer::commands::{
-    bench, curves, eval, export, render, robustness, simulate, speed, table, train,
+    bench, curves, eval, export, paper_gap, render, robustness, simulate, speed, table, train,
 };
 
 fn run() -> Result<()> {
@@ -69,6 +69,10 @@ fn run() -> Result<()> {
             emit(&format!("{text}\n"))
         }
         Some(Command::Bench(a)) => emit(&bench::bench(&a.options())?),
+        Some(Command::PaperGap(a)) => {
+            let md = paper_gap::paper_gap(&a.options()?)?;
+            emit(&format!("wrote {}\n", md.display()))
+        }
         Some(Command::Speed(a)) => {
             let md = speed::speed(&a)?;
             emit(&format!("wrote {}\n", md.display()))

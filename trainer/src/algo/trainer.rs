@@ -94,7 +94,8 @@ impl Trainer {
         }
         let mut envs = VecEnv::new(config.env, ppo.num_envs(), ppo.gamma, config.curriculum)?
             .with_shaping(config.shaping)?
-            .with_step_cost(config.step_cost)?;
+            .with_step_cost(config.step_cost)?
+            .with_action_range(config.action_range);
         let obs_len = envs.obs_len();
         let mut rng = Pcg64::seed_from_u64(ppo.seed);
         // cleanRL builds the critic before the actor.
@@ -529,7 +530,11 @@ pub(super) mod tests {
 
     /// The whole state after these runs, as the single-threaded trainer computed it before
     /// the update was split over threads (commit 34ae2ac): any thread count must keep it.
-    const GOLDEN_DIGESTS: [(u32, usize); 2] = [(3_391_981_922, 182_952), (1_935_753_954, 153_842)];
+    /// Re-recorded once when the serialised environment configuration gained the
+    /// target-sampling and action-range fields (2 and 4 bytes longer); the numbers are
+    /// those of 34ae2ac (its binary and this one write byte-identical policy.rs,
+    /// episodes.csv and metrics.csv for three short runs on 1 and 2 threads).
+    const GOLDEN_DIGESTS: [(u32, usize); 2] = [(2_132_134_590, 182_954), (464_963_581, 153_846)];
 
     #[test]
     fn runs_keep_their_bits_on_any_number_of_threads() {

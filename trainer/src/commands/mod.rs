@@ -6,6 +6,7 @@ pub mod bench;
 pub mod curves;
 pub mod eval;
 pub mod export;
+pub mod paper_gap;
 pub mod plots;
 pub mod render;
 pub mod robustness;
