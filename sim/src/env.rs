@@ -391,23 +391,22 @@ impl EnvConfig {
         {
             *half_width = c.half_width(0);
         }
-        let map = preset.map();
-        let mut params = Params::default();
-        if let Some(m) = &map {
-            params.max_steps = preset.episode_limit();
-            // The bounds are walls, so the mean and the target both stay in the
-            // box: the far rule of SPEC section 1 can never fire, and an episode
-            // on a map ends by delivery or at its limit.
-            params.max_distance = m.diagonal() + 1.0;
-        }
-        EnvConfig {
+        let params = Params {
+            max_steps: preset.episode_limit(),
+            ..Params::default()
+        };
+        let mut config = EnvConfig {
             swimmers,
             params,
             encoding: preset.encoding(),
             target,
             world: preset.world(),
-            map,
+            map: None,
+        };
+        if let Some(m) = preset.map() {
+            config.set_map(m);
         }
+        config
     }
 
     /// Length of the observation vector.

@@ -645,6 +645,33 @@ impl Map {
     }
 }
 
+impl crate::EnvConfig {
+    /// Puts `map` in the place of this configuration's map (none in open space):
+    /// how an `env-4-*` preset gets its built-in map, and how a user's own map
+    /// file replaces it. The target rule takes the map's radius range (a random
+    /// rule; a fixed target stays), and the far rule moves beyond the map's
+    /// diagonal: the bounds are walls, so the swarm's mean and the target both
+    /// stay in the box, and an episode on a map ends by delivery or at its limit
+    /// (`params.max_steps`, left as it is). Call [`crate::EnvConfig::validate`]
+    /// after.
+    ///
+    /// ```
+    /// use sim::{EnvConfig, Map, Preset};
+    /// let mut cfg = EnvConfig::preset(Preset::Env4Bend, 9);
+    /// cfg.set_map(Map::MAZE);
+    /// assert_eq!(cfg.map, Some(Map::MAZE));
+    /// assert!(cfg.params.max_distance > Map::MAZE.diagonal());
+    /// cfg.validate().unwrap();
+    /// ```
+    pub fn set_map(&mut self, map: Map) {
+        self.params.max_distance = map.diagonal() + 1.0;
+        if let crate::TargetRule::Random { r_min, r_max, .. } = &mut self.target {
+            [*r_min, *r_max] = map.targets.r;
+        }
+        self.map = Some(map);
+    }
+}
+
 impl State {
     /// [`State::step`] among the walls of `map`: every move follows the contact
     /// rule of [`crate::obstacles`] ([`Map::slide`]). A map whose walls no move

@@ -12,7 +12,7 @@ use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 use sim::obs::Encoding;
 use sim::world::{Drift, Latency, Level};
-use sim::{Curriculum, EnvConfig, Params, Preset, SimError, Target, TargetRule, World};
+use sim::{Curriculum, EnvConfig, Map, Params, Preset, SimError, Target, TargetRule, World};
 
 /// Parses a finite `f32` (clap accepts `NaN` and `inf` otherwise).
 pub fn finite_f32(s: &str) -> Result<f32, String> {
@@ -32,6 +32,17 @@ pub fn finite_f64(s: &str) -> Result<f64, String> {
     } else {
         Err(format!("must be a finite number, got {s}"))
     }
+}
+
+/// Reads a map file (JSON, the format of `sim::maps`) and checks it
+/// ([`sim::Map::validate`]: finite numbers, ordered boxes, a start clear of every
+/// obstacle, a reachable target box); the error names the file and what is wrong.
+pub fn map_file(path: &str) -> Result<Map, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+    let map: Map =
+        serde_json::from_str(&text).map_err(|e| format!("{path} is not a map file: {e}"))?;
+    map.validate().map_err(|e| format!("{path}: {e}"))?;
+    Ok(map)
 }
 
 /// A row of the paper's Table 1 ([`sim::Preset`]), as the command line and the run
@@ -187,7 +198,7 @@ impl From<EncodingName> for Encoding {
 }
 
 /// The physical constants of [`sim::Params`]; the defaults are the paper's, from
-/// `sim::Params::default()`.
+/// `sim::Params::default()`, and the episode limits, unset, the preset's.
 #[derive(Debug, Clone, Copy, PartialEq, Args, Serialize, Deserialize)]
 #[command(next_help_heading = "Physics")]
 pub struct PhysicsOptions {
@@ -206,17 +217,24 @@ pub struct PhysicsOptions {
     /// Cap of the hydrodynamic weight rho_i.
     #[arg(long, value_parser = finite_f32, default_value_t = Params::default().rho_cap)]
     pub rho_cap: f32,
-    /// Terminate when the swarm's mean is farther than this from the target (um).
-    #[arg(long, value_parser = finite_f32, default_value_t = Params::default().max_distance)]
-    pub max_distance: f32,
-    /// Truncate episodes after this many steps.
-    #[arg(long, default_value_t = Params::default().max_steps)]
-    pub max_steps: u32,
+    /// Terminate when the swarm's mean is farther than this from the target (um) [default:
+    /// the preset's: 200; on a map its diagonal + 1, so that only delivery or the limit ends
+    /// an episode].
+    #[arg(long, value_parser = finite_f32)]
+    pub max_distance: Option<f32>,
+    /// Truncate episodes after this many steps [default: the preset's: 500; env-4-* maps
+    /// longer (`sim::Preset::episode_limit`)].
+    #[arg(long)]
+    pub max_steps: Option<u32>,
 }
 
 impl Default for PhysicsOptions {
     fn default() -> Self {
-        Params::default().into()
+        PhysicsOptions {
+            max_distance: None,
+            max_steps: None,
+            ..Params::default().into()
+        }
     }
 }
 
@@ -237,14 +255,16 @@ impl From<Params> for PhysicsOptions {
             dt,
             hyd_coeff,
             rho_cap,
-            max_distance,
-            max_steps,
+            max_distance: Some(max_distance),
+            max_steps: Some(max_steps),
         }
     }
 }
 
-impl From<PhysicsOptions> for Params {
-    fn from(p: PhysicsOptions) -> Self {
+impl PhysicsOptions {
+    /// These constants, with the episode limits left unset taken from `preset`'s
+    /// (`sim::EnvConfig::preset`: the paper's 500 steps and 200 um, a map's own).
+    pub fn apply(&self, preset: Params) -> Params {
         let PhysicsOptions {
             spacing,
             speed,
@@ -253,15 +273,15 @@ impl From<PhysicsOptions> for Params {
             rho_cap,
             max_distance,
             max_steps,
-        } = p;
+        } = *self;
         Params {
             spacing,
             speed,
             dt,
             hyd_coeff,
             rho_cap,
-            max_distance,
-            max_steps,
+            max_distance: max_distance.unwrap_or(preset.max_distance),
+            max_steps: max_steps.unwrap_or(preset.max_steps),
         }
     }
 }
@@ -443,6 +463,11 @@ pub struct EnvOptions {
     /// Episodic returns stay swimmers absorbed.
     #[arg(long, value_parser = finite_f32, default_value_t = 0.0, help_heading = "Environment")]
     pub step_cost: f32,
+    /// A map file (JSON, `sim::maps`) in place of the preset's built-in map (env-4-*
+    /// presets only; the episode limit stays the preset's unless --max-steps is given).
+    #[arg(long, value_parser = map_file, value_name = "FILE", help_heading = "Environment")]
+    #[serde(default)]
+    pub map: Option<Map>,
     /// Physical constants.
     #[command(flatten)]
     pub physics: PhysicsOptions,
@@ -509,7 +534,19 @@ pub fn env_config(
     if let Some(e) = options.encoding {
         env.encoding = e.into();
     }
-    env.params = options.physics.into();
+    if let Some(map) = options.map {
+        if env.map.is_none() {
+            return Err(invalid(
+                "--map",
+                format!(
+                    "applies to the env-4-* presets (walls and ego-rays); {} is open space",
+                    preset.name()
+                ),
+            ));
+        }
+        env.set_map(map);
+    }
+    env.params = options.physics.apply(env.params);
     let t = &options.target;
     match &mut env.target {
         TargetRule::Fixed(target) => {
@@ -557,6 +594,22 @@ pub fn env_config(
                         preset.name()
                     ),
                 ));
+            }
+            if env.map.is_some() {
+                let drawn = [
+                    ("--half-width", t.half_width),
+                    ("--r-min", t.r_min),
+                    ("--r-max", t.r_max),
+                ];
+                if let Some((flag, _)) = drawn.iter().find(|(_, v)| v.is_some()) {
+                    return Err(invalid(
+                        flag,
+                        format!(
+                            "does not apply to {}: the map's \"targets\" sets where targets lie (use --map FILE)",
+                            preset.name()
+                        ),
+                    ));
+                }
             }
             *r_min = t.r_min.unwrap_or(*r_min);
             *r_max = t.r_max.unwrap_or(*r_max);
@@ -636,7 +689,10 @@ mod tests {
             let v = e.to_possible_value().unwrap();
             assert_eq!(v.get_name(), Encoding::from(*e).name());
         }
-        assert_eq!(PhysicsOptions::default(), Params::default().into());
+        assert_eq!(
+            PhysicsOptions::default().apply(Params::default()),
+            Params::default()
+        );
     }
 
     #[test]
@@ -697,5 +753,115 @@ mod tests {
         o.world.translational_diffusion = Some(Level::fixed(f32::MAX / 10.0));
         let e = env_config(Preset::Env0, 4, &o).unwrap_err().to_string();
         assert!(e.starts_with("--translational-diffusion: "), "{e}");
+    }
+
+    /// Writes `text` to a fresh file under the temp folder; returns its path.
+    fn temp_map(name: &str, text: &str) -> String {
+        let dir = std::env::temp_dir().join(format!("swarmnav-maps-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        path.display().to_string()
+    }
+
+    const CHANNEL: &str = r#"{"bounds": [-30, -40, 230, 40],
+        "obstacles": [{"circle": [80, 28, 16]}, {"segment": [140, -40, 150, 10]}],
+        "start": [-15, -10, -5, 10], "targets": {"box": [190, -25, 215, 25], "r": [4, 9]}}"#;
+
+    #[test]
+    fn map_presets_keep_their_episode_limits_unless_set() {
+        // Regression: the physics options once reset every preset to 500 steps and
+        // 200 um, so env-4-maze (a 740 um path) trained in episodes it could not finish.
+        let (env, _) = env_config(Preset::Env4Maze, 16, &EnvOptions::default()).unwrap();
+        assert_eq!(env.params.max_steps, 3000);
+        assert_eq!(env.params.max_distance, Map::MAZE.diagonal() + 1.0);
+        assert_eq!(env, EnvConfig::preset(Preset::Env4Maze, 16));
+        let (env, _) = env_config(Preset::Env2, 16, &EnvOptions::default()).unwrap();
+        assert_eq!(
+            (env.params.max_steps, env.params.max_distance),
+            (500, 200.0)
+        );
+        let mut o = EnvOptions::default();
+        o.physics.max_steps = Some(700);
+        o.physics.max_distance = Some(50.0);
+        let (env, _) = env_config(Preset::Env4Bend, 9, &o).unwrap();
+        assert_eq!((env.params.max_steps, env.params.max_distance), (700, 50.0));
+    }
+
+    #[test]
+    fn a_map_file_replaces_the_presets_map() {
+        let map = map_file(&temp_map("channel.json", CHANNEL)).unwrap();
+        assert_eq!(map.obstacles.len(), 2);
+        assert_eq!(map.bounds, [-30.0, -40.0, 230.0, 40.0]);
+        let o = EnvOptions {
+            map: Some(map),
+            ..EnvOptions::default()
+        };
+        let (env, _) = env_config(Preset::Env4Fork, 16, &o).unwrap();
+        assert_eq!(env.map, Some(map));
+        // The map's own radius range and far rule; the preset's limit and encoding.
+        assert_eq!(
+            env.target,
+            TargetRule::Random {
+                half_width: 0.0,
+                r_min: 4.0,
+                r_max: 9.0
+            }
+        );
+        // Diagonal of 260 x 80 um, plus 1.
+        assert!((env.params.max_distance - (260.0f32.hypot(80.0) + 1.0)).abs() < 1e-3);
+        assert_eq!(env.params.max_steps, 1000);
+        assert_eq!(env.encoding, Encoding::EgoRays);
+        // Episodes draw from the new map: every target in its box.
+        let mut sim_env = sim::SwarmEnv::new(env).unwrap();
+        for seed in 0..20 {
+            sim_env.reset(Some(seed)).unwrap();
+            let t = sim_env.state().target;
+            assert!(
+                (190.0..=215.0).contains(&t.x) && (-25.0..=25.0).contains(&t.y),
+                "{t:?}"
+            );
+            assert!((4.0..=9.0).contains(&t.r));
+        }
+    }
+
+    #[test]
+    fn bad_map_files_and_misplaced_map_options_are_clear_errors() {
+        let e = map_file("/no/such/map.json").unwrap_err();
+        assert!(e.starts_with("cannot read /no/such/map.json"), "{e}");
+        let e = map_file(&temp_map("junk.json", "{\"bounds\": [0, 0, 1]")).unwrap_err();
+        assert!(e.contains("is not a map file"), "{e}");
+        // 1e39 overflows f32 to infinity.
+        let inf = CHANNEL.replace("230", "1e39");
+        let e = map_file(&temp_map("inf.json", &inf)).unwrap_err();
+        assert!(e.contains("non-finite"), "{e}");
+        let overlap = CHANNEL.replace("[80, 28, 16]", "[-10, 0, 6]");
+        let e = map_file(&temp_map("overlap.json", &overlap)).unwrap_err();
+        assert!(e.contains("start centre is within"), "{e}");
+        let wall = CHANNEL.replace("[140, -40, 150, 10]", "[140, -40, 140, 40]");
+        let e = map_file(&temp_map("wall.json", &wall)).unwrap_err();
+        assert!(e.contains("reachable"), "{e}");
+        // The centre is free, but the 25-swimmer grid around it is not.
+        let tight = CHANNEL.replace("[80, 28, 16]", "[-10, 14, 6]");
+        let o = EnvOptions {
+            map: Some(map_file(&temp_map("tight.json", &tight)).unwrap()),
+            ..EnvOptions::default()
+        };
+        let e = env_config(Preset::Env4Bend, 25, &o)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("overlaps obstacle 0"), "{e}");
+        assert!(env_config(Preset::Env4Bend, 4, &o).is_ok());
+        let e = env_config(Preset::Env2, 4, &o).unwrap_err().to_string();
+        assert!(e.starts_with("--map applies to the env-4-* presets"), "{e}");
+        let mut o = EnvOptions::default();
+        o.target.r_min = Some(3.0);
+        let e = env_config(Preset::Env4Posts, 4, &o)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("--r-min does not apply to env-4-posts"),
+            "{e}"
+        );
     }
 }
