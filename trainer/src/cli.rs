@@ -199,6 +199,10 @@ pub struct RenderArgs {
     /// Evaluation seed [default: the run's seed].
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Draw the episode in this map file (JSON, `sim::maps`) instead of the run's own map
+    /// (env-4-* runs and policies).
+    #[arg(long, value_name = "FILE")]
+    pub map: Option<PathBuf>,
 }
 
 /// `trainer train`.
@@ -363,6 +367,10 @@ pub struct SimulateArgs {
     /// Scenario file (JSON: swimmers, target, actions, optional params; see the README).
     #[arg(long)]
     pub scenario: PathBuf,
+    /// Run the scenario among the walls of this map file (JSON, `sim::maps`): its obstacles,
+    /// bounds and flow.
+    #[arg(long, value_name = "FILE")]
+    pub map: Option<PathBuf>,
 }
 
 /// `trainer eval`.
@@ -378,6 +386,10 @@ pub struct EvalArgs {
     /// training's seeds [default: the run's seed].
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Evaluate in this map file (JSON, `sim::maps`) instead of the run's own map (env-4-*
+    /// runs); writes DIR/eval-<file stem>.json.
+    #[arg(long, value_name = "FILE")]
+    pub map: Option<PathBuf>,
 }
 
 /// `trainer export`.

@@ -28,9 +28,9 @@ fn run() -> Result<()> {
             train_and_report(&args.job(&m)?)
         }
         Some(Command::Train(args)) => train_and_report(&args.job(&sub("train"))?),
-        Some(Command::Simulate(a)) => simulate::simulate_file(&a.scenario),
+        Some(Command::Simulate(a)) => simulate::simulate_file(&a.scenario, a.map.as_deref()),
         Some(Command::Eval(a)) => {
-            let (report, path) = eval::eval_run(&a.run, a.episodes, a.seed)?;
+            let (report, path) = eval::eval_run(&a.run, a.episodes, a.seed, a.map.as_deref())?;
             emit(&format!(
                 "{}wrote {}\n",
                 eval::table(&report),
@@ -76,7 +76,14 @@ fn run() -> Result<()> {
                 (None, Some(name)) => render::Source::Policy(name),
                 (None, None) => anyhow::bail!("render needs --run DIR or --policy NAME"),
             };
-            let text = render::render(&source, &a.out, a.episode, a.seed, a.format)?;
+            let text = render::render(
+                &source,
+                &a.out,
+                a.episode,
+                a.seed,
+                a.format,
+                a.map.as_deref(),
+            )?;
             emit(&format!("{text}\n"))
         }
     }

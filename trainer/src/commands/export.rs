@@ -87,7 +87,7 @@ pub fn export_checkpoint(
     let owned = owned_policy(&ck.trainer)?;
     let policy = owned.as_ref().map_err(not_a_controller_policy)?;
     let seed = seed.unwrap_or(cfg.seed());
-    let eval = evaluate_checkpoint(ck, eval_episodes, Some(seed))?;
+    let eval = evaluate_checkpoint(ck, eval_episodes, Some(seed), None)?;
     let half_width = cfg.train.curriculum.map(|c| c.d_f);
     let mut first = [0u32; FIRST_ACTIONS];
     let ref_seed = episode_seed(seed, 0);

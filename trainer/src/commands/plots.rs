@@ -228,7 +228,7 @@ pub struct Trajectory {
     /// Field angle of each step.
     pub theta_m: Vec<f32>,
     /// Walls as segments `((x0, y0), (x1, y1))` (um), for environments with obstacles
-    /// (none yet): the animation draws them ([`super::animation`]).
+    /// (`super::render::walls_of`): the figure-9 picture and the animation draw them.
     pub walls: Vec<((f32, f32), (f32, f32))>,
 }
 
@@ -246,13 +246,12 @@ where
     let n = t.positions.first().map_or(0, Vec::len);
     let (tx, ty, tr) = (t.target.0 as f64, t.target.1 as f64, t.target.2 as f64);
     let (mut x0, mut x1, mut y0, mut y1) = (tx - tr, tx + tr, ty - tr, ty + tr);
-    for frame in &t.positions {
-        for &(x, y) in frame {
-            x0 = x0.min(x as f64);
-            x1 = x1.max(x as f64);
-            y0 = y0.min(y as f64);
-            y1 = y1.max(y as f64);
-        }
+    let wall_ends = t.walls.iter().flat_map(|&(a, b)| [a, b]);
+    for (x, y) in t.positions.iter().flatten().copied().chain(wall_ends) {
+        x0 = x0.min(x as f64);
+        x1 = x1.max(x as f64);
+        y0 = y0.min(y as f64);
+        y1 = y1.max(y as f64);
     }
     // Square axes so that circles look round.
     let half = ((x1 - x0).max(y1 - y0) / 2.0 + 5.0).max(10.0);
@@ -289,6 +288,14 @@ where
             disc,
             RGBColor(70, 130, 180).stroke_width(2),
         )))
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .draw_series(t.walls.iter().map(|&((ax, ay), (bx, by))| {
+            PathElement::new(
+                vec![(ax as f64, ay as f64), (bx as f64, by as f64)],
+                RGBColor(90, 60, 40).stroke_width(3),
+            )
+        }))
         .map_err(|e| anyhow!("{e}"))?;
     let last = t.absorbed.last();
     for i in 0..n {

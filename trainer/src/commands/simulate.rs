@@ -32,6 +32,12 @@
 //!   (um), `heading_noise` (rad), `latency` (steps, at most
 //!   [`sim::world::MAX_LATENCY`]), and `seed` (u64, default 0), which seeds the
 //!   world's noise generator ([`sim::world::Noise::new`]).
+//! - `--map FILE` (optional): a map file (JSON, [`sim::maps`]) whose obstacles,
+//!   bounds (walls too) and flow ([`sim::maps::Flow`]) the scenario runs among,
+//!   as an `env-4-*` environment does ([`sim::State::step_in`]); its start and
+//!   target regions are not used. A scenario with `--map` has no `obstacles` of
+//!   its own, and no swimmer may start outside the bounds or against a wall; a
+//!   map with a flow needs the ideal world (no `params` effect).
 //!
 //! Unknown keys, wrong types, strings or `null` in place of numbers, numbers that
 //! overflow `f32`, no swimmer, a non-positive radius and bad parameters are errors,
@@ -55,7 +61,7 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use sim::obstacles::{Obstacle, Obstacles, CONTACT_MARGIN};
 use sim::world::{Drift, Latency, Level, WorldState};
-use sim::{Params, State, Target, World};
+use sim::{Map, Params, State, Target, World};
 
 /// The scenario as it appears in the file, before validation.
 #[derive(Debug, Deserialize)]
@@ -106,6 +112,8 @@ pub struct Scenario {
     pub seed: u64,
     /// Static obstacles (none unless the scenario has `obstacles`).
     pub obstacles: Obstacles,
+    /// The map the scenario runs in (`--map`): its obstacles, bounds and flow.
+    pub map: Option<Map>,
 }
 
 /// One line of the output.
@@ -160,6 +168,11 @@ impl Scenario {
     /// assert!(trainer::commands::simulate::Scenario::parse(r#"{"swimmers": []}"#).is_err());
     /// ```
     pub fn parse(text: &str) -> Result<Scenario> {
+        Scenario::parse_in(text, None)
+    }
+
+    /// [`Scenario::parse`] among the walls of `map` (`--map`, module docs).
+    pub fn parse_in(text: &str, map: Option<Map>) -> Result<Scenario> {
         let raw: RawScenario = serde_json::from_str(text).context("malformed scenario JSON")?;
         if raw.swimmers.is_empty() {
             bail!("`swimmers` is empty: a scenario needs at least 1 swimmer");
@@ -262,6 +275,29 @@ impl Scenario {
         world.validate_with(&params).context("bad `params`")?;
         let state = State::new(&x, &y, &phi, target).context("bad scenario")?;
         check_obstacles(&raw.obstacles, &x, &y)?;
+        if let Some(m) = &map {
+            if !raw.obstacles.is_empty() {
+                bail!("the scenario has `obstacles` and --map gives a map: use one of the two");
+            }
+            m.validate().context("bad --map")?;
+            if m.flow.is_some() && !world.is_off() {
+                bail!("the map has a flow, which needs the ideal world: remove the world effects from `params`");
+            }
+            check_obstacles(&m.obstacles, &x, &y).context("the swimmers do not fit the map")?;
+            let [x0, y0, x1, y1] = m.bounds;
+            let inside = |&(&xi, &yi): &(&f32, &f32)| {
+                xi - x0 > CONTACT_MARGIN
+                    && x1 - xi > CONTACT_MARGIN
+                    && yi - y0 > CONTACT_MARGIN
+                    && y1 - yi > CONTACT_MARGIN
+            };
+            if let Some(i) = x.iter().zip(&y).position(|p| !inside(&p)) {
+                bail!(
+                    "swimmer {i} starts outside the map's bounds {:?} or within {CONTACT_MARGIN} um of them",
+                    m.bounds
+                );
+            }
+        }
         Ok(Scenario {
             state,
             params,
@@ -269,6 +305,7 @@ impl Scenario {
             world,
             seed: p.seed.unwrap_or(0),
             obstacles: raw.obstacles,
+            map,
         })
     }
 
@@ -280,7 +317,19 @@ impl Scenario {
         world.reset(&self.world, Some(self.seed), &self.state);
         let camera_on = !world.conditions().camera_is_ideal();
         for (k, &theta_m) in self.actions.iter().enumerate() {
-            let result = if self.obstacles.is_empty() {
+            let result = if let Some(map) = &self.map {
+                if self.world.is_off() {
+                    self.state.step_in(&self.params, map, theta_m)
+                } else {
+                    world.step_among(
+                        &mut self.state,
+                        &self.params,
+                        map.obstacles.as_slice(),
+                        Some(&map.bounds),
+                        theta_m,
+                    )
+                }
+            } else if self.obstacles.is_empty() {
                 world.step(&mut self.state, &self.params, theta_m)
             } else {
                 world.step_among(
@@ -362,11 +411,16 @@ fn check_obstacles(obstacles: &Obstacles, x: &[f32], y: &[f32]) -> Result<()> {
 
 /// `trainer simulate --scenario FILE`: reads, validates and replays the scenario,
 /// printing JSON Lines to stdout.
-pub fn simulate_file(path: &std::path::Path) -> Result<()> {
+/// With `map`, among the walls of that map file.
+pub fn simulate_file(path: &std::path::Path, map: Option<&std::path::Path>) -> Result<()> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read scenario file {}", path.display()))?;
-    let scenario =
-        Scenario::parse(&text).with_context(|| format!("invalid scenario {}", path.display()))?;
+    let map = map
+        .map(|m| crate::env::options::map_file(&m.display().to_string()))
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
+    let scenario = Scenario::parse_in(&text, map)
+        .with_context(|| format!("invalid scenario {}", path.display()))?;
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     scenario.run(&mut out)?;
@@ -651,5 +705,59 @@ mod tests {
         assert!(err(&s(r#"{"circle": [9, 9]}"#)).contains("malformed scenario JSON"));
         let many = vec![r#"{"circle": [90, 90, 1]}"#; 33].join(",");
         assert!(err(&s(&many)).contains("at most 32 obstacles"));
+    }
+
+    fn track_in(text: &str, map: &str) -> Result<Vec<(f64, f64)>> {
+        let map: Map = serde_json::from_str(map).unwrap();
+        let mut out = Vec::new();
+        Scenario::parse_in(text, Some(map))?.run(&mut out)?;
+        Ok(String::from_utf8(out)
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                (
+                    v["positions"][0][0].as_f64().unwrap(),
+                    v["positions"][0][1].as_f64().unwrap(),
+                )
+            })
+            .collect())
+    }
+
+    const BOX: &str = r#"{"bounds": [-5, -5, 5, 5], "obstacles": [{"circle": [0, -3, 1]}],
+        "start": [0, 0], "targets": {"box": [2, 2, 4, 4], "r": [0.5, 1]}}"#;
+
+    #[test]
+    fn a_map_file_walls_the_scenario_in() {
+        let map = BOX;
+        // Heading +x at 1 um a step from x = 0: the bound at x = 5 stops it just short
+        // (the contact margin), head-on, and it stays there.
+        let t = track_in(
+            r#"{"swimmers": [[0, 0, 0]], "target": [3, 3, 0.5], "actions": [0, 0, 0, 0, 0, 0, 0, 0]}"#,
+            map,
+        )
+        .unwrap();
+        assert!((t[3].0 - 4.0).abs() < 1e-5, "{t:?}");
+        for &(x, y) in &t[4..] {
+            assert!(x < 5.0 && x > 5.0 - 2e-3 && y.abs() < 1e-6, "{t:?}");
+        }
+        // Straight down onto the post at (0, -3), r = 1: never inside it.
+        let down = r#"{"swimmers": [[0, 0, 0]], "target": [3, 3, 0.5], "actions": [-1.5707964, -1.5707964, -1.5707964, -1.5707964]}"#;
+        for (x, y) in track_in(down, map).unwrap() {
+            assert!((x * x + (y + 3.0).powi(2)).sqrt() > 1.0, "({x}, {y})");
+        }
+        // Bad combinations are errors naming the problem.
+        let err = |text: &str| format!("{:#}", track_in(text, map).unwrap_err());
+        let e = err(
+            r#"{"swimmers": [[0, 0, 0]], "target": [3, 3, 0.5], "actions": [0], "obstacles": [{"circle": [-3, 3, 1]}]}"#,
+        );
+        assert!(e.contains("use one of the two"), "{e}");
+        let e = err(r#"{"swimmers": [[6, 0, 0]], "target": [3, 3, 0.5], "actions": [0]}"#);
+        assert!(
+            e.contains("swimmer 0 starts outside the map's bounds"),
+            "{e}"
+        );
+        let e = err(r#"{"swimmers": [[0, -2.5, 0]], "target": [3, 3, 0.5], "actions": [0]}"#);
+        assert!(e.contains("do not fit the map"), "{e}");
     }
 }

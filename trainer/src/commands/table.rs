@@ -307,7 +307,8 @@ fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<(RunResult, bo
         bail!("run {} stopped before its last iteration", dir.display());
     }
     let ck = Checkpoint::load(&dir)?;
-    let (report, _): (EvalReport, _) = eval::eval_run(&dir, opts.options.eval_episodes, None)?;
+    let (report, _): (EvalReport, _) =
+        eval::eval_run(&dir, opts.options.eval_episodes, None, None)?;
     let r = RunResult {
         run: cell.run_name(seed),
         seed,
@@ -612,7 +613,7 @@ fn write_outputs(
         "Produced by `trainer table --seeds {} --jobs {} --steps {}{}{}`. {}Return: mean +- std over seeds of the \
          mean undiscounted return (swimmers absorbed) of the last 100 training episodes. Eval: the policy's mean \
          action over {} episodes on seeds disjoint from training (mean absorbed, and the share of episodes with \
-         every swimmer absorbed); the classical baseline controller on the same episodes beside it; eval steps: the \
+         every swimmer absorbed); {} on the same episodes beside it; eval steps: the \
          mean length of the evaluation episodes (steps to finish), the baseline's in brackets. A cell is \
          marked `<` where our mean return falls short of the paper's value.\n",
         opts.seeds,
@@ -632,6 +633,10 @@ fn write_outputs(
             )
         },
         opts.options.eval_episodes,
+        match opts.preset.and_then(|p| p.preset().map()) {
+            Some(_) => "the planning baseline (`controller::Planner`: a grid path, the nearest-free rule toward a waypoint in sight) as the baseline",
+            None => "the classical baseline controller",
+        },
     );
     let best = match &opts.best_from {
         Some(dir) => {
