@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""Combines the env-4-* sweeps under results/obstacles/ (scripts/reproduce-obstacles.sh).
+
+Reads every SWEEP/runs.csv (one `trainer table` output folder per map and setting) and
+each run's eval.json (the policy, the planning baseline and the plain nearest-free rule
+on the same 100 evaluation episodes), and writes
+  runs.csv  every run: the columns of results/runs.csv (baseline = the planner), then
+            sweep, plain_absorbed, plain_success, plain_steps;
+  table.md  one row per map, swarm size and training length: means over the seeds.
+
+    python3 scripts/obstacles-table.py results/obstacles
+"""
+import csv
+import json
+import sys
+from pathlib import Path
+
+
+def main(out: Path) -> None:
+    rows = []
+    header = None
+    for runs in sorted(out.glob("*/runs.csv")):
+        sweep = runs.parent.name
+        with runs.open(newline="") as f:
+            reader = csv.DictReader(f)
+            if header is None:
+                header = list(reader.fieldnames)
+            elif list(reader.fieldnames) != header:
+                sys.exit(f"{runs}: columns differ from the other sweeps'")
+            for r in reader:
+                name = f"{r['preset']}-n{r['swimmers']}-{r['algo']}-s{r['seed']}"
+                ev = json.loads((runs.parent / "runs" / name / "eval.json").read_text())
+                plain = ev.get("plain_baseline")
+                if plain is None:
+                    sys.exit(f"{name}: eval.json has no plain_baseline (not a map run?)")
+                r["sweep"] = sweep
+                r["plain_absorbed"] = plain["mean_absorbed"]
+                r["plain_success"] = plain["success_rate"]
+                r["plain_steps"] = plain["mean_steps"]
+                rows.append(r)
+    if not rows:
+        sys.exit(f"no */runs.csv under {out}: run scripts/reproduce-obstacles.sh")
+    fields = header + ["sweep", "plain_absorbed", "plain_success", "plain_steps"]
+    tmp = out / "runs.csv.tmp"
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(out / "runs.csv")
+
+    cells = {}
+    for r in rows:
+        key = (r["preset"], int(r["swimmers"]), int(r["steps"]))
+        cells.setdefault(key, []).append(r)
+    mean = lambda rs, k: sum(float(r[k]) for r in rs) / len(rs)
+    pct = lambda v: f"{100 * v:.0f}%" if round(100 * v, 6).is_integer() else f"{100 * v:.1f}%"
+    lines = [
+        "| map | N | steps | seeds | policy absorbed | policy all-in (per seed) | policy steps "
+        "| planner absorbed | planner all-in | planner steps | plain rule absorbed | plain rule all-in | plain rule steps |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    order = ["env-4-bend", "env-4-fork", "env-4-posts", "env-4-maze"]
+    for key in sorted(cells, key=lambda k: (order.index(k[0]) if k[0] in order else 9, k[1], k[2])):
+        rs = sorted(cells[key], key=lambda r: int(r["seed"]))
+        per_seed = ", ".join(pct(float(r["eval_success"])) for r in rs)
+        lines.append(
+            f"| {key[0]} | {key[1]} | {key[2] / 1e6:.1f}M | {len(rs)} "
+            f"| {mean(rs, 'eval_absorbed'):.2f} | {pct(mean(rs, 'eval_success'))} ({per_seed}) | {mean(rs, 'eval_steps'):.0f} "
+            f"| {mean(rs, 'baseline_absorbed'):.2f} | {pct(mean(rs, 'baseline_success'))} | {mean(rs, 'baseline_steps'):.0f} "
+            f"| {mean(rs, 'plain_absorbed'):.2f} | {pct(mean(rs, 'plain_success'))} | {mean(rs, 'plain_steps'):.0f} |"
+        )
+    text = (
+        "# Obstacles and vessels: learned policy, planning baseline, plain rule\n\n"
+        "Produced by `scripts/reproduce-obstacles.sh` (this table: `python3 scripts/obstacles-table.py "
+        "results/obstacles`). RPO, the env-4-* presets' own settings (ego-rays, 2 parallel envs, the map's "
+        "episode limit). Every run evaluated on 100 episodes (seeds disjoint from training); the planner "
+        "(`controller::Planner`) and the plain nearest-free rule (`controller::Baseline`) on the same "
+        "episodes. Means over seeds; all-in: share of episodes with every swimmer delivered; steps: mean "
+        "episode length (a truncated episode counts the limit). Per-run figures: `runs.csv`.\n\n"
+        + "\n".join(lines)
+        + "\n"
+    )
+    tmp = out / "table.md.tmp"
+    tmp.write_text(text)
+    tmp.replace(out / "table.md")
+    print(text)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit("usage: obstacles-table.py OUT (e.g. results/obstacles)")
+    main(Path(sys.argv[1]))

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Rebuilds results/obstacles/ (README "Obstacles and vessels"). On every env-4-* map,
+# env-2-omc's cells (RPO) trained with the preset's own settings (ego-rays, 2 parallel
+# envs, the map's episode limit), 3 seeds each, every run evaluated on 100 episodes
+# beside the planning baseline (controller::Planner) and the plain nearest-free rule:
+#   - 16 swimmers, 1M steps, on all four maps (results/obstacles/<map>/);
+#   - 25 swimmers, 1M steps, on bend and posts (the same folders);
+#   - 16 swimmers, 3M steps, on fork (results/obstacles/fork-3m/) and one seed on
+#     maze (results/obstacles/maze-3m/): does more training fix what 1M does not?
+# Then results/obstacles/runs.csv (every run, the columns of results/runs.csv plus
+# sweep and the plain rule's figures), table.md (per cell: policy, planner and plain
+# rule), and a figure-9 render of seed 1 of each map's 16-swimmer cell (its longest
+# training) with the walls drawn.
+#
+#   scripts/reproduce-obstacles.sh [JOBS]
+#
+# Resumable: finished runs under results/obstacles/*/runs/ are reused, not retrained,
+# and a stopped run continues from its last checkpoint. TRAINER=path uses that binary
+# instead of building one.
+set -euo pipefail
+jobs="${1:-1}"
+case "$jobs" in
+'' | *[!0-9]* | 0)
+    echo "usage: $0 [JOBS] (a positive integer); got '$jobs'" >&2
+    exit 2
+    ;;
+esac
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+trainer="${TRAINER:-}"
+if [ -z "$trainer" ]; then
+    cargo build --release -p trainer
+    trainer=target/release/trainer
+fi
+out=results/obstacles
+sweep() { # OUT_SUBDIR MAP CELLS [OPTIONS...]
+    local dir="$1" map="$2" cells="$3"
+    shift 3
+    "$trainer" table --jobs "$jobs" --only "$cells" --preset "env-4-$map" --out "$out/$dir" "$@"
+}
+for m in bend fork posts maze; do
+    sweep "$m" "$m" "env-2-omc n=16" --seeds 3
+done
+for m in bend posts; do
+    sweep "$m" "$m" "env-2-omc" --seeds 3
+done
+sweep fork-3m fork "env-2-omc n=16" --seeds 3 --steps 3000000
+sweep maze-3m maze "env-2-omc n=16" --seeds 1 --steps 3000000
+python3 scripts/obstacles-table.py "$out"
+# Seed 1 of each map's 16-swimmer cell, after its longest training.
+for run in bend/runs/env-4-bend fork-3m/runs/env-4-fork posts/runs/env-4-posts \
+    maze-3m/runs/env-4-maze; do
+    m="${run%%/*}"
+    "$trainer" render --run "$out/$run-n16-rpo-s1" --out "$out/fig9_${m%-3m}.png"
+done
+echo "reproduce-obstacles: done; see $out/"
