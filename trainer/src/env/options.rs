@@ -230,10 +230,16 @@ pub struct PhysicsOptions {
 
 impl Default for PhysicsOptions {
     fn default() -> Self {
+        // The paper's constants; the episode limits unset (the preset's).
+        let p = Params::default();
         PhysicsOptions {
+            spacing: p.spacing,
+            speed: p.speed,
+            dt: p.dt,
+            hyd_coeff: p.hyd_coeff,
+            rho_cap: p.rho_cap,
             max_distance: None,
             max_steps: None,
-            ..Params::default().into()
         }
     }
 }
