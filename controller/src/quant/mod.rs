@@ -454,7 +454,8 @@ impl QuantRef<'_> {
         for ((&qj, zj), ((((&off, &range), &mult), &shift), &bias)) in
             q.iter().zip(z.iter_mut()).zip(stages)
         {
-            let d = qj.wrapping_sub(off).max(-range).min(range);
+            // Saturating: an input near the ends of i32 clamps to its range, never wraps.
+            let d = qj.saturating_sub(off).max(-range).min(range);
             // |d * mult + bias + half| < 2^31 by `check`, which also keeps the
             // shift in 0..=31.
             let s = u32::from(shift) & 31;
