@@ -195,6 +195,10 @@ pub mod env_2_omc_n25_rpo_ego_s1;
 #[rustfmt::skip]
 #[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub mod env_3_n16_rpo_ego_s1;
+/// `rpo` on `env-4-fork`, 16 swimmers, seed 1, 2998272 steps (training return 16.00, eval mean absorbed 16.00 over 100 episodes).
+#[rustfmt::skip]
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+pub mod env_4_fork_n16_rpo_ego_rays_s1;
 // END EXPORTED MODULES
 
 /// Every exported policy, in the order they were registered.
@@ -209,6 +213,7 @@ pub static ALL: &[ExportedPolicy] = &[
     exported!(env_2_omc_n16_rpo_s1),
     exported!(env_2_omc_n25_rpo_ego_s1),
     exported!(env_3_n16_rpo_ego_s1),
+    exported!(env_4_fork_n16_rpo_ego_rays_s1),
     // END EXPORTED ENTRIES
 ];
 
