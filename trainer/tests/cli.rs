@@ -7,13 +7,8 @@ use std::process::{Command, Output};
 use trainer::rundir::checkpoint::Checkpoint;
 use trainer::rundir::CHECKPOINT_FILE;
 
-fn trainer(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_trainer"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("the trainer binary runs")
-}
+mod common;
+use common::trainer;
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

@@ -2,15 +2,10 @@
 //! `--map FILE` as they take a built-in map, and bad map files are clear errors.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn trainer(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_trainer"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("the trainer binary runs")
-}
+mod common;
+use common::trainer;
 
 #[track_caller]
 fn ok(o: &Output) -> String {

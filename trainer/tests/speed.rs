@@ -1,15 +1,9 @@
 //! `trainer speed` end to end on tiny runs, and its bad inputs.
 
-use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn trainer(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_trainer"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("the trainer binary runs")
-}
+mod common;
+use common::trainer;
 
 #[track_caller]
 fn fails_with(o: &Output, needle: &str) {
