@@ -12,6 +12,12 @@
 //! every hypothesis, then seed 2, ...), so that a sweep stopped early leaves every
 //! hypothesis with the same number of seeds.
 //!
+//! The report's `<out>.csv` is also the sweep's record: a run it lists counts as finished
+//! even where its folder (`<out>/runs/...`, not committed) is gone, so a fresh checkout
+//! trains only the seeds the committed record lacks. Training is deterministic (the
+//! `spec` row's seeds reproduce `results/runs.csv` bit for bit), so a recorded run is the
+//! run the command would train again; delete its row to train it anyway.
+//!
 //! Besides our figure (the mean return of the last 100 training episodes) every run is
 //! also read the way the paper's Table 1 ("smoothened return values after learning") is
 //! most likely read: the last point of TensorBoard's smoothed curve of cleanRL's
@@ -22,7 +28,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::table::{
     mean_std, open_sweep, parse_episodes_csv, train_all, Cell, RunResult, TableOptions, CELLS,
@@ -178,7 +184,7 @@ pub struct PaperGapOptions {
 }
 
 /// One row of `paper_gap.csv`: a finished run.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 struct GapRow {
     hypothesis: String,
     preset: PresetName,
@@ -267,11 +273,15 @@ pub fn paper_gap(opts: &PaperGapOptions) -> Result<PathBuf> {
         );
     }
     let cells = gap_cells();
+    let record = recorded(opts)?;
     let max_seeds = hyps.iter().map(|h| h.seeds).max().unwrap_or(0);
     let mut errors = Vec::new();
     for seed in 1..=max_seeds {
         for h in hyps.iter().filter(|h| seed <= h.seeds) {
             for cell in &cells {
+                if recorded_run(&record, h, cell, seed).is_some() {
+                    continue;
+                }
                 let sweep = sweep_of(opts, h, cell);
                 let settings = open_sweep(&sweep)?;
                 let outcome = train_all(&sweep, std::slice::from_ref(cell), &[(0, seed)], settings)
@@ -285,7 +295,7 @@ pub fn paper_gap(opts: &PaperGapOptions) -> Result<PathBuf> {
             }
         }
     }
-    let md = write_report(opts, &hyps, &cells)?;
+    let md = write_report(opts, &record, &hyps, &cells)?;
     if !errors.is_empty() {
         bail!(
             "{} run(s) failed (the report shows the rest):\n{}",
@@ -296,18 +306,75 @@ pub fn paper_gap(opts: &PaperGapOptions) -> Result<PathBuf> {
     Ok(md)
 }
 
-/// The finished runs of `h` on `cell`, by seed.
-fn finished(opts: &PaperGapOptions, h: &Hypothesis, cell: &Cell) -> Vec<GapRun> {
+/// The runs recorded in `<out>.csv` by an earlier invocation (none when it is missing).
+fn recorded(opts: &PaperGapOptions) -> Result<Vec<GapRow>> {
+    let path = opts.out.with_extension("csv");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+    };
+    csv::Reader::from_reader(text.as_bytes())
+        .deserialize()
+        .enumerate()
+        .map(|(i, row)| {
+            row.with_context(|| {
+                format!(
+                    "{} row {}: not a paper-gap record (delete the file to start afresh)",
+                    path.display(),
+                    i + 1
+                )
+            })
+        })
+        .collect()
+}
+
+/// The row of `record` for `seed` of `h` on `cell`, if any.
+fn recorded_run<'a>(
+    record: &'a [GapRow],
+    h: &Hypothesis,
+    cell: &Cell,
+    seed: u64,
+) -> Option<&'a GapRow> {
+    record.iter().find(|r| {
+        r.hypothesis == h.name
+            && r.preset == cell.preset
+            && r.swimmers == cell.swimmers
+            && r.seed == seed
+    })
+}
+
+/// The finished runs of `h` on `cell`, by seed: from their folders, else from `record`.
+fn finished(opts: &PaperGapOptions, record: &[GapRow], h: &Hypothesis, cell: &Cell) -> Vec<GapRun> {
     let dir = sweep_of(opts, h, cell).out.join("runs");
     (1..=h.seeds)
         .filter_map(|seed| {
             let run = dir.join(cell.run_name(seed));
-            let text = std::fs::read_to_string(run.join("table-result.json")).ok()?;
-            let result: RunResult = serde_json::from_str(&text).ok()?;
-            Some(GapRun {
-                tensorboard_final: tensorboard_final(&run),
-                result,
-            })
+            let from_dir = std::fs::read_to_string(run.join("table-result.json"))
+                .ok()
+                .and_then(|text| serde_json::from_str::<RunResult>(&text).ok());
+            match from_dir {
+                Some(result) => Some(GapRun {
+                    tensorboard_final: tensorboard_final(&run),
+                    result,
+                }),
+                None => recorded_run(record, h, cell, seed).map(|r| GapRun {
+                    tensorboard_final: r.tensorboard_final,
+                    result: RunResult {
+                        run: cell.run_name(seed),
+                        seed,
+                        return_last100: r.return_last100,
+                        eval_absorbed: r.eval_absorbed,
+                        eval_success: r.eval_success,
+                        baseline_absorbed: f64::NAN,
+                        baseline_success: f64::NAN,
+                        eval_steps: r.eval_steps,
+                        baseline_steps: f64::NAN,
+                        steps: r.steps,
+                        train_seconds: r.train_seconds,
+                    },
+                }),
+            }
         })
         .collect()
 }
@@ -323,14 +390,20 @@ fn summary(v: &[(u64, f64)]) -> (String, String) {
     (format!("{m:.2} +- {sd:.2}"), best)
 }
 
-fn write_report(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) -> Result<PathBuf> {
+fn write_report(
+    opts: &PaperGapOptions,
+    record: &[GapRow],
+    hyps: &[&Hypothesis],
+    cells: &[Cell],
+) -> Result<PathBuf> {
     let mut md = String::new();
     let mut rows: Vec<GapRow> = Vec::new();
     let _ = writeln!(
         md,
         "# The paper's random-target rows: which reading reproduces them\n\n\
          Produced by `trainer paper-gap --out {}` (resumable: it trains what is missing, one run at a \
-         time, and redraws this file; `--report-only` redraws it from the finished runs). Each row is one \
+         time, and redraws this file; `--report-only` redraws it from the finished runs; a run listed in \
+         `{}.csv` counts as finished, so a fresh checkout trains only what that record lacks). Each row is one \
          reading of the paper's setup, trained on two cells of Table 1 with RPO; every other setting is \
          SPEC's. Return: mean +- std (over seeds, population std) of the mean return of the last 100 \
          training episodes, our Table 1's figure; best: the best seed's. TB: the same runs read as \
@@ -340,6 +413,7 @@ fn write_report(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) ->
          controller's forward pass) over {} episodes on seeds disjoint from training, mean absorbed and \
          mean episode length in steps. Per-run figures: `{}.csv`.\n",
         opts.out.display(),
+        opts.out.file_name().map_or("paper_gap".into(), |f| f.to_string_lossy()),
         opts.base.eval_episodes,
         opts.out.file_name().map_or("paper_gap".into(), |f| f.to_string_lossy()),
     );
@@ -354,7 +428,7 @@ fn write_report(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) ->
     for h in hyps {
         for cell in cells {
             let sweep = sweep_of(opts, h, cell);
-            let runs = finished(opts, h, cell);
+            let runs = finished(opts, record, h, cell);
             let options = if sweep.extra.is_empty() && h.steps == STEPS_1M {
                 "(none)".to_string()
             } else {
@@ -436,8 +510,8 @@ fn write_report(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) ->
          - Parallel envs keep the total steps, so the updates are fewer (1M / (2048 N)).\n\
          - Train time is wall time on a machine shared with other jobs: it says little about cost.\n"
     );
-    let _ = writeln!(md, "{}", verdict(opts, hyps, cells));
-    let _ = writeln!(md, "{}", seed_spread(opts, cells));
+    let _ = writeln!(md, "{}", verdict(opts, record, hyps, cells));
+    let _ = writeln!(md, "{}", seed_spread(opts, record, cells));
     let md_path = opts.out.with_extension("md");
     let csv_path = opts.out.with_extension("csv");
     if let Some(dir) = md_path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -455,7 +529,12 @@ fn write_report(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) ->
 
 /// Which readings reach the paper's value, and how far each falls short, per cell:
 /// by the mean over seeds, by the best seed, and by the TensorBoard reading.
-fn verdict(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) -> String {
+fn verdict(
+    opts: &PaperGapOptions,
+    record: &[GapRow],
+    hyps: &[&Hypothesis],
+    cells: &[Cell],
+) -> String {
     /// One hypothesis on one cell, summarised.
     struct Line {
         name: &'static str,
@@ -470,7 +549,7 @@ fn verdict(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) -> Stri
         let mut lines: Vec<Line> = hyps
             .iter()
             .filter_map(|h| {
-                let runs = finished(opts, h, cell);
+                let runs = finished(opts, record, h, cell);
                 if runs.is_empty() {
                     return None;
                 }
@@ -531,13 +610,13 @@ fn verdict(opts: &PaperGapOptions, hyps: &[&Hypothesis], cells: &[Cell]) -> Stri
 }
 
 /// Where the paper's single value falls among the seeds of SPEC's setting.
-fn seed_spread(opts: &PaperGapOptions, cells: &[Cell]) -> String {
+fn seed_spread(opts: &PaperGapOptions, record: &[GapRow], cells: &[Cell]) -> String {
     let Some(spec) = HYPOTHESES.iter().find(|h| h.name == "spec") else {
         return String::new();
     };
     let mut text = String::from("## Seeds: the spread of SPEC's setting\n\n");
     for cell in cells {
-        let runs = finished(opts, spec, cell);
+        let runs = finished(opts, record, spec, cell);
         if runs.is_empty() {
             continue;
         }
@@ -683,6 +762,51 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(err.contains("matches no hypothesis"), "{err}");
+    }
+
+    /// A run listed in `<out>.csv` counts as finished without its folder, and a CSV
+    /// that is not a record is a clear error rather than an empty report.
+    #[test]
+    fn the_csv_record_stands_for_runs_whose_folders_are_gone() {
+        let tmp = tempfile::tempdir().unwrap();
+        let opts = PaperGapOptions {
+            out: tmp.path().join("gap"),
+            base: defaults(),
+            only: Some("spec".into()),
+            report_only: true,
+        };
+        let header = "hypothesis,preset,swimmers,seed,paper,return_last100,tensorboard_final,\
+                      eval_absorbed,eval_success,eval_steps,steps,train_seconds\n";
+        let rows = "spec,env-2,16,3,14.1,3.5,2.5,3.25,0,410.5,999424,61.0\n\
+                    spec,env-2,16,7,14.1,4.5,3.5,4.25,0,400.5,999424,62.0\n";
+        std::fs::write(tmp.path().join("gap.csv"), format!("{header}{rows}")).unwrap();
+        let text = std::fs::read_to_string(paper_gap(&opts).unwrap()).unwrap();
+        // Two seeds: mean 4.00, population std 0.50, best seed 7.
+        assert!(
+            text.contains(
+                "| env-2 n=16 RPO | 14.1 | 2 of 10 | 4.00 +- 0.50 | 4.50 (s7) | 3.00 +- 0.50"
+            ),
+            "{text}"
+        );
+        // The rewritten record keeps both rows.
+        let csv = std::fs::read_to_string(tmp.path().join("gap.csv")).unwrap();
+        assert_eq!(
+            csv.lines()
+                .filter(|l| l.starts_with("spec,env-2,16,"))
+                .count(),
+            2,
+            "{csv}"
+        );
+        std::fs::write(
+            tmp.path().join("gap.csv"),
+            format!("{header}spec,env-2,sixteen\n"),
+        )
+        .unwrap();
+        let err = format!("{:#}", paper_gap(&opts).unwrap_err());
+        assert!(
+            err.contains("gap.csv row 1") && err.contains("not a paper-gap record"),
+            "{err}"
+        );
     }
 
     /// "The positional state information can be centred to the mean initial position
