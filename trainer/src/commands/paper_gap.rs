@@ -142,7 +142,7 @@ pub const HYPOTHESES: &[Hypothesis] = &[
     Hypothesis {
         name: "steps-8m",
         reading: "8M total steps, the default of cleanRL's rpo_continuous_action.py",
-        seeds: 2,
+        seeds: 5,
         steps: 8_000_000,
         set: nothing,
     },
@@ -495,8 +495,8 @@ fn write_report(
     let _ = writeln!(
         md,
         "\nNotes on the readings:\n\n\
-         - Seeds: each hypothesis plans 5 seeds (SPEC's 10, for the spread below), 8M steps 2 (a run costs 8 \
-         of the others); `seeds` says how many finished. A sweep stopped early leaves every hypothesis with \
+         - Seeds: each hypothesis plans 5 seeds (SPEC's 10, for the spread below); `seeds` says how many \
+         finished (an 8M-step run costs 8 of the others). A sweep stopped early leaves every hypothesis with \
          about the same seeds, since runs go seed round by seed round.\n\
          - Centring \"to the mean initial position of swimmers\": the reset grid's mean is exactly the origin \
          in both cells (a test checks it bit for bit), so that centring subtracts zero: it is the `spec` row. \
