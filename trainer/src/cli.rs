@@ -12,6 +12,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{ArgMatches, Args, Command as ClapCommand, FromArgMatches, Parser, Subcommand};
 
+use crate::commands::distill::DistillOptions;
 use crate::commands::paper_gap::PaperGapOptions;
 use crate::commands::robustness::{RobustnessOptions, Subject};
 use crate::commands::speed::SpeedOptions;
@@ -60,9 +61,25 @@ pub enum Command {
     /// Fastest delivery: steps to deliver every swimmer under the lower bound, a planner,
     /// the baseline and the policies, on the same episodes; writes results/speed/.
     Speed(Box<SpeedOptions>),
+    /// Distil the planning reference into a run's actor (behaviour cloning and DAgger);
+    /// `train --resume DIR` fine-tunes the run.
+    Distill(Box<DistillArgs>),
     /// The readings of the paper's setup SPEC did not adopt, on the random-target cells:
     /// trains what is missing and writes <out>.md and <out>.csv.
     PaperGap(PaperGapArgs),
+}
+
+/// `trainer distill`.
+#[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true, args_override_self = true)]
+pub struct DistillArgs {
+    /// The run the distilled actor starts: preset, swarm size, algorithm and every option
+    /// (those of the fine-tuning that `train --resume` continues).
+    #[command(flatten)]
+    pub spec: RunSpec,
+    /// The distillation.
+    #[command(flatten)]
+    pub distill: DistillOptions,
 }
 
 /// `trainer paper-gap`.
@@ -260,10 +277,16 @@ pub struct TrainArgs {
     /// Do not show the progress bar (a line per checkpoint is printed to stderr instead).
     #[arg(long, help_heading = "Run")]
     pub no_progress: bool,
+    /// Train only the critic (the actor and log-std frozen) while the run is below this
+    /// iteration: for a run started from a distilled actor (`trainer distill`), so that
+    /// the critic knows the actor's values before the actor follows its advantages.
+    /// Give it again when resuming such a run before that iteration.
+    #[arg(long, value_name = "K", default_value_t = 0, help_heading = "Run")]
+    pub critic_warmup: u64,
 }
 
 /// Options that may accompany `train --resume` (everything else comes from the run).
-const RESUME_OPTIONS: [&str; 3] = ["resume", "stop_after", "no_progress"];
+const RESUME_OPTIONS: [&str; 4] = ["resume", "stop_after", "no_progress", "critic_warmup"];
 
 impl TrainArgs {
     /// The invocation as a value. `matches` are the `train` subcommand's: with
@@ -296,6 +319,7 @@ impl TrainArgs {
             start,
             stop_after: self.stop_after,
             progress: !self.no_progress,
+            critic_warmup: self.critic_warmup,
         })
     }
 }

@@ -8,12 +8,14 @@
 //! ```text
 //! cli                       the command line: argv in, values out (the only module that sees argv)
 //!  └ commands/              train (the loop, with its progress bar), eval, export, render,
-//!     │                     simulate, table (the Table 1 sweep), robustness, plots, speed (fastest delivery)
+//!     │                     simulate, table (the Table 1 sweep), robustness, plots, speed (fastest delivery),
+//!     │                     distill (the planner distilled into a run's actor)
 //!     └ rundir/             a run on disk: config (RunConfig built from a RunSpec), checkpoint,
 //!        │                  container (the file format), metrics (CSV rows), atomic writes
 //!        └ algo/            PPO/RPO: config (cleanRL's Args), trainer (one iteration, top to
 //!           │               bottom), rollout, gae, update (losses, hand-derived gradients),
-//!           │               nn, kernels, optim (Adam), policy (the actor in the controller's layout)
+//!           │               nn, kernels, optim (Adam), policy (the actor in the controller's layout),
+//!           │               distill (behaviour cloning of the actor's mean)
 //!           │  plan         the planning reference (search over theta_m on copies of the state)
 //!           └ env/          the vector environment with gymnasium's wrappers, normalisation,
 //!              │            and the environment options (presets, encodings, physics, target)

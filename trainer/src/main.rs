@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::{CommandFactory, FromArgMatches};
 use trainer::cli::{Cli, Command};
 use trainer::commands::{
-    curves, eval, export, paper_gap, render, robustness, simulate, speed, table, train,
+    curves, distill, eval, export, paper_gap, render, robustness, simulate, speed, table, train,
 };
 
 fn run() -> Result<()> {
@@ -75,6 +75,18 @@ fn run() -> Result<()> {
         Some(Command::Speed(a)) => {
             let md = speed::speed(&a)?;
             emit(&format!("wrote {}\n", md.display()))
+        }
+        Some(Command::Distill(a)) => {
+            let (dir, r) = distill::distill(&a.spec, &a.distill)?;
+            let last = r.rounds.last().map(|x| x.dataset).unwrap_or(0);
+            emit(&format!(
+                "wrote {} ({} labels, {:.0} s); evaluate with `trainer eval --run {}`, fine-tune with `trainer train --resume {}`\n",
+                dir.display(),
+                last,
+                r.seconds,
+                dir.display(),
+                dir.display()
+            ))
         }
         Some(Command::Render(a)) => {
             let source = match (a.run, a.policy) {

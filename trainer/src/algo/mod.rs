@@ -4,8 +4,10 @@
 //! `update` (epochs of minibatch updates with the losses and their hand-derived
 //! gradients). Under them: the networks ([`nn`]) on fixed-order kernels, Adam
 //! ([`optim`]), the hyperparameters ([`config`]) and errors ([`error`]); beside them, the
-//! actor as the controller's `OwnedPolicy` ([`policy`]).
+//! actor as the controller's `OwnedPolicy` ([`policy`]), and behaviour cloning of the
+//! actor's mean ([`distill`]) to start a run from a teacher's actions.
 pub mod config;
+pub mod distill;
 pub mod error;
 pub mod gae;
 pub(crate) mod kernels;

@@ -234,6 +234,56 @@ impl Trainer {
         Ok(out[0].clamp(-core::f32::consts::PI, core::f32::consts::PI))
     }
 
+    /// Starts the run from a fitted actor ([`super::distill`]): `actor` replaces the
+    /// initial actor, `log_std` the initial log standard deviation, and `obs` the
+    /// observation statistics of every environment (the statistics the actor was fitted
+    /// with; they keep updating as the run goes on). The environments are reset again
+    /// with the run's seed, so the first observations are normalised with `obs` (and
+    /// merged into it, as every reset's are). Only before the first iteration.
+    pub fn warm_start(
+        &mut self,
+        actor: Mlp,
+        obs: &RunningMeanStd,
+        log_std: f32,
+    ) -> Result<(), TrainError> {
+        let bad = |field: &'static str, why: String| Err(TrainError::Config { field, why });
+        if self.state.iteration != 0 {
+            return bad(
+                "warm_start",
+                format!("the run is at iteration {}", self.state.iteration),
+            );
+        }
+        let n = self.state.envs.obs_len();
+        if !actor.is_consistent() || actor.input_len() != n || actor.output_len() != 1 {
+            return bad(
+                "warm_start",
+                format!(
+                    "the actor takes {} inputs to {} outputs; the run needs {n} to 1",
+                    actor.input_len(),
+                    actor.output_len()
+                ),
+            );
+        }
+        if obs.len() != n || !obs.mean.iter().chain(&obs.var).all(|v| v.is_finite()) {
+            return bad(
+                "warm_start",
+                "the observation statistics do not fit the run".into(),
+            );
+        }
+        if !log_std.is_finite() {
+            return bad(
+                "warm_start",
+                format!("log_std must be finite, got {log_std}"),
+            );
+        }
+        self.state.actor = actor;
+        self.state.log_std = log_std;
+        self.state.envs.set_obs_rms(obs);
+        let seed = self.config.algo.ppo().seed;
+        self.state.envs.reset(seed, &mut self.state.next_obs)?;
+        Ok(())
+    }
+
     pub(super) fn ensure_buffers(&mut self) {
         if self.buf.ready {
             return;
@@ -287,12 +337,25 @@ impl Trainer {
     /// On error (non-finite numbers, a simulator error) the trainer is left exactly as
     /// before the call, so the caller can keep its last good checkpoint.
     pub fn iterate(&mut self) -> Result<IterationStats, TrainError> {
+        self.iterate_with(false)
+    }
+
+    /// One iteration in which only the critic learns: the rollout and the update as
+    /// [`Trainer::iterate`], with the actor's and log-std's gradients zeroed. For a run
+    /// started from a fitted actor ([`Trainer::warm_start`]): its critic learns the
+    /// actor's values before the actor follows its advantages. The actor and log-std do
+    /// not move as long as their Adam moments are zero (from the run's start).
+    pub fn iterate_critic_only(&mut self) -> Result<IterationStats, TrainError> {
+        self.iterate_with(true)
+    }
+
+    fn iterate_with(&mut self, freeze_actor: bool) -> Result<IterationStats, TrainError> {
         if self.done() {
             return Err(TrainError::Finished(self.num_iterations()));
         }
         self.ensure_buffers();
         let backup = self.state.clone();
-        match self.iterate_inner() {
+        match self.iterate_inner(freeze_actor) {
             Ok(stats) => Ok(stats),
             Err(e) => {
                 self.state = backup;
@@ -303,7 +366,7 @@ impl Trainer {
 
     /// One iteration, top to bottom as cleanRL's loop body: anneal the rate, collect a
     /// rollout, bootstrap and compute GAE, run the epochs of minibatch updates, log.
-    fn iterate_inner(&mut self) -> Result<IterationStats, TrainError> {
+    fn iterate_inner(&mut self, freeze_actor: bool) -> Result<IterationStats, TrainError> {
         let t0 = Instant::now();
         let ppo = self.config.algo.ppo().clone();
         let rpo_alpha = self.config.algo.rpo_alpha();
@@ -350,6 +413,7 @@ impl Trainer {
             rpo_alpha,
             learning_rate,
             iteration,
+            freeze_actor,
         )?;
         let t2 = Instant::now();
 
@@ -520,6 +584,42 @@ pub(super) mod tests {
         );
         assert_eq!(serde_json::to_string(&t).unwrap(), before);
         assert_eq!(t.iteration(), 1);
+    }
+
+    #[test]
+    fn a_warm_started_run_keeps_its_actor_through_critic_only_iterations() {
+        let mut t = Trainer::new(small_config(2, 64, 4)).unwrap();
+        let donor = Trainer::new(small_config(7, 64, 4)).unwrap();
+        let actor = donor.actor().clone();
+        let mut rms = RunningMeanStd::new(t.config().env.obs_len());
+        rms.mean[0] = 3.0;
+        rms.count = 50.0;
+        t.warm_start(actor.clone(), &rms, -1.0).unwrap();
+        assert_eq!(t.actor(), &actor);
+        // The statistics, with the reset's first observation merged.
+        let merged = t.obs_normalizer();
+        assert_eq!(merged.count, 51.0);
+        // One observation (a swimmer's x, a few um from the origin) moves the mean by 1/51 of it.
+        assert!((merged.mean[0] - 3.0).abs() < 0.5, "{}", merged.mean[0]);
+        let critic = t.state.critic.clone();
+        for _ in 0..2 {
+            t.iterate_critic_only().unwrap();
+        }
+        assert_eq!(t.actor(), &actor, "the actor moved while frozen");
+        assert_eq!(t.state.log_std.to_bits(), (-1.0f32).to_bits());
+        assert_ne!(t.state.critic, critic, "the critic did not learn");
+        t.iterate().unwrap();
+        assert_ne!(t.actor(), &actor);
+        // Only before the first iteration, and only an actor and statistics that fit.
+        assert!(t.warm_start(actor.clone(), &rms, 0.0).is_err());
+        let mut fresh = Trainer::new(small_config(2, 64, 4)).unwrap();
+        assert!(fresh
+            .warm_start(Mlp::zeros(actor.input_len() + 1, 1), &rms, 0.0)
+            .is_err());
+        assert!(fresh
+            .warm_start(actor.clone(), &RunningMeanStd::new(3), 0.0)
+            .is_err());
+        assert!(fresh.warm_start(actor, &rms, f32::NAN).is_err());
     }
 
     #[test]

@@ -32,6 +32,7 @@ pub(super) fn update(
     rpo_alpha: Option<f32>,
     learning_rate: f64,
     iteration: u64,
+    freeze_actor: bool,
 ) -> Result<(MinibatchStats, f32), TrainError> {
     let batch = ppo.batch_size();
     let mb_size = ppo.minibatch_size();
@@ -46,14 +47,21 @@ pub(super) fn update(
         let mut minibatch = 0;
         while start < batch {
             let end = (start + mb_size).min(batch);
-            let s = minibatch_step(st, buf, ppo, rpo_alpha, learning_rate, start, end).map_err(
-                |what| TrainError::NonFinite {
-                    what,
-                    iteration,
-                    epoch,
-                    minibatch,
-                },
-            )?;
+            let s = minibatch_step(
+                st,
+                buf,
+                ppo,
+                rpo_alpha,
+                learning_rate,
+                (start, end),
+                freeze_actor,
+            )
+            .map_err(|what| TrainError::NonFinite {
+                what,
+                iteration,
+                epoch,
+                minibatch,
+            })?;
             clipfrac_sum += s.clipfrac as f64;
             clipfrac_count += 1;
             last = s;
@@ -84,15 +92,18 @@ pub(super) fn update(
 }
 
 /// One minibatch: gather, losses and gradients, global norm clip, Adam step. An `Err`
-/// names what went non-finite (before anything was applied).
+/// names what went non-finite (before anything was applied). With `freeze_actor` the
+/// actor's and log-std's gradients are zeroed before the clip: only the critic learns
+/// (Adam's moments of a parameter that has only seen zero gradients stay 0, so the
+/// actor does not move at all).
 fn minibatch_step(
     st: &mut RunState,
     buf: &mut Buffers,
     ppo: &PpoConfig,
     rpo_alpha: Option<f32>,
     learning_rate: f64,
-    start: usize,
-    end: usize,
+    (start, end): (usize, usize),
+    freeze_actor: bool,
 ) -> Result<MinibatchStats, &'static str> {
     let n = end - start;
     gather_minibatch(buf, st.envs.obs_len(), start, end, ppo.norm_adv);
@@ -104,6 +115,10 @@ fn minibatch_step(
         };
     }
     let (stats, mut d_log_std) = loss_and_gradients(st, buf, ppo, n)?;
+    if freeze_actor {
+        buf.grad_actor.fill(0.0);
+        d_log_std = 0.0;
+    }
 
     // Global gradient-norm clip over critic, actor and log_std together (clip_grad_norm_).
     let sq = kernels::sum_squares(&buf.grad_critic)

@@ -3,6 +3,7 @@
 //! `table` can run `train`'s code for each cell and tests can call any of them.
 pub mod animation;
 pub mod curves;
+pub mod distill;
 pub mod eval;
 pub mod export;
 pub mod paper_gap;

@@ -282,6 +282,7 @@ fn ensure_run(dir: &Path, spec: &RunSpec, ego: bool) -> Result<(Checkpoint, bool
                 start,
                 stop_after: None,
                 progress: false,
+                critic_warmup: 0,
             };
             let outcome = train(&job).with_context(|| format!("training {}", dir.display()))?;
             if !outcome.complete {

@@ -49,6 +49,9 @@ pub struct TrainJob {
     pub stop_after: Option<u64>,
     /// Draw the progress bar (else a line per checkpoint on stderr).
     pub progress: bool,
+    /// Iterations below this train the critic only
+    /// ([`Trainer::iterate_critic_only`]; 0: none).
+    pub critic_warmup: u64,
 }
 
 /// How a `train` invocation ended.
@@ -183,7 +186,12 @@ pub fn train(job: &TrainJob) -> Result<TrainOutcome> {
         if job.stop_after.is_some_and(|n| done_here >= n) {
             break;
         }
-        let stats = match ck.trainer.iterate() {
+        let step = if ck.trainer.iteration() < job.critic_warmup {
+            ck.trainer.iterate_critic_only()
+        } else {
+            ck.trainer.iterate()
+        };
+        let stats = match step {
             Ok(s) => s,
             Err(e) => {
                 failure = Some(e);

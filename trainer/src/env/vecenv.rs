@@ -212,6 +212,14 @@ impl VecEnv {
         it.fold(first, |acc, r| acc.merged(r))
     }
 
+    /// Replaces every environment's observation statistics with `rms` (a policy
+    /// fitted elsewhere, with these statistics, starts the run).
+    pub fn set_obs_rms(&mut self, rms: &RunningMeanStd) {
+        for r in &mut self.obs_rms {
+            *r = rms.clone();
+        }
+    }
+
     /// First reset, as `envs.reset(seed=seed)`: environment `i` is seeded with `seed + i`.
     /// Writes the normalised observations (`obs_len x num_envs`, column per environment).
     pub fn reset(&mut self, seed: u64, obs: &mut [f32]) -> Result<(), SimError> {

@@ -1,0 +1,723 @@
+//! `trainer distill`: the planning reference ([`crate::plan::Planner`]) distilled into
+//! the actor by behaviour cloning with DAgger, written as a run that `trainer eval`
+//! evaluates and `trainer train --resume` fine-tunes with PPO/RPO (issue 13).
+//!
+//! # What it does
+//!
+//! 1. Round 0: the planner steers `--episodes` training episodes; every visited state
+//!    is labelled with the planner's action in the policy's frame (for the `ego`
+//!    encodings `a = wrap(theta_m - b)`, `b` the frame's bearing
+//!    ([`sim::obs::frame_bearing`]), the inverse of [`sim::obs::field_angle`]).
+//! 2. The actor's mean is fitted to every label so far ([`crate::algo::distill::fit`],
+//!    the wrapped-angle loss), with the observation statistics of all of them.
+//! 3. Rounds 1..=`--rounds` (DAgger): the fitted policy (its deterministic mean,
+//!    through the controller's forward pass, as deployed) steers `--episodes` new
+//!    training episodes; the planner labels every state it visits; the labels join the
+//!    dataset and the actor is fitted again (continuing from its weights).
+//! 4. The run is written: `config.json` and `checkpoint.bin` of the run `trainer train`
+//!    would start with the same options, its actor, log-std (`--init-log-std`) and
+//!    observation statistics replaced by the distilled ones
+//!    ([`crate::algo::trainer::Trainer::warm_start`]), at iteration 0; and
+//!    `distill.json` with every round's figures.
+//!
+//! The run's PPO/RPO options (`--steps`, `--learning-rate`, ...) are those of the
+//! fine-tuning a `trainer train --resume DIR` continues with (`--critic-warmup K`
+//! there: the first K iterations train the critic only).
+//!
+//! # Episodes
+//!
+//! Training episodes of round `r` are reset with `5_000_000_000 + seed * 1_000_000 +
+//! r * 10_000 + k` ([`distill_seed`]), disjoint from the evaluation's
+//! (`1_000_000 + s * 10_000 + k`, [`super::eval::episode_seed`]) and from PPO's
+//! (`seed + i` and the generators' continuations). They run in the run's evaluation
+//! environment (for a curriculum, the final target half-width). The planner steers
+//! the true state (these presets' camera is ideal); runs on a map are refused (the
+//! planner does not know walls).
+//!
+//! # Determinism
+//!
+//! Episodes are labelled on `--jobs` threads and placed by their index, so the
+//! dataset, the fit and the run do not depend on the thread count.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::Args;
+use controller::PolicyRef;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_pcg::Pcg64;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use sim::obs::Encoding;
+use sim::{EnvConfig, SwarmEnv};
+
+use super::eval::{eval_env, not_a_controller_policy};
+use crate::algo::distill::{dataset_statistics, fit, Dataset, FitConfig, FitStats};
+use crate::algo::optim::Adam;
+use crate::algo::policy::owned_policy;
+use crate::algo::trainer::Trainer;
+use crate::plan::{Planner, PlannerConfig};
+use crate::rundir::atomic::{remove_stale_temporaries, write_atomic};
+use crate::rundir::checkpoint::Checkpoint;
+use crate::rundir::config::{RunConfig, RunSpec};
+use crate::rundir::container;
+use crate::rundir::{holds_run, CONFIG_FILE, EVAL_FILE, POLICY_FILE};
+
+/// The file of the distillation's figures in the run directory.
+pub const DISTILL_FILE: &str = "distill.json";
+
+/// The file of every round's labels in the run directory.
+pub const LABELS_FILE: &str = "labels.bin";
+
+/// `labels.bin`: what the labels were collected in, and each round's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct LabelFile {
+    /// The episodes' environment ([`labelling_env`]).
+    env: EnvConfig,
+    seed: u64,
+    planner: PlannerConfig,
+    augment: u32,
+    round_episodes: u32,
+    rounds: Vec<StoredRound>,
+}
+
+/// One round's labels and the figures of its episodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct StoredRound {
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    mean_steps: f64,
+    all_in: f64,
+    labels: usize,
+    ms_per_label: f64,
+}
+
+/// `trainer distill`'s own options (besides the run's, [`RunSpec`]).
+#[derive(Debug, Clone, Args)]
+#[command(next_help_heading = "Distillation")]
+pub struct DistillOptions {
+    /// Run directory to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace a run already in --out.
+    #[arg(long)]
+    pub force: bool,
+    /// DAgger rounds after the planner's own round (0: behaviour cloning only).
+    #[arg(long, default_value_t = 4)]
+    pub rounds: u32,
+    /// Training episodes per round.
+    #[arg(long = "round-episodes", default_value_t = 100)]
+    pub round_episodes: u32,
+    /// Passes over the dataset after each round.
+    #[arg(long = "fit-epochs", default_value_t = 20)]
+    pub fit_epochs: usize,
+    /// Samples per Adam step of the fit.
+    #[arg(long = "fit-minibatch", default_value_t = 256)]
+    pub fit_minibatch: usize,
+    /// Adam's learning rate of the fit.
+    #[arg(long = "fit-lr", value_parser = crate::env::options::finite_f64, default_value_t = 1e-3)]
+    pub fit_lr: f64,
+    /// Log standard deviation of the run's action noise from the start (PPO starts at 0:
+    /// one radian).
+    #[arg(long = "init-log-std", value_parser = crate::env::options::finite_f32, default_value_t = -1.5)]
+    pub init_log_std: f32,
+    /// Extra copies of every label with the swimmers of its observation in a random
+    /// order (the planner's action does not depend on the swimmers' numbering, the
+    /// network has to learn that): `ego`, `ego-rays` and `relative` observations only.
+    #[arg(long, default_value_t = 0)]
+    pub augment: u32,
+    /// Take every round's labels from the labels.bin of this earlier distillation (same
+    /// environment, seed and rounds) instead of labelling: the fits run again, so with
+    /// the same fit settings the run is the one that distillation wrote, bit for bit
+    /// (env-2-omc's final environment is env-2's), and with others a refit on its labels.
+    #[arg(long = "labels-from", value_name = "DIR")]
+    pub labels_from: Option<PathBuf>,
+    /// Threads labelling episodes.
+    #[arg(long = "distill-jobs", default_value_t = 2)]
+    pub jobs: usize,
+}
+
+/// One labelled episode.
+struct Labelled {
+    data: Dataset,
+    steps: u32,
+    all_in: bool,
+    planner_seconds: f64,
+}
+
+/// One round's figures in `distill.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct RoundReport {
+    /// 0: the planner steered; from 1 the fitted policy.
+    pub round: u32,
+    /// Who steered the episodes.
+    pub steered_by: String,
+    /// Reset seed of the round's first episode (episode k: + k).
+    pub first_seed: u64,
+    /// Episodes.
+    pub episodes: u32,
+    /// Mean steps of the round's episodes under the steering controller.
+    pub mean_steps: f64,
+    /// Share of them with every swimmer in.
+    pub all_in: f64,
+    /// Labels added.
+    pub labels: usize,
+    /// Samples in the dataset after the round (labels and their permuted copies).
+    pub dataset: usize,
+    /// Mean wall time of one planner label (ms).
+    pub ms_per_label: f64,
+    /// The fit on the whole dataset after the round.
+    pub fit: FitStats,
+    /// Wall time of the round: labelling and fit (s).
+    pub seconds: f64,
+}
+
+/// `distill.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct DistillReport {
+    /// Run name.
+    pub run: String,
+    /// The planner's settings (the speed table's).
+    pub planner: PlannerConfig,
+    /// The fit's settings.
+    pub fit: FitConfig,
+    /// Log-std the run starts with.
+    pub init_log_std: f32,
+    /// The distillation whose labels were taken (`--labels-from`).
+    pub labels_from: Option<PathBuf>,
+    /// Seed scheme of the training episodes.
+    pub seed_scheme: String,
+    /// Every round.
+    pub rounds: Vec<RoundReport>,
+    /// Wall time (s).
+    pub seconds: f64,
+}
+
+/// Reset seed of episode `k` of round `round` for run seed `seed` (see the module docs).
+pub fn distill_seed(seed: u64, round: u32, k: u32) -> u64 {
+    5_000_000_000u64
+        .wrapping_add(seed.wrapping_mul(1_000_000))
+        .wrapping_add(round as u64 * 10_000)
+        .wrapping_add(k as u64)
+}
+
+/// The planner's action in the frame the policy acts in: the inverse of
+/// [`sim::obs::field_angle`].
+pub fn policy_frame_action(
+    encoding: Encoding,
+    view: &sim::obs::SwarmView<'_>,
+    theta_m: f32,
+) -> f32 {
+    match encoding {
+        Encoding::Ego | Encoding::EgoRays => {
+            sim::angle::wrap(theta_m - sim::obs::frame_bearing(view))
+        }
+        Encoding::Full
+        | Encoding::Positions
+        | Encoding::Mean
+        | Encoding::MeanFree
+        | Encoding::FullBearing
+        | Encoding::Relative => theta_m,
+    }
+}
+
+/// `obs` with its swimmers in the order `perm`: the first `3 n` values of `ego`,
+/// `ego-rays` and `relative` observations are one `(u, w, absorbed)` triple per swimmer
+/// (the rest does not depend on the numbering). `None` for other encodings.
+pub fn permute_swimmers(encoding: Encoding, obs: &[f32], perm: &[usize]) -> Option<Vec<f32>> {
+    match encoding {
+        Encoding::Ego | Encoding::EgoRays | Encoding::Relative => {}
+        _ => return None,
+    }
+    let n = perm.len();
+    if obs.len() < 3 * n {
+        return None;
+    }
+    let mut out = obs.to_vec();
+    for (dst, &src) in perm.iter().enumerate() {
+        out[3 * dst..3 * dst + 3].copy_from_slice(&obs[3 * src..3 * src + 3]);
+    }
+    Some(out)
+}
+
+/// `copies` permuted copies of every sample of `data` (swimmer orders from `rng`).
+fn augmented(
+    encoding: Encoding,
+    swimmers: usize,
+    data: &Dataset,
+    copies: u32,
+    rng: &mut Pcg64,
+) -> Result<Dataset> {
+    let mut out = Dataset::new(data.obs_len);
+    let mut perm: Vec<usize> = (0..swimmers).collect();
+    for (obs, &a) in data.obs.chunks_exact(data.obs_len).zip(&data.actions) {
+        for _ in 0..copies {
+            perm.shuffle(rng);
+            let p = permute_swimmers(encoding, obs, &perm).ok_or_else(|| {
+                anyhow!(
+                    "--augment: `{}` observations have no per-swimmer rows",
+                    encoding.name()
+                )
+            })?;
+            out.push(&p, a);
+        }
+    }
+    Ok(out)
+}
+
+/// One training episode steered by `policy` (the planner when `None`), every state
+/// labelled by the planner.
+fn label_episode(
+    env: EnvConfig,
+    half_width: Option<f32>,
+    planner: &Planner,
+    policy: Option<&PolicyRef<'_>>,
+    seed: u64,
+    augment: u32,
+) -> Result<Labelled> {
+    let mut e = SwarmEnv::new(env)?;
+    if let Some(w) = half_width {
+        e.set_target_half_width(w)?;
+    }
+    e.reset(Some(seed))?;
+    let mut data = Dataset::new(env.obs_len());
+    let mut raw = vec![0.0f32; env.obs_len()];
+    let mut planner_seconds = 0.0;
+    loop {
+        e.observe(&mut raw)?;
+        let t = Instant::now();
+        let (theta_m, _) = planner.plan(e.state())?;
+        planner_seconds += t.elapsed().as_secs_f64();
+        let view = e.camera_view();
+        data.push(&raw, policy_frame_action(env.encoding, &view, theta_m));
+        let applied = match policy {
+            None => theta_m,
+            Some(p) => p.act_view(&view).theta_m,
+        };
+        let r = e.step_state(applied)?;
+        if r.terminated || r.truncated {
+            break;
+        }
+    }
+    let s = e.state();
+    if augment > 0 {
+        // The copies' orders from the episode's own generator: the same whatever the threads.
+        let mut rng = Pcg64::seed_from_u64(seed ^ 0x7065_726d_7574_6500);
+        let extra = augmented(env.encoding, env.swimmers, &data, augment, &mut rng)?;
+        data.extend(&extra);
+    }
+    Ok(Labelled {
+        data,
+        steps: s.steps,
+        all_in: s.absorbed_count() == s.len(),
+        planner_seconds,
+    })
+}
+
+/// The encoding the run of `spec` observes with.
+fn spec_encoding(spec: &RunSpec) -> Result<Encoding> {
+    Ok(RunConfig::new(spec)?.train.env.encoding)
+}
+
+/// `trainer distill`: writes the run and `distill.json`; returns the run directory and
+/// the report.
+pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, DistillReport)> {
+    let t0 = Instant::now();
+    if opts.jobs == 0 {
+        bail!("--distill-jobs must be at least 1");
+    }
+    if opts.round_episodes == 0 {
+        bail!("--round-episodes must be at least 1");
+    }
+    if opts.augment > 0 && permute_swimmers(spec_encoding(spec)?, &[0.0; 3], &[0]).is_none() {
+        bail!("--augment needs `ego`, `ego-rays` or `relative` observations");
+    }
+    if opts.fit_minibatch == 0 {
+        bail!("--fit-minibatch must be at least 1");
+    }
+    // Finite by the parser; NaN from a caller is refused too.
+    if opts.fit_lr.is_nan() || opts.fit_lr <= 0.0 {
+        bail!("--fit-lr must be positive, got {}", opts.fit_lr);
+    }
+    let config = RunConfig::new(spec)?;
+    let (env, half_width) = eval_env(&config)?;
+    if env.map.is_some() {
+        bail!(
+            "{}: the planner does not know walls; distillation runs in open space only",
+            config.name
+        );
+    }
+    let dir = opts.out.clone();
+    if holds_run(&dir) && !opts.force {
+        bail!(
+            "{} already holds a run: pass --force to replace it",
+            dir.display()
+        );
+    }
+    let planner =
+        Planner::new(PlannerConfig::DEFAULT, env.params).map_err(|e| anyhow!("planner: {e}"))?;
+    let mut trainer = Trainer::new(config.train.clone()).context("cannot start the trainer")?;
+    let mut actor = trainer.actor().clone();
+    let mut adam = Adam::new(actor.params().len(), 1e-5);
+    let seed = config.seed();
+    // The fit's own generator (minibatch order), apart from the run's.
+    let mut rng = Pcg64::seed_from_u64(seed ^ 0x6469_7374_696c_6c00);
+    let fit_cfg = FitConfig {
+        epochs: opts.fit_epochs,
+        minibatch: opts.fit_minibatch,
+        learning_rate: opts.fit_lr,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.jobs)
+        .thread_name(|i| format!("distill-{i}"))
+        .build()
+        .context("cannot start the threads")?;
+    let source = match &opts.labels_from {
+        Some(d) => Some(load_labels(d, &env, half_width, seed, opts)?),
+        None => None,
+    };
+    let mut file = LabelFile {
+        env: labelling_env(env, half_width),
+        seed,
+        planner: PlannerConfig::DEFAULT,
+        augment: opts.augment,
+        round_episodes: opts.round_episodes,
+        rounds: Vec::new(),
+    };
+    let mut dataset = Dataset::new(env.obs_len());
+    let mut rounds = Vec::new();
+    let mut rms = dataset_statistics(&dataset);
+    for round in 0..=opts.rounds {
+        let tr = Instant::now();
+        // The policy fitted so far steers from round 1.
+        trainer.warm_start(actor.clone(), &rms, opts.init_log_std)?;
+        let owned = owned_policy(&trainer)?;
+        let policy = owned.as_ref().map_err(not_a_controller_policy)?;
+        let steer = (round > 0).then_some(&policy);
+        let stored = match &source {
+            Some(src) => src.rounds[round as usize].clone(),
+            None => {
+                let episodes: Vec<Result<Labelled>> = pool.install(|| {
+                    (0..opts.round_episodes)
+                        .into_par_iter()
+                        .map(|k| {
+                            let s = distill_seed(seed, round, k);
+                            label_episode(env, half_width, &planner, steer, s, opts.augment)
+                                .with_context(|| format!("round {round}, episode {k} (seed {s})"))
+                        })
+                        .collect()
+                });
+                let episodes: Vec<Labelled> = episodes.into_iter().collect::<Result<_>>()?;
+                let n = episodes.len() as f64;
+                let mut data = Dataset::new(env.obs_len());
+                for e in &episodes {
+                    data.extend(&e.data);
+                }
+                let labels: usize = episodes.iter().map(|e| e.steps as usize).sum();
+                let planner_seconds: f64 = episodes.iter().map(|e| e.planner_seconds).sum();
+                StoredRound {
+                    obs: data.obs,
+                    actions: data.actions,
+                    mean_steps: episodes.iter().map(|e| e.steps as f64).sum::<f64>() / n,
+                    all_in: episodes.iter().filter(|e| e.all_in).count() as f64 / n,
+                    labels,
+                    ms_per_label: 1e3 * planner_seconds / labels.max(1) as f64,
+                }
+            }
+        };
+        dataset.extend(&Dataset {
+            obs_len: env.obs_len(),
+            obs: stored.obs.clone(),
+            actions: stored.actions.clone(),
+        });
+        let (mean_steps, all_in, labels) = (stored.mean_steps, stored.all_in, stored.labels);
+        let ms_per_label = stored.ms_per_label;
+        file.rounds.push(stored);
+        let steered_by = if round == 0 { "planner" } else { "policy" };
+        eprintln!(
+            "{}: round {round}/{}: {steered_by} steered {} episodes, {mean_steps:.1} steps, \
+             {:.0}% all in; {labels} labels ({ms_per_label:.2} ms each{}), {} samples in all; fitting",
+            config.name,
+            opts.rounds,
+            opts.round_episodes,
+            100.0 * all_in,
+            if source.is_some() { ", from --labels-from" } else { "" },
+            dataset.len(),
+        );
+        rms = dataset_statistics(&dataset);
+        let stats = fit(
+            &mut actor,
+            &mut adam,
+            &rms,
+            &dataset,
+            &fit_cfg,
+            &mut rng,
+            |epoch, loss| {
+                if (epoch + 1) % 5 == 0 || epoch + 1 == fit_cfg.epochs {
+                    eprintln!("  epoch {}/{}: loss {loss:.4}", epoch + 1, fit_cfg.epochs);
+                }
+            },
+        );
+        if !crate::algo::kernels::all_finite(actor.params()) {
+            bail!("the fit of round {round} went non-finite");
+        }
+        eprintln!(
+            "  fitted: mean |error| {:.3} rad, {:.0}% within 0.1 rad, loss {:.4}",
+            stats.mean_abs_error,
+            100.0 * stats.within_0_1,
+            stats.loss
+        );
+        rounds.push(RoundReport {
+            round,
+            steered_by: steered_by.into(),
+            first_seed: distill_seed(seed, round, 0),
+            episodes: opts.round_episodes,
+            mean_steps,
+            all_in,
+            labels,
+            dataset: dataset.len(),
+            ms_per_label,
+            fit: stats,
+            seconds: tr.elapsed().as_secs_f64(),
+        });
+    }
+    trainer.warm_start(actor, &rms, opts.init_log_std)?;
+    let ck = Checkpoint {
+        config,
+        trainer,
+        iterations: Vec::new(),
+        episodes: Vec::new(),
+        train_seconds: 0.0,
+    };
+    write_run(&dir, &ck, opts.force)?;
+    let report = DistillReport {
+        run: ck.config.name.clone(),
+        planner: PlannerConfig::DEFAULT,
+        fit: fit_cfg,
+        init_log_std: opts.init_log_std,
+        labels_from: opts.labels_from.clone(),
+        seed_scheme:
+            "episode k of round r is reset with 5_000_000_000 + seed * 1_000_000 + r * 10_000 + k"
+                .into(),
+        rounds,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
+    let json = serde_json::to_string_pretty(&report).context("cannot encode distill.json")?;
+    write_atomic(&dir.join(DISTILL_FILE), json.as_bytes())?;
+    container::save(&dir.join(LABELS_FILE), &file)?;
+    Ok((dir, report))
+}
+
+/// The environment the training episodes run in: `env` with a random target's
+/// half-width set to `half_width` (a curriculum's end), so that env-2-omc's and env-2's
+/// compare equal when their episodes are the same.
+fn labelling_env(mut env: EnvConfig, half_width: Option<f32>) -> EnvConfig {
+    if let (Some(w), sim::TargetRule::Random { half_width, .. }) = (half_width, &mut env.target) {
+        *half_width = w;
+    }
+    env
+}
+
+/// The labels of the distillation in `dir`, checked to have been collected as this one
+/// would collect them.
+fn load_labels(
+    dir: &Path,
+    env: &EnvConfig,
+    half_width: Option<f32>,
+    seed: u64,
+    opts: &DistillOptions,
+) -> Result<LabelFile> {
+    let path = dir.join(LABELS_FILE);
+    let f: LabelFile = container::load(&path)
+        .with_context(|| format!("--labels-from: cannot read {}", path.display()))?;
+    let differs = |what: &str| {
+        Err(anyhow!(
+            "--labels-from {}: its labels were collected with another {what}",
+            dir.display()
+        ))
+    };
+    if f.env != labelling_env(*env, half_width) {
+        return differs("environment (physics, target, encoding or swarm size)");
+    }
+    if f.seed != seed {
+        return differs(&format!("seed ({}, this run {seed})", f.seed));
+    }
+    if f.planner != PlannerConfig::DEFAULT {
+        return differs("planner");
+    }
+    if f.augment != opts.augment || f.round_episodes != opts.round_episodes {
+        return differs("--augment or --round-episodes");
+    }
+    if f.rounds.len() <= opts.rounds as usize {
+        return differs(&format!(
+            "number of rounds ({})",
+            f.rounds.len().saturating_sub(1)
+        ));
+    }
+    if f.rounds
+        .iter()
+        .any(|r| r.obs.len() != r.actions.len() * env.obs_len())
+    {
+        bail!(
+            "--labels-from {}: {} is inconsistent",
+            dir.display(),
+            LABELS_FILE
+        );
+    }
+    Ok(f)
+}
+
+/// Writes the run directory: `config.json`, `checkpoint.bin` and the metrics files.
+fn write_run(dir: &Path, ck: &Checkpoint, force: bool) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create run directory {}", dir.display()))?;
+    if force {
+        remove_stale_temporaries(dir)?;
+        for f in [POLICY_FILE, EVAL_FILE, DISTILL_FILE] {
+            let p = dir.join(f);
+            if p.exists() {
+                std::fs::remove_file(&p)
+                    .with_context(|| format!("cannot remove {}", p.display()))?;
+            }
+        }
+    }
+    let json = serde_json::to_string_pretty(&ck.config).context("cannot encode config.json")?;
+    write_atomic(&dir.join(CONFIG_FILE), json.as_bytes())?;
+    ck.save(dir)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sim::obs::field_angle;
+
+    #[test]
+    fn permuted_observations_are_those_of_the_renumbered_swarm() {
+        let x = [5.0f32, 0.0, 30.0];
+        let y = [0.0f32, 1.0, -4.0];
+        let ab = [false, true, false];
+        let target = sim::Target {
+            x: -3.0,
+            y: 10.0,
+            r: 2.0,
+        };
+        let encode = |x: &[f32], y: &[f32], ab: &[bool]| {
+            let view = sim::obs::SwarmView {
+                x,
+                y,
+                phi: &[0.0; 3],
+                absorbed: ab,
+                target,
+            };
+            let mut out = vec![0.0; Encoding::Ego.len(3)];
+            sim::obs::encode(Encoding::Ego, &view, &mut out).unwrap();
+            out
+        };
+        let perm = [2usize, 0, 1];
+        let px: Vec<f32> = perm.iter().map(|&i| x[i]).collect();
+        let py: Vec<f32> = perm.iter().map(|&i| y[i]).collect();
+        let pa: Vec<bool> = perm.iter().map(|&i| ab[i]).collect();
+        let want = encode(&px, &py, &pa);
+        let got = permute_swimmers(Encoding::Ego, &encode(&x, &y, &ab), &perm).unwrap();
+        assert_eq!(got, want);
+        assert!(permute_swimmers(Encoding::Full, &want, &perm).is_none());
+    }
+
+    /// A small distillation (env-0, 4 swimmers, one DAgger round of 2 episodes) on 1 and
+    /// on 2 threads writes the same run bit for bit, and `--labels-from` its labels
+    /// gives it again without labelling.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn distillation_does_not_depend_on_the_thread_count() {
+        use crate::env::options::{EncodingName, PresetName};
+        let mut spec = RunSpec {
+            preset: PresetName::Env0,
+            swimmers: 4,
+            algo: crate::algo::config::Algo::Ppo,
+            options: crate::rundir::config::RunOptions {
+                hyper: Default::default(),
+                env: Default::default(),
+                checkpoint_every: 50,
+                eval_episodes: 5,
+            },
+        };
+        spec.options.env.encoding = Some(EncodingName::Ego);
+        let root = std::env::temp_dir().join(format!("distill-test-{}", std::process::id()));
+        let run = |jobs: usize, name: &str, from: Option<PathBuf>| {
+            let opts = DistillOptions {
+                out: root.join(name),
+                force: true,
+                rounds: 1,
+                round_episodes: 2,
+                fit_epochs: 2,
+                fit_minibatch: 32,
+                fit_lr: 1e-3,
+                init_log_std: -1.5,
+                augment: 1,
+                labels_from: from,
+                jobs,
+            };
+            let (dir, report) = distill(&spec, &opts).unwrap();
+            let ck = Checkpoint::load(&dir).unwrap();
+            (
+                ck.trainer.actor().clone(),
+                ck.trainer.obs_mean_var(),
+                report.rounds,
+            )
+        };
+        let one = run(1, "one", None);
+        let two = run(2, "two", None);
+        assert_eq!(one.0, two.0);
+        assert_eq!(one.1, two.1);
+        assert_eq!(one.2[1].labels, two.2[1].labels);
+        // Labels and their one permuted copy each.
+        assert_eq!(one.2[1].dataset, 2 * (one.2[0].labels + one.2[1].labels));
+        let again = run(1, "again", Some(root.join("one")));
+        assert_eq!(one.0, again.0);
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    #[test]
+    fn distill_seeds_are_disjoint_from_the_evaluations() {
+        let eval_max = super::super::eval::episode_seed(1000, 9999);
+        assert!(distill_seed(0, 0, 0) > eval_max);
+        assert_ne!(distill_seed(1, 0, 5), distill_seed(1, 1, 5));
+        assert_ne!(distill_seed(1, 0, 5), distill_seed(2, 0, 5));
+    }
+
+    #[test]
+    fn the_policy_frame_action_is_the_inverse_of_field_angle() {
+        let view = sim::obs::SwarmView {
+            x: &[5.0, 0.0, 30.0],
+            y: &[0.0, 0.0, -4.0],
+            phi: &[0.0; 3],
+            absorbed: &[false, true, false],
+            target: sim::Target {
+                x: -3.0,
+                y: 10.0,
+                r: 2.0,
+            },
+        };
+        for theta in [-3.0f32, -1.0, 0.0, 0.5, 2.5, 3.1] {
+            for enc in [Encoding::Ego, Encoding::FullBearing] {
+                let a = policy_frame_action(enc, &view, theta);
+                assert!(a.abs() <= core::f32::consts::PI);
+                let back = field_angle(enc, &view, a);
+                assert!(
+                    sim::angle::wrap(back - theta).abs() < 1e-5,
+                    "{enc:?} {theta}"
+                );
+            }
+        }
+        // Ego: the angle from swimmer 0 to the target is the frame's bearing, so
+        // steering straight along it is action 0.
+        let b = libm::atan2f(10.0, -8.0);
+        assert!(policy_frame_action(Encoding::Ego, &view, b).abs() < 1e-6);
+    }
+}
