@@ -3,7 +3,9 @@
 //!
 //! `cargo bench -p trainer --bench ppo_run` runs the default 1M-step run 3 times and
 //! prints the median. `SWARMNAV_BENCH_STEPS` and `SWARMNAV_BENCH_RUNS` change the budget
-//! and the number of runs.
+//! and the number of runs, `SWARMNAV_BENCH_THREADS` the threads of the update (default 1;
+//! `trainer bench` compares thread counts in one command; with more than one, the CPU
+//! figure counts the calling thread only).
 
 use std::time::Instant;
 
@@ -35,12 +37,14 @@ fn main() {
     }
     let steps = env_or("SWARMNAV_BENCH_STEPS", 1_000_000);
     let runs = env_or("SWARMNAV_BENCH_RUNS", 3).max(1);
+    let threads = env_or("SWARMNAV_BENCH_THREADS", 1).max(1) as usize;
     let mut rates = Vec::new();
     for run in 0..runs {
         let mut cfg = TrainConfig::preset(Preset::Env0, 16, Algo::Ppo);
         cfg.algo.ppo_mut().total_timesteps = steps;
         cfg.algo.ppo_mut().seed = 1 + run;
         let mut trainer = Trainer::new(cfg).expect("valid configuration");
+        trainer.set_threads(threads);
         let t0 = Instant::now();
         let c0 = cpu_ns();
         let (mut rollout, mut update) = (0.0, 0.0);

@@ -12,6 +12,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{ArgMatches, Args, Command as ClapCommand, FromArgMatches, Parser, Subcommand};
 
+use crate::commands::bench::BenchOptions;
 use crate::commands::paper_gap::PaperGapOptions;
 use crate::commands::robustness::{RobustnessOptions, Subject};
 use crate::commands::speed::SpeedOptions;
@@ -60,9 +61,37 @@ pub enum Command {
     /// Fastest delivery: steps to deliver every swimmer under the lower bound, a planner,
     /// the baseline and the policies, on the same episodes; writes results/speed/.
     Speed(Box<SpeedOptions>),
+    /// Speed of one training run: FLOP per step, the FMA peak, the pool's barrier cost,
+    /// steps/s on 1 and 2 threads and the fraction of the peak.
+    Bench(BenchArgs),
     /// The readings of the paper's setup SPEC did not adopt, on the random-target cells:
     /// trains what is missing and writes <out>.md and <out>.csv.
     PaperGap(PaperGapArgs),
+}
+
+/// `trainer bench`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchArgs {
+    /// Environment steps of each timed run (env-0, 16 swimmers, PPO).
+    #[arg(long, default_value_t = 204_800)]
+    pub steps: u64,
+    /// Timed runs per thread count; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Thread counts to time (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = [1usize, 2])]
+    pub threads: Vec<usize>,
+}
+
+impl BenchArgs {
+    /// The measurement as a value.
+    pub fn options(self) -> BenchOptions {
+        BenchOptions {
+            steps: self.steps,
+            repeats: self.repeats,
+            threads: self.threads,
+        }
+    }
 }
 
 /// `trainer paper-gap`.
@@ -260,10 +289,14 @@ pub struct TrainArgs {
     /// Do not show the progress bar (a line per checkpoint is printed to stderr instead).
     #[arg(long, help_heading = "Run")]
     pub no_progress: bool,
+    /// Threads of the update [default: the number of cores]; not part of the run: any
+    /// number gives the same bits.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..), help_heading = "Run")]
+    pub threads: Option<u64>,
 }
 
 /// Options that may accompany `train --resume` (everything else comes from the run).
-const RESUME_OPTIONS: [&str; 3] = ["resume", "stop_after", "no_progress"];
+const RESUME_OPTIONS: [&str; 4] = ["resume", "stop_after", "no_progress", "threads"];
 
 impl TrainArgs {
     /// The invocation as a value. `matches` are the `train` subcommand's: with
@@ -296,8 +329,14 @@ impl TrainArgs {
             start,
             stop_after: self.stop_after,
             progress: !self.no_progress,
+            threads: self.threads.map_or_else(all_cores, |n| n as usize),
         })
     }
+}
+
+/// The number of cores (`std::thread::available_parallelism`, 1 if unknown).
+pub fn all_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 impl TableArgs {

@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::{CommandFactory, FromArgMatches};
 use trainer::cli::{Cli, Command};
 use trainer::commands::{
-    curves, eval, export, paper_gap, render, robustness, simulate, speed, table, train,
+    bench, curves, eval, export, paper_gap, render, robustness, simulate, speed, table, train,
 };
 
 fn run() -> Result<()> {
@@ -68,6 +68,7 @@ fn run() -> Result<()> {
             let text = curves::plot_run(&a.run, &a.out)?;
             emit(&format!("{text}\n"))
         }
+        Some(Command::Bench(a)) => emit(&bench::bench(&a.options())?),
         Some(Command::PaperGap(a)) => {
             let md = paper_gap::paper_gap(&a.options()?)?;
             emit(&format!("wrote {}\n", md.display()))

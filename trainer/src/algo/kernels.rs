@@ -315,6 +315,52 @@ multiversion! {
     }
 }
 
+/// Independent accumulator chains of [`fma_peak`]: with a 4-cycle FMA latency and two
+/// FMA units, at least 8 are needed to keep both busy; 16 leave margin.
+const PEAK_CHAINS: usize = 16;
+
+/// Floating-point operations per iteration of [`fma_peak`]: `PEAK_CHAINS` fused
+/// multiply-adds (2 operations each) of 16 lanes.
+pub(crate) const PEAK_FLOPS_PER_ITERATION: u64 = (PEAK_CHAINS * 16 * 2) as u64;
+
+/// The core's fused multiply-add peak, measured: `iterations` rounds of `PEAK_CHAINS`
+/// independent 512-bit FMA chains held in registers (no memory traffic). Returns the
+/// operations done (0 when the CPU lacks AVX-512F, which this microbenchmark is for) and
+/// a value that depends on every chain so that the work cannot be optimised away.
+pub(crate) fn fma_peak(iterations: u64) -> (u64, f32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F, the only feature the function needs.
+            let v = unsafe { fma_peak_avx512(iterations) };
+            return (iterations * PEAK_FLOPS_PER_ITERATION, v);
+        }
+    }
+    let _ = iterations;
+    (0, 0.0)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn fma_peak_avx512(iterations: u64) -> f32 {
+    use std::arch::x86_64::*;
+    // x <- x * a + b with a slightly below 1 stays finite and normal for any count.
+    let a = _mm512_set1_ps(0.999_999);
+    let b = _mm512_set1_ps(1e-7);
+    let mut acc: [__m512; PEAK_CHAINS] =
+        core::array::from_fn(|k| _mm512_set1_ps(1.0 + k as f32 * 1e-3));
+    for _ in 0..iterations {
+        for x in acc.iter_mut() {
+            *x = _mm512_fmadd_ps(*x, a, b);
+        }
+    }
+    let mut sum = _mm512_setzero_ps();
+    for x in acc {
+        sum = _mm512_add_ps(sum, x);
+    }
+    _mm512_reduce_add_ps(sum)
+}
+
 /// The scalars of one Adam step, in f32 as torch applies them to f32 tensors.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct AdamCoefficients {
@@ -385,6 +431,23 @@ mod tests {
         let mut c2 = vec![0.0; 64 * m];
         gemm64(&a, k, &b, 1, k, m, &mut c2);
         assert_eq!(c, c2);
+    }
+
+    #[test]
+    fn fma_peak_counts_its_operations_and_computes() {
+        let (flops, v) = fma_peak(1000);
+        if flops > 0 {
+            assert_eq!(flops, 1000 * 16 * 32);
+            // 16 chains of 16 lanes, x <- a x + b from x0 = 1 + k / 1000, in closed form
+            // with the f32 constants: x = p + (x0 - p) a^1000, p = b / (1 - a).
+            let (a, b) = (0.999_999f32 as f64, 1e-7f32 as f64);
+            let p = b / (1.0 - a);
+            let want: f64 = (0..16)
+                .map(|k| 16.0 * (p + ((1.0 + k as f32 * 1e-3) as f64 - p) * a.powi(1000)))
+                .sum();
+            // Each step rounds to the ulp near 1 (1.2e-7): up to 6e-5 per chain over 1000.
+            assert!((v as f64 - want).abs() < 256.0 * 6e-5, "{v} vs {want}");
+        }
     }
 
     #[test]

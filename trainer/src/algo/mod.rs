@@ -4,7 +4,8 @@
 //! `update` (epochs of minibatch updates with the losses and their hand-derived
 //! gradients). Under them: the networks ([`nn`]) on fixed-order kernels, Adam
 //! ([`optim`]), the hyperparameters ([`config`]) and errors ([`error`]); beside them, the
-//! actor as the controller's `OwnedPolicy` ([`policy`]).
+//! actor as the controller's `OwnedPolicy` ([`policy`]), and the thread pool that splits
+//! the update without changing its bits ([`pool`]).
 pub mod config;
 pub mod error;
 pub mod gae;
@@ -12,6 +13,7 @@ pub(crate) mod kernels;
 pub mod nn;
 pub mod optim;
 pub mod policy;
+pub mod pool;
 pub mod rollout;
 mod state;
 pub mod trainer;

@@ -18,7 +18,10 @@ use nalgebra::{DMatrix, DMatrixView, DVectorView};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use std::ops::Range;
+
 use super::kernels;
+use super::pool::{part, SharedSlice};
 
 /// Units in each of the two hidden layers (cleanRL's 64).
 pub const HIDDEN: usize = kernels::MATVEC_ROWS;
@@ -96,6 +99,21 @@ impl Mlp {
         HIDDEN * input + HIDDEN + HIDDEN * HIDDEN + HIDDEN + output * HIDDEN + output
     }
 
+    /// Floating-point operations of [`Mlp::forward`] per sample, counting each
+    /// multiply-add of the three matrix products as 2 (the bias adds and tanh, about 15%
+    /// more, are not counted).
+    pub const fn forward_flops(input: usize, output: usize) -> u64 {
+        2 * (HIDDEN * input + HIDDEN * HIDDEN + output * HIDDEN) as u64
+    }
+
+    /// Floating-point operations of [`Mlp::backward`] per sample, counted as
+    /// [`Mlp::forward_flops`]: the three weight gradients and the two input gradients the
+    /// pass needs (`dH2 = W3^T dOut`, `dH1 = W2^T dZ2`; not the observation's).
+    pub const fn backward_flops(input: usize, output: usize) -> u64 {
+        2 * (HIDDEN * input + HIDDEN * HIDDEN + output * HIDDEN) as u64
+            + 2 * (HIDDEN * HIDDEN + output * HIDDEN) as u64
+    }
+
     /// Input size (the observation length).
     pub fn input_len(&self) -> usize {
         self.input
@@ -168,49 +186,8 @@ impl Mlp {
     /// `ws.output(n)` holds the `output x n` result and `ws` the hidden activations that
     /// [`Mlp::backward`] needs.
     pub fn forward(&self, x: &[f32], n: usize, ws: &mut Workspace) {
-        ws.reserve(n);
-        let p = &self.params;
-        let [s0, s1, s2] = [self.slot(0), self.slot(1), self.slot(2)];
-        let x = &x[..self.input * n];
-        let h = HIDDEN * n;
-        kernels::gemm64(
-            &p[s0.w..s0.b],
-            self.input,
-            x,
-            1,
-            self.input,
-            n,
-            &mut ws.h1[..h],
-        );
-        kernels::bias_tanh_inplace(&mut ws.h1[..h], &p[s0.b..s0.b + HIDDEN]);
-        kernels::gemm64(
-            &p[s1.w..s1.b],
-            HIDDEN,
-            &ws.h1[..h],
-            1,
-            HIDDEN,
-            n,
-            &mut ws.h2[..h],
-        );
-        kernels::bias_tanh_inplace(&mut ws.h2[..h], &p[s1.b..s1.b + HIDDEN]);
-        // Output layer: one dot product per output and sample (the output is 1 wide for
-        // both networks, too narrow for gemm).
-        let w3 = &p[s2.w..s2.b];
-        let b3 = &p[s2.b..s2.b + self.output];
-        for j in 0..n {
-            let h2 = &ws.h2[j * HIDDEN..(j + 1) * HIDDEN];
-            for o in 0..self.output {
-                let row = if self.output == 1 {
-                    w3
-                } else {
-                    // Row o of a column-major matrix is strided; gather it.
-                    ws.row.clear();
-                    ws.row.extend((0..HIDDEN).map(|k| w3[k * self.output + o]));
-                    &ws.row[..]
-                };
-                ws.out[j * self.output + o] = b3[o] + kernels::dot(row, h2);
-            }
-        }
+        let shared = ws.share(n);
+        self.forward_phase(x, n, &shared, 0, 1);
     }
 
     /// Backward pass of the batch last given to [`Mlp::forward`] (same `x`, `n` and `ws`):
@@ -224,74 +201,212 @@ impl Mlp {
         d_out: &[f32],
         grad: &mut [f32],
     ) {
+        let shared = ws.share(n);
+        let grad = SharedSlice::new(grad);
+        self.backward_samples_phase(n, &shared, d_out, 0, 1);
+        self.weight_grad_phase(x, n, &shared, d_out, &grad, 0, 1);
+    }
+
+    /// Part `t` of `nt` of the batched forward pass ([`Mlp::forward`] is the one part of
+    /// one): the samples `part(n, nt, t)` through every layer, and rows `part(64, nt, t)`
+    /// of the transpose of `W2` that the backward pass needs. Every value is computed as
+    /// the one-part pass computes it.
+    pub(crate) fn forward_phase(
+        &self,
+        x: &[f32],
+        n: usize,
+        ws: &SharedWorkspace<'_>,
+        t: usize,
+        nt: usize,
+    ) {
         let p = &self.params;
         let [s0, s1, s2] = [self.slot(0), self.slot(1), self.slot(2)];
+        let cols = part(n, nt, t);
+        let m = cols.len();
+        // SAFETY (every `range_mut` of this phase): thread t writes only the columns of
+        // its samples and its rows of the transpose, disjoint from every other part.
+        let h1 = unsafe { ws.h1.range_mut(cols.start * HIDDEN..cols.end * HIDDEN) };
+        let h2 = unsafe { ws.h2.range_mut(cols.start * HIDDEN..cols.end * HIDDEN) };
+        let out = unsafe {
+            ws.out
+                .range_mut(cols.start * self.output..cols.end * self.output)
+        };
+        let w2t_rows = part(HIDDEN, nt, t);
+        let w2t = unsafe {
+            ws.w2t
+                .range_mut(w2t_rows.start * HIDDEN..w2t_rows.end * HIDDEN)
+        };
+        transpose_rows_into(&p[s1.w..s1.b], HIDDEN, HIDDEN, w2t_rows, w2t);
+        if m == 0 {
+            return;
+        }
+        let x = &x[cols.start * self.input..cols.end * self.input];
+        kernels::gemm64(&p[s0.w..s0.b], self.input, x, 1, self.input, m, h1);
+        kernels::bias_tanh_inplace(h1, &p[s0.b..s0.b + HIDDEN]);
+        kernels::gemm64(&p[s1.w..s1.b], HIDDEN, h1, 1, HIDDEN, m, h2);
+        kernels::bias_tanh_inplace(h2, &p[s1.b..s1.b + HIDDEN]);
+        // Output layer: one dot product per output and sample (the output is 1 wide for
+        // both networks, too narrow for gemm).
+        let w3 = &p[s2.w..s2.b];
+        let b3 = &p[s2.b..s2.b + self.output];
+        let mut row = [0.0f32; HIDDEN];
+        for j in 0..m {
+            let h2 = &h2[j * HIDDEN..(j + 1) * HIDDEN];
+            for o in 0..self.output {
+                let row = if self.output == 1 {
+                    w3
+                } else {
+                    // Row o of a column-major matrix is strided; gather it.
+                    for (k, r) in row.iter_mut().enumerate() {
+                        *r = w3[k * self.output + o];
+                    }
+                    &row[..]
+                };
+                out[j * self.output + o] = b3[o] + kernels::dot(row, h2);
+            }
+        }
+    }
+
+    /// Part `t` of `nt` of the backward pass through the samples (after every part of
+    /// [`Mlp::forward_phase`]): for the samples `part(n, nt, t)`, the gradients with
+    /// respect to both hidden layers' pre-activations (`dZ2`, `dZ1`) from `d_out`.
+    pub(crate) fn backward_samples_phase(
+        &self,
+        n: usize,
+        ws: &SharedWorkspace<'_>,
+        d_out: &[f32],
+        t: usize,
+        nt: usize,
+    ) {
+        let p = &self.params;
+        let s2 = self.slot(2);
+        let cols = part(n, nt, t);
+        let m = cols.len();
+        if m == 0 {
+            return;
+        }
+        let span = cols.start * HIDDEN..cols.end * HIDDEN;
+        // SAFETY: this part's own columns (written by this thread only, in this phase or
+        // the forward one) and the transpose, which no thread writes in this phase.
+        let h1 = unsafe { ws.h1.range(span.clone()) };
+        let h2 = unsafe { ws.h2.range(span.clone()) };
+        let d1 = unsafe { ws.d1.range_mut(span.clone()) };
+        let d2 = unsafe { ws.d2.range_mut(span) };
+        let w2t = unsafe { ws.w2t.get() };
+        let d_out = &d_out[cols.start * self.output..cols.end * self.output];
+        // dH2 = W3^T dOut.
+        let w3 = &p[s2.w..s2.b];
+        for j in 0..m {
+            let d2 = &mut d2[j * HIDDEN..(j + 1) * HIDDEN];
+            d2.fill(0.0);
+            for o in 0..self.output {
+                let g = d_out[j * self.output + o];
+                if self.output == 1 {
+                    kernels::axpy(g, w3, d2);
+                } else {
+                    for k in 0..HIDDEN {
+                        d2[k] += g * w3[k * self.output + o];
+                    }
+                }
+            }
+        }
+        kernels::tanh_backward_inplace(d2, h2);
+        // dH1 = W2^T dZ2.
+        kernels::gemm64(w2t, HIDDEN, d2, 1, HIDDEN, m, d1);
+        kernels::tanh_backward_inplace(d1, h1);
+    }
+
+    /// Work units of [`Mlp::weight_grad_phase`]: a column of `W1`, a column of `W2`, `b1`,
+    /// `b2`, and the output layer; each costs about `64 n` operations.
+    fn grad_units(&self) -> usize {
+        self.input + HIDDEN + 3
+    }
+
+    /// Part `t` of `nt` of the parameter gradient (after every part of
+    /// [`Mlp::backward_samples_phase`]): the work units `part(units, nt, t)` written into
+    /// their disjoint regions of `grad`. Every element is summed over the samples in
+    /// ascending order, as the one-part pass sums it.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn weight_grad_phase(
+        &self,
+        x: &[f32],
+        n: usize,
+        ws: &SharedWorkspace<'_>,
+        d_out: &[f32],
+        grad: &SharedSlice<'_, f32>,
+        t: usize,
+        nt: usize,
+    ) {
+        let [s0, s1, s2] = [self.slot(0), self.slot(1), self.slot(2)];
+        let units = part(self.grad_units(), nt, t);
+        let h = HIDDEN * n;
         let x = &x[..self.input * n];
         let d_out = &d_out[..self.output * n];
-        grad.fill(0.0);
-
-        // Output layer: gW3 = dOut H2^T, gb3 = sum dOut, dH2 = W3^T dOut.
-        {
-            let (gw3, gb3) = grad[s2.w..s2.b + self.output].split_at_mut(s2.b - s2.w);
+        // SAFETY: written by earlier phases, read-only in this one.
+        let (h1, h2, d1, d2) = unsafe {
+            (
+                &ws.h1.get()[..h],
+                &ws.h2.get()[..h],
+                &ws.d1.get()[..h],
+                &ws.d2.get()[..h],
+            )
+        };
+        let within = |lo: usize, hi: usize| units.start.max(lo)..units.end.min(hi);
+        // SAFETY (every `range_mut` below): the regions of distinct units are disjoint,
+        // and distinct parts hold distinct units.
+        // gW1 = dZ1 X^T, columns `c`.
+        let c = within(0, self.input);
+        if !c.is_empty() {
+            let g = unsafe { grad.range_mut(s0.w + c.start * HIDDEN..s0.w + c.end * HIDDEN) };
+            kernels::gemm64(d1, n, &x[c.start..], self.input, 1, c.len(), g);
+        }
+        // gW2 = dZ2 H1^T, columns `c`.
+        let c = within(self.input, self.input + HIDDEN);
+        if !c.is_empty() {
+            let (a, b) = (c.start - self.input, c.end - self.input);
+            let g = unsafe { grad.range_mut(s1.w + a * HIDDEN..s1.w + b * HIDDEN) };
+            kernels::gemm64(d2, n, &h1[a..], HIDDEN, 1, b - a, g);
+        }
+        let base = self.input + HIDDEN;
+        if units.contains(&base) {
+            let gb1 = unsafe { grad.range_mut(s0.b..s0.b + HIDDEN) };
+            gb1.fill(0.0);
+            kernels::add_column_sums(d1, gb1);
+        }
+        if units.contains(&(base + 1)) {
+            let gb2 = unsafe { grad.range_mut(s1.b..s1.b + HIDDEN) };
+            gb2.fill(0.0);
+            kernels::add_column_sums(d2, gb2);
+        }
+        if units.contains(&(base + 2)) {
+            // gW3 = dOut H2^T, gb3 = sum dOut.
+            let g3 = unsafe { grad.range_mut(s2.w..s2.b + self.output) };
+            g3.fill(0.0);
+            let (gw3, gb3) = g3.split_at_mut(s2.b - s2.w);
             kernels::add_column_sums(d_out, gb3);
-            let w3 = &p[s2.w..s2.b];
             for j in 0..n {
-                let h2 = &ws.h2[j * HIDDEN..(j + 1) * HIDDEN];
-                let d2 = &mut ws.d2[j * HIDDEN..(j + 1) * HIDDEN];
-                d2.fill(0.0);
+                let h2 = &h2[j * HIDDEN..(j + 1) * HIDDEN];
                 for o in 0..self.output {
                     let g = d_out[j * self.output + o];
                     if self.output == 1 {
                         kernels::axpy(g, h2, gw3);
-                        kernels::axpy(g, w3, d2);
                     } else {
                         for k in 0..HIDDEN {
                             gw3[k * self.output + o] += g * h2[k];
-                            d2[k] += g * w3[k * self.output + o];
                         }
                     }
                 }
             }
         }
-        kernels::tanh_backward_inplace(&mut ws.d2[..HIDDEN * n], &ws.h2[..HIDDEN * n]);
-
-        // Second hidden layer: gW2 = dZ2 H1^T, gb2 = sum dZ2, dH1 = W2^T dZ2.
-        let h = HIDDEN * n;
-        kernels::add_column_sums(&ws.d2[..h], &mut grad[s1.b..s1.b + HIDDEN]);
-        kernels::gemm64(
-            &ws.d2[..h],
-            n,
-            &ws.h1[..h],
-            HIDDEN,
-            1,
-            HIDDEN,
-            &mut grad[s1.w..s1.b],
-        );
-        transpose_into(&p[s1.w..s1.b], HIDDEN, HIDDEN, &mut ws.w2t);
-        kernels::gemm64(&ws.w2t, HIDDEN, &ws.d2[..h], 1, HIDDEN, n, &mut ws.d1[..h]);
-        kernels::tanh_backward_inplace(&mut ws.d1[..h], &ws.h1[..h]);
-
-        // First hidden layer: gW1 = dZ1 X^T, gb1 = sum dZ1 (the input gradient is not needed).
-        kernels::add_column_sums(&ws.d1[..h], &mut grad[s0.b..s0.b + HIDDEN]);
-        kernels::gemm64(
-            &ws.d1[..h],
-            n,
-            x,
-            self.input,
-            1,
-            self.input,
-            &mut grad[s0.w..s0.b],
-        );
     }
 }
 
-/// Writes the transpose of the `rows x cols` column-major `m` into `out` (column-major
-/// `cols x rows`).
-fn transpose_into(m: &[f32], rows: usize, cols: usize, out: &mut Vec<f32>) {
-    out.resize(rows * cols, 0.0);
-    for c in 0..cols {
-        for r in 0..rows {
-            out[r * cols + c] = m[c * rows + r];
+/// Writes rows `rows` of the `rows x cols` column-major `m` as columns of its transpose
+/// (column-major `cols x rows`) into `out`, which holds exactly those columns.
+fn transpose_rows_into(m: &[f32], n_rows: usize, cols: usize, rows: Range<usize>, out: &mut [f32]) {
+    for (k, r) in rows.enumerate() {
+        for c in 0..cols {
+            out[k * cols + c] = m[c * n_rows + r];
         }
     }
 }
@@ -337,8 +452,18 @@ pub struct Workspace {
     d1: Vec<f32>,
     d2: Vec<f32>,
     out: Vec<f32>,
-    row: Vec<f32>,
     w2t: Vec<f32>,
+}
+
+/// A [`Workspace`] shared by the threads of one pool phase: each part writes only its
+/// own samples' columns (see [`Mlp::forward_phase`]).
+pub(crate) struct SharedWorkspace<'a> {
+    h1: SharedSlice<'a, f32>,
+    h2: SharedSlice<'a, f32>,
+    d1: SharedSlice<'a, f32>,
+    d2: SharedSlice<'a, f32>,
+    out: SharedSlice<'a, f32>,
+    w2t: SharedSlice<'a, f32>,
 }
 
 impl Workspace {
@@ -360,7 +485,20 @@ impl Workspace {
             self.d1.resize(HIDDEN * n, 0.0);
             self.d2.resize(HIDDEN * n, 0.0);
             self.out.resize(self.output.max(1) * n, 0.0);
-            self.row.reserve(HIDDEN);
+        }
+        self.w2t.resize(HIDDEN * HIDDEN, 0.0);
+    }
+
+    /// The buffers of a batch of `n` samples, shared for the phases of one pass.
+    pub(crate) fn share(&mut self, n: usize) -> SharedWorkspace<'_> {
+        self.reserve(n);
+        SharedWorkspace {
+            h1: SharedSlice::new(&mut self.h1[..HIDDEN * n]),
+            h2: SharedSlice::new(&mut self.h2[..HIDDEN * n]),
+            d1: SharedSlice::new(&mut self.d1[..HIDDEN * n]),
+            d2: SharedSlice::new(&mut self.d2[..HIDDEN * n]),
+            out: SharedSlice::new(&mut self.out[..self.output * n]),
+            w2t: SharedSlice::new(&mut self.w2t[..]),
         }
     }
 

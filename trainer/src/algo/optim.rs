@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::kernels;
+use super::pool::SharedSlice;
 
 /// Adam's hyperparameters and moment estimates for one flat parameter vector.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -60,43 +61,58 @@ impl Adam {
             grads.len(),
             "Adam::step: params and grads differ in count"
         );
-        self.step += 1;
-        // torch computes these scalars in Python floats (f64).
-        let t = self.step as f64;
-        let bc1 = 1.0 - self.beta1.powf(t);
-        let bc2 = 1.0 - self.beta2.powf(t);
-        let step_size = (lr / bc1) as f32;
-        let bc2_sqrt = bc2.sqrt() as f32;
-        let coefficients = kernels::AdamCoefficients {
-            one_minus_beta1: (1.0 - self.beta1) as f32,
-            beta2: self.beta2 as f32,
-            one_minus_beta2: (1.0 - self.beta2) as f32,
-            step_size,
-            bc2_sqrt,
-            eps: self.eps,
-        };
         let mut off = 0;
-        for (p, g) in params.iter_mut().zip(grads) {
+        for (p, g) in params.iter().zip(grads) {
             assert_eq!(
                 p.len(),
                 g.len(),
                 "Adam::step: a parameter and its gradient differ in length"
             );
-            let end = off + p.len();
-            kernels::adam_update(
-                p,
-                g,
-                &mut self.m[off..end],
-                &mut self.v[off..end],
-                coefficients,
-            );
-            off = end;
+            off += p.len();
         }
         assert_eq!(
             off,
             self.m.len(),
             "Adam::step: parameters do not cover the state"
         );
+        let c = self.begin_step(lr);
+        let moments = self.moments();
+        let mut off = 0;
+        for (p, g) in params.iter_mut().zip(grads) {
+            let len = p.len();
+            // SAFETY: one thread; the slices do not overlap.
+            let (m, v) = unsafe {
+                (
+                    moments.0.range_mut(off..off + len),
+                    moments.1.range_mut(off..off + len),
+                )
+            };
+            kernels::adam_update(p, g, m, v, c);
+            off += len;
+        }
+    }
+
+    /// Counts a step and returns its scalars at learning rate `lr`; the update itself is
+    /// [`kernels::adam_update`] over any split of the parameters ([`Adam::moments`]).
+    pub(crate) fn begin_step(&mut self, lr: f64) -> kernels::AdamCoefficients {
+        self.step += 1;
+        // torch computes these scalars in Python floats (f64).
+        let t = self.step as f64;
+        let bc1 = 1.0 - self.beta1.powf(t);
+        let bc2 = 1.0 - self.beta2.powf(t);
+        kernels::AdamCoefficients {
+            one_minus_beta1: (1.0 - self.beta1) as f32,
+            beta2: self.beta2 as f32,
+            one_minus_beta2: (1.0 - self.beta2) as f32,
+            step_size: (lr / bc1) as f32,
+            bc2_sqrt: bc2.sqrt() as f32,
+            eps: self.eps,
+        }
+    }
+
+    /// Both moment vectors, to be updated in disjoint ranges by the threads of a phase.
+    pub(crate) fn moments(&mut self) -> (SharedSlice<'_, f32>, SharedSlice<'_, f32>) {
+        (SharedSlice::new(&mut self.m), SharedSlice::new(&mut self.v))
     }
 }
 

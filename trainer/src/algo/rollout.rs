@@ -40,16 +40,13 @@ pub(super) fn collect(
         b.dones[base..base + ne].copy_from_slice(&st.next_done);
 
         st.actor.forward(&st.next_obs, ne, &mut b.step_actor_ws);
-        st.critic.forward(&st.next_obs, ne, &mut b.step_critic_ws);
         let mu = b.step_actor_ws.output(ne);
-        let v = b.step_critic_ws.output(ne);
-        for e in 0..ne {
+        for (e, &mean) in mu.iter().enumerate() {
             let eps = standard_normal(&mut st.rng) as f32;
-            let action = mu[e] + std * eps;
+            let action = mean + std * eps;
             b.step_actions[e] = action;
             b.actions[base + e] = action;
-            b.logprobs[base + e] = gaussian_log_prob(action, mu[e], st.log_std, std);
-            b.values[base + e] = v[e];
+            b.logprobs[base + e] = gaussian_log_prob(action, mean, st.log_std, std);
         }
         if !kernels::all_finite(&b.step_actions) {
             return Err(TrainError::NonFinite {
@@ -77,7 +74,24 @@ pub(super) fn collect(
             st.next_done[e] = if b.step_out[e].done { 1.0 } else { 0.0 };
         }
     }
+    values(st, b, ppo.batch_size());
     Ok(episodes)
+}
+
+/// The critic's value of every stored observation, in one batched pass split over the
+/// pool's threads. The value of a sample does not depend on the batch it is computed in
+/// (each output is its own chain of operations), so these are the bits a per-step pass
+/// gives, without the critic in the serial loop.
+fn values(st: &RunState, b: &mut Buffers, batch: usize) {
+    let n_obs = st.envs.obs_len();
+    {
+        let x = &b.obs[..batch * n_obs];
+        let ws = b.values_ws.share(batch);
+        let nt = b.pool.threads();
+        b.pool
+            .run(|t| st.critic.forward_phase(x, batch, &ws, t, nt));
+    }
+    b.values[..batch].copy_from_slice(b.values_ws.output(batch));
 }
 
 /// `log N(a; mean, std^2)` as torch's `Normal.log_prob`.

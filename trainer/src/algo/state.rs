@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::nn::{Mlp, Workspace};
 use super::optim::Adam;
+use super::pool::Pool;
 use crate::env::vecenv::{StepOutcome, VecEnv};
 
 /// The serialisable state of a run: networks, optimiser, environments with their wrappers
@@ -52,6 +53,11 @@ pub(super) struct Buffers {
     pub(super) step_actions: Vec<f32>,
     pub(super) grad_actor: Vec<f32>,
     pub(super) grad_critic: Vec<f32>,
+    /// The rollout's values, computed for the whole batch after it.
+    pub(super) values_ws: Workspace,
+    /// The threads of the update's phases (not part of the run: any size gives the same
+    /// bits).
+    pub(super) pool: Pool,
 }
 
 /// One minibatch gathered contiguously, with its output gradients.

@@ -23,6 +23,7 @@ use super::error::TrainError;
 use super::gae::{compute_gae, explained_variance, GaeInput};
 use super::nn::{Mlp, Workspace};
 use super::optim::Adam;
+use super::pool::Pool;
 pub use super::rollout::FinishedEpisode;
 use super::state::{Buffers, Minibatch, RunState};
 use super::{rollout, update};
@@ -73,6 +74,8 @@ pub struct Trainer {
     pub(super) state: RunState,
     #[serde(skip)]
     pub(super) buf: Buffers,
+    #[serde(skip)]
+    threads: usize,
 }
 
 impl Trainer {
@@ -117,6 +120,7 @@ impl Trainer {
             config,
             state,
             buf: Buffers::default(),
+            threads: 1,
         })
     }
 
@@ -163,6 +167,39 @@ impl Trainer {
             return bad("log_std is not finite");
         }
         Ok(())
+    }
+
+    /// Splits the update (and the rollout's batched value pass) over `threads` threads,
+    /// 0 counting as 1; a new trainer uses 1. The number of threads is not part of the
+    /// run: every output is computed by one thread as one thread computes it, so any
+    /// number gives the same bits.
+    pub fn set_threads(&mut self, threads: usize) {
+        self.threads = threads.max(1);
+        if self.buf.ready && self.buf.pool.threads() != self.threads {
+            self.buf.pool = Pool::new(self.threads);
+        }
+    }
+
+    /// Threads of the update (see [`Trainer::set_threads`]).
+    pub fn threads(&self) -> usize {
+        self.threads.max(1)
+    }
+
+    /// Floating-point operations of the networks per environment step, from the network
+    /// sizes ([`Mlp::forward_flops`], [`Mlp::backward_flops`]): the rollout's actor and
+    /// critic forward passes, the bootstrap value, and `update_epochs` forward and
+    /// backward passes of both networks over every sample (no early stop).
+    pub fn flops_per_env_step(&self) -> f64 {
+        let ppo = self.config.algo.ppo();
+        let (obs, a, c) = (
+            self.state.envs.obs_len(),
+            self.state.actor.output_len(),
+            self.state.critic.output_len(),
+        );
+        let fwd = (Mlp::forward_flops(obs, a) + Mlp::forward_flops(obs, c)) as f64;
+        let bwd = (Mlp::backward_flops(obs, a) + Mlp::backward_flops(obs, c)) as f64;
+        let bootstrap = Mlp::forward_flops(obs, c) as f64 / ppo.num_steps.max(1) as f64;
+        fwd + bootstrap + ppo.update_epochs as f64 * (fwd + bwd)
     }
 
     /// The run's configuration.
@@ -279,6 +316,8 @@ impl Trainer {
             step_actions: vec![0.0; ne],
             grad_actor: vec![0.0; self.state.actor.params().len()],
             grad_critic: vec![0.0; self.state.critic.params().len()],
+            values_ws: Workspace::new(batch, 1),
+            pool: Pool::new(self.threads()),
         };
     }
 
@@ -457,6 +496,59 @@ pub(super) mod tests {
         assert_eq!(a.2, b.2);
         let c = run(2);
         assert_ne!(a.0, c.0);
+    }
+
+    /// CRC-32 of the whole serialised run state after a short run of `cfg`.
+    fn state_digest(cfg: TrainConfig, threads: usize) -> (u32, usize) {
+        let mut t = Trainer::new(cfg).unwrap();
+        t.set_threads(threads);
+        while !t.done() {
+            t.iterate().unwrap();
+        }
+        let bytes = postcard::to_allocvec(&t.state).unwrap();
+        (crc32fast::hash(&bytes), bytes.len())
+    }
+
+    /// Short runs whose minibatches have the default size (64), an odd size, and several
+    /// environments, with PPO and RPO.
+    fn digest_configs() -> Vec<TrainConfig> {
+        let mut a = TrainConfig::preset(Preset::Env0, 16, Algo::Ppo);
+        let ppo = a.algo.ppo_mut();
+        ppo.num_steps = 512;
+        ppo.num_minibatches = 8;
+        ppo.update_epochs = 3;
+        ppo.total_timesteps = 3 * 512;
+        let mut b = TrainConfig::preset(Preset::Env2Omc, 9, Algo::Rpo);
+        let ppo = b.algo.ppo_mut();
+        ppo.num_envs = Some(3);
+        ppo.num_steps = 128;
+        ppo.num_minibatches = 7;
+        ppo.update_epochs = 2;
+        ppo.total_timesteps = 2 * 384;
+        vec![a, b]
+    }
+
+    /// The whole state after these runs, as the single-threaded trainer computed it before
+    /// the update was split over threads (commit 34ae2ac): any thread count must keep it.
+    /// Re-recorded once when the serialised environment configuration gained the
+    /// target-sampling and action-range fields (2 and 4 bytes longer); the numbers are
+    /// those of 34ae2ac (its binary and this one write byte-identical policy.rs,
+    /// episodes.csv and metrics.csv for three short runs on 1 and 2 threads).
+    const GOLDEN_DIGESTS: [(u32, usize); 2] = [(2_132_134_590, 182_954), (464_963_581, 153_846)];
+
+    #[test]
+    fn runs_keep_their_bits_on_any_number_of_threads() {
+        for (cfg, golden) in digest_configs().into_iter().zip(GOLDEN_DIGESTS) {
+            let one = state_digest(cfg.clone(), 1);
+            assert_eq!(one, golden, "one thread changed the bits of a run");
+            for threads in [2, 3] {
+                assert_eq!(
+                    state_digest(cfg.clone(), threads),
+                    one,
+                    "{threads} threads differ from one"
+                );
+            }
+        }
     }
 
     #[test]

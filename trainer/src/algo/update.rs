@@ -1,6 +1,10 @@
 //! The update: `update_epochs` epochs of shuffled minibatches, each a forward pass, the
 //! clipped surrogate and clipped value losses with their hand-derived gradients, the
 //! global gradient-norm clip and an Adam step.
+//!
+//! The parallel phases of a minibatch (forward, backward through the samples, weight
+//! gradients, clip and Adam) run on the pool in `buf.pool`, each split by outputs
+//! ([`super::pool::part`]); gathering, the losses and the gradient norm run on the caller.
 
 use rand::seq::SliceRandom;
 use rand::Rng;
@@ -8,6 +12,7 @@ use rand::Rng;
 use super::config::PpoConfig;
 use super::error::TrainError;
 use super::kernels;
+use super::pool::{part, SharedSlice};
 use super::rollout::{gaussian_log_prob, LN_SQRT_2PI};
 use super::state::{Buffers, RunState};
 
@@ -114,22 +119,59 @@ fn minibatch_step(
         return Err("the gradient");
     }
     let coef = ppo.max_grad_norm / (total_norm + 1e-6);
-    if coef < 1.0 {
-        kernels::scale_inplace(coef, &mut buf.grad_critic);
-        kernels::scale_inplace(coef, &mut buf.grad_actor);
+    let scale = (coef < 1.0).then_some(coef);
+    if let Some(coef) = scale {
         d_log_std *= coef;
     }
 
+    // The clip's scaling and the Adam step, split over the threads by parameter ranges.
+    let c = st.adam.begin_step(learning_rate);
     let mut log_std_slot = [st.log_std];
-    st.adam.step(
-        learning_rate,
-        &mut [
-            st.critic.params_mut(),
-            st.actor.params_mut(),
-            &mut log_std_slot,
-        ],
-        &[&buf.grad_critic[..], &buf.grad_actor[..], &[d_log_std][..]],
-    );
+    let d_log_std_slot = [d_log_std];
+    {
+        let (m, v) = st.adam.moments();
+        let params = [
+            SharedSlice::new(st.critic.params_mut()),
+            SharedSlice::new(st.actor.params_mut()),
+            SharedSlice::new(&mut log_std_slot),
+        ];
+        let grads = [
+            SharedSlice::new(&mut buf.grad_critic),
+            SharedSlice::new(&mut buf.grad_actor[..]),
+        ];
+        let total = m.len();
+        let nt = buf.pool.threads();
+        buf.pool.run(|t| {
+            let mine = part(total, nt, t);
+            let mut off = 0;
+            for (k, p) in params.iter().enumerate() {
+                let seg = mine.start.max(off)..mine.end.min(off + p.len());
+                if !seg.is_empty() {
+                    let local = seg.start - off..seg.end - off;
+                    // SAFETY: the parts of distinct threads are disjoint ranges of the
+                    // parameters, of their gradients and of the moments.
+                    let (p, m, v) = unsafe {
+                        (
+                            p.range_mut(local.clone()),
+                            m.range_mut(seg.clone()),
+                            v.range_mut(seg.clone()),
+                        )
+                    };
+                    if let Some(g) = grads.get(k) {
+                        let g = unsafe { g.range_mut(local) };
+                        if let Some(coef) = scale {
+                            kernels::scale_inplace(coef, g);
+                        }
+                        kernels::adam_update(p, g, m, v, c);
+                    } else {
+                        // log_std's gradient, already scaled.
+                        kernels::adam_update(p, &d_log_std_slot, m, v, c);
+                    }
+                }
+                off += p.len();
+            }
+        });
+    }
     st.log_std = log_std_slot[0];
     Ok(stats)
 }
@@ -184,21 +226,28 @@ pub(super) fn loss_and_gradients(
     n: usize,
 ) -> Result<(MinibatchStats, f32), &'static str> {
     let (stats, d_log_std) = losses(st, buf, ppo, n)?;
-    let x = &buf.mb.obs[..n * st.envs.obs_len()];
-    st.actor.backward(
-        x,
-        n,
-        &mut buf.actor_ws,
-        &buf.mb.d_mu[..n],
-        &mut buf.grad_actor,
-    );
-    st.critic.backward(
-        x,
-        n,
-        &mut buf.critic_ws,
-        &buf.mb.d_v[..n],
-        &mut buf.grad_critic,
-    );
+    let Buffers {
+        pool,
+        mb,
+        actor_ws,
+        critic_ws,
+        grad_actor,
+        grad_critic,
+        ..
+    } = buf;
+    let x = &mb.obs[..n * st.envs.obs_len()];
+    let (aw, cw) = (actor_ws.share(n), critic_ws.share(n));
+    let (ga, gc) = (SharedSlice::new(grad_actor), SharedSlice::new(grad_critic));
+    let (d_mu, d_v) = (&mb.d_mu[..n], &mb.d_v[..n]);
+    let nt = pool.threads();
+    pool.run(|t| {
+        st.actor.backward_samples_phase(n, &aw, d_mu, t, nt);
+        st.critic.backward_samples_phase(n, &cw, d_v, t, nt);
+    });
+    pool.run(|t| {
+        st.actor.weight_grad_phase(x, n, &aw, d_mu, &ga, t, nt);
+        st.critic.weight_grad_phase(x, n, &cw, d_v, &gc, t, nt);
+    });
     Ok((stats, d_log_std))
 }
 
@@ -212,10 +261,23 @@ pub(super) fn losses(
     n: usize,
 ) -> Result<(MinibatchStats, f32), &'static str> {
     let n_obs = st.envs.obs_len();
+    {
+        let Buffers {
+            pool,
+            mb,
+            actor_ws,
+            critic_ws,
+            ..
+        } = &mut *buf;
+        let x = &mb.obs[..n * n_obs];
+        let (aw, cw) = (actor_ws.share(n), critic_ws.share(n));
+        let nt = pool.threads();
+        pool.run(|t| {
+            st.actor.forward_phase(x, n, &aw, t, nt);
+            st.critic.forward_phase(x, n, &cw, t, nt);
+        });
+    }
     let mb = &mut buf.mb;
-    let x = &mb.obs[..n * n_obs];
-    st.actor.forward(x, n, &mut buf.actor_ws);
-    st.critic.forward(x, n, &mut buf.critic_ws);
 
     let log_std = st.log_std;
     let std = libm::expf(log_std);

@@ -282,6 +282,7 @@ fn ensure_run(dir: &Path, spec: &RunSpec, ego: bool) -> Result<(Checkpoint, bool
                 start,
                 stop_after: None,
                 progress: false,
+                threads: 1,
             };
             let outcome = train(&job).with_context(|| format!("training {}", dir.display()))?;
             if !outcome.complete {

@@ -301,6 +301,7 @@ fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<(RunResult, bo
         start,
         stop_after: None,
         progress: false,
+        threads: 1,
     };
     let outcome = train(&job).with_context(|| format!("training {}", cell.run_name(seed)))?;
     if !outcome.complete {
@@ -1095,6 +1096,7 @@ mod tests {
             },
             stop_after: Some(1),
             progress: false,
+            threads: 1,
         })
         .unwrap();
         assert!(!stopped.complete);

@@ -49,6 +49,9 @@ pub struct TrainJob {
     pub stop_after: Option<u64>,
     /// Draw the progress bar (else a line per checkpoint on stderr).
     pub progress: bool,
+    /// Threads of the run's update ([`Trainer::set_threads`]; any number gives the same
+    /// bits).
+    pub threads: usize,
 }
 
 /// How a `train` invocation ended.
@@ -156,6 +159,7 @@ pub fn train(job: &TrainJob) -> Result<TrainOutcome> {
             (dir, ck)
         }
     };
+    ck.trainer.set_threads(job.threads);
     let every = ck.config.checkpoint_every;
     let total = ck.trainer.num_iterations();
     let total_steps = total * ck.config.train.algo.ppo().batch_size() as u64;
