@@ -203,13 +203,13 @@ impl Mlp {
     ) {
         let shared = ws.share(n);
         let grad = SharedSlice::new(grad);
+        self.transpose_phase(&shared, 0, 1);
         self.backward_samples_phase(n, &shared, d_out, 0, 1);
         self.weight_grad_phase(x, n, &shared, d_out, &grad, 0, 1);
     }
 
     /// Part `t` of `nt` of the batched forward pass ([`Mlp::forward`] is the one part of
-    /// one): the samples `part(n, nt, t)` through every layer, and rows `part(64, nt, t)`
-    /// of the transpose of `W2` that the backward pass needs. Every value is computed as
+    /// one): the samples `part(n, nt, t)` through every layer. Every value is computed as
     /// the one-part pass computes it.
     pub(crate) fn forward_phase(
         &self,
@@ -231,12 +231,6 @@ impl Mlp {
             ws.out
                 .range_mut(cols.start * self.output..cols.end * self.output)
         };
-        let w2t_rows = part(HIDDEN, nt, t);
-        let w2t = unsafe {
-            ws.w2t
-                .range_mut(w2t_rows.start * HIDDEN..w2t_rows.end * HIDDEN)
-        };
-        transpose_rows_into(&p[s1.w..s1.b], HIDDEN, HIDDEN, w2t_rows, w2t);
         if m == 0 {
             return;
         }
@@ -265,6 +259,19 @@ impl Mlp {
                 out[j * self.output + o] = b3[o] + kernels::dot(row, h2);
             }
         }
+    }
+
+    /// Part `t` of `nt` of the transpose of `W2` that [`Mlp::backward_samples_phase`]
+    /// needs: its rows `part(64, nt, t)`. A pass before every backward one (the weights
+    /// change between minibatches); the forward passes that no backward follows (the
+    /// rollout's) do not pay for it.
+    pub(crate) fn transpose_phase(&self, ws: &SharedWorkspace<'_>, t: usize, nt: usize) {
+        let s1 = self.slot(1);
+        let rows = part(HIDDEN, nt, t);
+        // SAFETY: thread t writes only its rows of the transpose, disjoint from every
+        // other part's.
+        let w2t = unsafe { ws.w2t.range_mut(rows.start * HIDDEN..rows.end * HIDDEN) };
+        transpose_rows_into(&self.params[s1.w..s1.b], HIDDEN, HIDDEN, rows, w2t);
     }
 
     /// Part `t` of `nt` of the backward pass through the samples (after every part of

@@ -58,7 +58,8 @@ pub(super) fn collect(
         }
 
         let global_step = st.global_step;
-        st.envs.step(
+        st.envs.step_in(
+            &mut b.pool,
             &b.step_actions,
             &mut st.next_obs,
             &mut b.step_out,

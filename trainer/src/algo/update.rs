@@ -275,6 +275,8 @@ pub(super) fn losses(
         pool.run(|t| {
             st.actor.forward_phase(x, n, &aw, t, nt);
             st.critic.forward_phase(x, n, &cw, t, nt);
+            st.actor.transpose_phase(&aw, t, nt);
+            st.critic.transpose_phase(&cw, t, nt);
         });
     }
     let mb = &mut buf.mb;

@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 use sim::{Curriculum, EnvConfig, SimError, SwarmEnv, TargetRule};
 
 use crate::algo::config::ActionRange;
+use crate::algo::pool::{part, Pool, SharedSlice};
 use crate::env::normalize::{RewardScaler, RunningMeanStd};
 
 /// One finished episode, as gymnasium's `RecordEpisodeStatistics` reports it.
@@ -67,8 +68,12 @@ pub struct VecEnv {
     action_range: ActionRange,
     /// Shaping potential of each environment's current state.
     potential: Vec<f32>,
+    /// Each environment's raw observation (scratch).
     #[serde(skip)]
     raw: Vec<f32>,
+    /// Each environment's last step: terminated, or its error (scratch).
+    #[serde(skip)]
+    terminated: Vec<Result<bool, SimError>>,
 }
 
 /// The shaping potential of a state: minus the mean distance (um) of the swimmers
@@ -120,7 +125,8 @@ impl VecEnv {
             step_cost: 0.0,
             action_range: ActionRange::Clip,
             potential: vec![0.0; num_envs],
-            raw: vec![0.0; obs_len],
+            raw: vec![0.0; num_envs * obs_len],
+            terminated: vec![Ok(false); num_envs],
         })
     }
 
@@ -236,11 +242,13 @@ impl VecEnv {
 
     fn observe_normalized(&mut self, i: usize, obs: &mut [f32]) -> Result<(), SimError> {
         let n = self.obs_len;
-        self.raw.resize(n, 0.0);
-        self.envs[i].observe(&mut self.raw)?;
-        self.obs_rms[i].update_one(&self.raw);
-        self.obs_rms[i].normalize(&self.raw, &mut obs[i * n..(i + 1) * n]);
-        Ok(())
+        self.raw.resize(self.envs.len() * n, 0.0);
+        observe_into(
+            &self.envs[i],
+            &mut self.obs_rms[i],
+            &mut self.raw[i * n..(i + 1) * n],
+            &mut obs[i * n..(i + 1) * n],
+        )
     }
 
     /// Steps every environment with its (unclipped) action. Writes the next normalised
@@ -251,32 +259,77 @@ impl VecEnv {
         actions: &[f32],
         obs: &mut [f32],
         out: &mut [StepOutcome],
+        on_episode: impl FnMut(EpisodeRecord),
+    ) -> Result<(), SimError> {
+        self.step_in(&mut Pool::default(), actions, obs, out, on_episode)
+    }
+
+    /// [`VecEnv::step`] with the environments stepped in parallel on `pool`'s threads.
+    /// Each environment's step, observation, normalisation and reward scaling touch that
+    /// environment's state only, so they run on any thread with the same bits; what the
+    /// environments share (the count of finished episodes, which sets the curriculum's
+    /// half-width at each reset) is then advanced in environment order, as one thread
+    /// does it. The bits do not depend on the number of threads.
+    pub fn step_in(
+        &mut self,
+        pool: &mut Pool,
+        actions: &[f32],
+        obs: &mut [f32],
+        out: &mut [StepOutcome],
         mut on_episode: impl FnMut(EpisodeRecord),
     ) -> Result<(), SimError> {
-        for i in 0..self.envs.len() {
-            let a = match self.action_range {
-                ActionRange::Clip => actions[i].clamp(-PI, PI),
-                ActionRange::Wrap => sim::angle::wrap(actions[i]),
+        let ne = self.envs.len();
+        let n = self.obs_len;
+        self.raw.resize(ne * n, 0.0);
+        self.terminated.resize(ne, Ok(false));
+        let settings = (self.action_range, self.shaping, self.step_cost);
+        {
+            let envs = SharedSlice::new(&mut self.envs);
+            let rms = SharedSlice::new(&mut self.obs_rms);
+            let scalers = SharedSlice::new(&mut self.reward_scalers);
+            let returns = SharedSlice::new(&mut self.episode_return);
+            let lengths = SharedSlice::new(&mut self.episode_length);
+            let potentials = SharedSlice::new(&mut self.potential);
+            let raw = SharedSlice::new(&mut self.raw);
+            let obs = SharedSlice::new(&mut obs[..ne * n]);
+            let out = SharedSlice::new(&mut out[..ne]);
+            let terminated = SharedSlice::new(&mut self.terminated);
+            let one = |i: usize| {
+                // SAFETY: part `t` touches only the elements of its own environments
+                // `part(ne, nt, t)`, disjoint from every other part's.
+                let (one, env_obs, env_raw) = unsafe {
+                    (
+                        EnvMut {
+                            env: &mut envs.range_mut(i..i + 1)[0],
+                            rms: &mut rms.range_mut(i..i + 1)[0],
+                            scaler: &mut scalers.range_mut(i..i + 1)[0],
+                            ret: &mut returns.range_mut(i..i + 1)[0],
+                            len: &mut lengths.range_mut(i..i + 1)[0],
+                            potential: &mut potentials.range_mut(i..i + 1)[0],
+                        },
+                        obs.range_mut(i * n..(i + 1) * n),
+                        raw.range_mut(i * n..(i + 1) * n),
+                    )
+                };
+                let r = one.advance(settings, actions[i], env_raw, env_obs);
+                // SAFETY: as above.
+                unsafe {
+                    if let Ok((o, _)) = &r {
+                        out.range_mut(i..i + 1)[0] = *o;
+                    }
+                    terminated.range_mut(i..i + 1)[0] = r.map(|(_, t)| t);
+                }
             };
-            let env = &self.envs[i];
-            let theta_m = sim::obs::field_angle(env.config().encoding, &env.camera_view(), a);
-            let r = self.envs[i].step_state(theta_m)?;
-            let mut learner_reward = r.reward as f64;
-            if self.shaping > 0.0 {
-                let next = potential(self.envs[i].state());
-                learner_reward += (self.shaping * (next - self.potential[i])) as f64;
-                self.potential[i] = next;
+            let nt = pool.threads();
+            if nt == 1 || ne == 1 {
+                (0..ne).for_each(&one);
+            } else {
+                pool.run(|t| part(ne, nt, t).for_each(&one));
             }
-            if self.step_cost > 0.0 {
-                learner_reward -= self.step_cost as f64;
-            }
-            self.episode_return[i] += r.reward as f32;
-            self.episode_length[i] += 1;
-            self.observe_normalized(i, obs)?;
-            let reward = self.reward_scalers[i].scale(learner_reward, r.terminated);
-            let done = r.terminated || r.truncated;
-            out[i] = StepOutcome { reward, done };
-            if done {
+        }
+        for i in 0..ne {
+            self.terminated[i]?;
+            if out[i].done {
                 on_episode(EpisodeRecord {
                     ret: self.episode_return[i],
                     length: self.episode_length[i],
@@ -289,6 +342,64 @@ impl VecEnv {
         }
         Ok(())
     }
+}
+
+/// One environment's own state, borrowed for one step.
+struct EnvMut<'a> {
+    env: &'a mut SwarmEnv,
+    rms: &'a mut RunningMeanStd,
+    scaler: &'a mut RewardScaler,
+    ret: &'a mut f32,
+    len: &'a mut u32,
+    potential: &'a mut f32,
+}
+
+impl EnvMut<'_> {
+    /// One step of this environment with `action` under `(action range, shaping, step
+    /// cost)`: its normalised observation into `obs`, its outcome, and whether the
+    /// episode terminated (rather than being truncated).
+    fn advance(
+        self,
+        (action_range, shaping, step_cost): (ActionRange, f32, f32),
+        action: f32,
+        raw: &mut [f32],
+        obs: &mut [f32],
+    ) -> Result<(StepOutcome, bool), SimError> {
+        let a = match action_range {
+            ActionRange::Clip => action.clamp(-PI, PI),
+            ActionRange::Wrap => sim::angle::wrap(action),
+        };
+        let theta_m = sim::obs::field_angle(self.env.config().encoding, &self.env.camera_view(), a);
+        let r = self.env.step_state(theta_m)?;
+        let mut learner_reward = r.reward as f64;
+        if shaping > 0.0 {
+            let next = potential(self.env.state());
+            learner_reward += (shaping * (next - *self.potential)) as f64;
+            *self.potential = next;
+        }
+        if step_cost > 0.0 {
+            learner_reward -= step_cost as f64;
+        }
+        *self.ret += r.reward as f32;
+        *self.len += 1;
+        observe_into(self.env, self.rms, raw, obs)?;
+        let reward = self.scaler.scale(learner_reward, r.terminated);
+        let done = r.terminated || r.truncated;
+        Ok((StepOutcome { reward, done }, r.terminated))
+    }
+}
+
+/// `env`'s observation into `raw`, merged into `rms` and normalised into `obs`.
+fn observe_into(
+    env: &SwarmEnv,
+    rms: &mut RunningMeanStd,
+    raw: &mut [f32],
+    obs: &mut [f32],
+) -> Result<(), SimError> {
+    env.observe(raw)?;
+    rms.update_one(raw);
+    rms.normalize(raw, obs);
+    Ok(())
 }
 
 #[cfg(test)]
@@ -309,6 +420,57 @@ mod tests {
         }
         // One observation merged per environment so far.
         assert!((v.obs_rms[1].count - 1.0001).abs() < 1e-12);
+    }
+
+    /// Stepped on 1, 2 or 3 threads, five environments whose episodes end every few
+    /// steps (so that several end in the same step and the curriculum's half-width moves
+    /// between their resets) keep the same states, observations, rewards and episode
+    /// records, in the same order.
+    #[test]
+    fn parallel_steps_keep_every_bit_and_the_episode_order() {
+        let mut cfg = EnvConfig::preset(Preset::Env2, 9);
+        cfg.params.max_steps = 3;
+        let curriculum = Curriculum {
+            d_s: 20.0,
+            d_f: 100.0,
+            t_d: 5.0,
+        };
+        let run = |threads: usize| {
+            let mut pool = Pool::new(threads);
+            let mut v = VecEnv::new(cfg, 5, 0.99, Some(curriculum))
+                .unwrap()
+                .with_shaping(0.5)
+                .unwrap();
+            let n = v.obs_len();
+            let mut obs = vec![0.0; 5 * n];
+            v.reset(7, &mut obs).unwrap();
+            let mut out = [StepOutcome {
+                reward: 0.0,
+                done: false,
+            }; 5];
+            let mut trace = Vec::new();
+            let mut records = Vec::new();
+            for k in 0..40 {
+                let actions: Vec<f32> = (0..5).map(|e| (k * 5 + e) as f32 * 0.37 - 3.0).collect();
+                v.step_in(&mut pool, &actions, &mut obs, &mut out, |r| records.push(r))
+                    .unwrap();
+                trace.extend(obs.iter().map(|x| x.to_bits()));
+                trace.extend(out.iter().map(|o| o.reward.to_bits() ^ o.done as u32));
+            }
+            (v, trace, records)
+        };
+        let (one, trace, records) = run(1);
+        // Episodes of 3 steps in 5 envs over 40 steps: 13 rounds of 5 ends, all in the
+        // same steps.
+        assert_eq!(records.len(), 65);
+        assert!(records.windows(2).all(|w| w[1].index == w[0].index + 1));
+        for threads in [2, 3] {
+            let (v, t, r) = run(threads);
+            assert_eq!(v.envs, one.envs, "{threads} threads");
+            assert_eq!(v.obs_rms, one.obs_rms, "{threads} threads");
+            assert_eq!(t, trace, "{threads} threads");
+            assert_eq!(r, records, "{threads} threads");
+        }
     }
 
     #[test]
