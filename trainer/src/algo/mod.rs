@@ -4,8 +4,9 @@
 //! `update` (epochs of minibatch updates with the losses and their hand-derived
 //! gradients). Under them: the networks ([`nn`]) on fixed-order kernels, Adam
 //! ([`optim`]), the hyperparameters ([`config`]) and errors ([`error`]); beside them, the
-//! actor as the controller's `OwnedPolicy` ([`policy`]), and behaviour cloning of the
-//! actor's mean ([`distill`]) to start a run from a teacher's actions.
+//! actor as the controller's `OwnedPolicy` ([`policy`]), behaviour cloning of the
+//! actor's mean ([`distill`]) to start a run from a teacher's actions, and the thread
+//! pool that splits the update without changing its bits ([`pool`]).
 pub mod config;
 pub mod distill;
 pub mod error;
@@ -14,6 +15,7 @@ pub(crate) mod kernels;
 pub mod nn;
 pub mod optim;
 pub mod policy;
+pub mod pool;
 pub mod rollout;
 mod state;
 pub mod trainer;

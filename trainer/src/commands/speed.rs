@@ -283,6 +283,7 @@ fn ensure_run(dir: &Path, spec: &RunSpec, ego: bool) -> Result<(Checkpoint, bool
                 stop_after: None,
                 progress: false,
                 critic_warmup: 0,
+                threads: 1,
             };
             let outcome = train(&job).with_context(|| format!("training {}", dir.display()))?;
             if !outcome.complete {

@@ -302,6 +302,7 @@ fn run_one(cell: &Cell, seed: u64, opts: &TableOptions) -> Result<(RunResult, bo
         stop_after: None,
         progress: false,
         critic_warmup: 0,
+        threads: 1,
     };
     let outcome = train(&job).with_context(|| format!("training {}", cell.run_name(seed)))?;
     if !outcome.complete {
@@ -1097,6 +1098,7 @@ mod tests {
             stop_after: Some(1),
             progress: false,
             critic_warmup: 0,
+            threads: 1,
         })
         .unwrap();
         assert!(!stopped.complete);

@@ -52,6 +52,9 @@ pub struct TrainJob {
     /// Iterations below this train the critic only
     /// ([`Trainer::iterate_critic_only`]; 0: none).
     pub critic_warmup: u64,
+    /// Threads of the run's update ([`Trainer::set_threads`]; any number gives the same
+    /// bits).
+    pub threads: usize,
 }
 
 /// How a `train` invocation ended.
@@ -159,6 +162,7 @@ pub fn train(job: &TrainJob) -> Result<TrainOutcome> {
             (dir, ck)
         }
     };
+    ck.trainer.set_threads(job.threads);
     let every = ck.config.checkpoint_every;
     let total = ck.trainer.num_iterations();
     let total_steps = total * ck.config.train.algo.ppo().batch_size() as u64;
