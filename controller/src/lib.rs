@@ -9,6 +9,8 @@
 //!   (the trainer, tests, C ABI); [`Policy`] owns fixed-size arrays (exported
 //!   files, firmware). Both run the one forward pass of [`policy`], so host and
 //!   firmware compute the same bits.
+//! - [`anysize`]: the any-size policy ([`AnySizePolicy`], [`AnySizeRef`]): one
+//!   permutation-invariant network for every swarm of 1 to 64 swimmers.
 //! - [`Baseline`]: the classical per-swimmer steering rule, the reference every
 //!   learned policy must beat and the firmware's fallback.
 //! - [`Planner`]: the classical controller for maps with walls: a grid path
@@ -117,6 +119,7 @@ extern crate std;
 
 pub use sim;
 
+pub mod anysize;
 pub mod baseline;
 #[cfg(feature = "std")]
 pub mod export;
@@ -137,6 +140,7 @@ mod rollout;
 mod status;
 pub mod weight;
 
+pub use anysize::{AnySizePolicy, AnySizeRef};
 pub use baseline::Baseline;
 pub use meta::{ActionDigest, Algorithm, EvalSummary, PolicyMeta, ReferenceRollout};
 #[cfg(feature = "std")]

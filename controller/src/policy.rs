@@ -69,7 +69,7 @@ pub const FAST_MATH: bool = cfg!(feature = "fast-math");
 /// `tanh` of the hidden layers: `libm::tanhf`, or the fast approximation when
 /// `FAST` (only with the `fast-math` feature; without it `FAST` is ignored).
 #[inline]
-fn tanh<const FAST: bool>(x: f32) -> f32 {
+pub(crate) fn tanh<const FAST: bool>(x: f32) -> f32 {
     #[cfg(feature = "fast-math")]
     if FAST {
         return crate::fast::tanh(x);
@@ -212,7 +212,7 @@ pub struct PolicyRef<'a, W: Weight = f32> {
 }
 
 /// Checks that every value of `a` is finite.
-const fn check_finite(array: &'static str, a: &[f32]) -> Result<(), PolicyError> {
+pub(crate) const fn check_finite(array: &'static str, a: &[f32]) -> Result<(), PolicyError> {
     let mut index = 0;
     while index < a.len() {
         if !a[index].is_finite() {
@@ -224,7 +224,11 @@ const fn check_finite(array: &'static str, a: &[f32]) -> Result<(), PolicyError>
 }
 
 /// Checks `a` has `expected` values, all finite.
-const fn check_array(array: &'static str, a: &[f32], expected: usize) -> Result<(), PolicyError> {
+pub(crate) const fn check_array(
+    array: &'static str,
+    a: &[f32],
+    expected: usize,
+) -> Result<(), PolicyError> {
     if a.len() != expected {
         return Err(PolicyError::BadLength {
             array,
@@ -571,7 +575,7 @@ fn normalise(obs: &mut [f32], mean: &[f32], var: &[f32]) {
 
 /// `sum_j a_j * b_j` for `j` ascending, from 0.
 #[inline]
-fn dot(a: &[f32], b: &[f32]) -> f32 {
+pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = 0.0f32;
     for (&x, &y) in a.iter().zip(b) {
         acc += x * y;

@@ -748,6 +748,28 @@ impl SwarmEnv {
         &self.config
     }
 
+    /// Sets the number of swimmers from the next reset on (a swarm size drawn per
+    /// episode). The configuration with `swimmers` must validate (1 to
+    /// [`crate::MAX_SWIMMERS`], a grid that fits the map); on error nothing changes.
+    /// The current episode is over: reset before stepping again.
+    ///
+    /// ```
+    /// use sim::{EnvConfig, Preset, SwarmEnv};
+    /// let mut env = SwarmEnv::new(EnvConfig::preset(Preset::Env2, 4)).unwrap();
+    /// env.set_swimmers(9).unwrap();
+    /// env.reset(Some(1)).unwrap();
+    /// assert_eq!(env.state().len(), 9);
+    /// assert!(env.set_swimmers(0).is_err() && env.set_swimmers(65).is_err());
+    /// ```
+    pub fn set_swimmers(&mut self, swimmers: usize) -> Result<(), SimError> {
+        let mut config = self.config;
+        config.swimmers = swimmers;
+        config.validate()?;
+        self.config = config;
+        self.running = false;
+        Ok(())
+    }
+
     /// Sets the half-width of the random target square from the next reset on
     /// (the curriculum's `d(e)`). An error for a fixed target or a bad value.
     pub fn set_target_half_width(&mut self, d: f32) -> Result<(), SimError> {

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use sim::{Curriculum, EnvConfig, Preset};
 
 use super::error::TrainError;
+use crate::env::anysize::AnySizeEnv;
 use crate::env::options::{finite_f32, finite_f64};
 
 /// PPO's hyperparameters, with cleanRL's defaults (SPEC section 4): cleanRL's `Args`,
@@ -343,6 +344,21 @@ pub struct TrainConfig {
     /// What of a sampled action reaches the swarm (clipped, SPEC; or wrapped).
     #[serde(default)]
     pub action_range: ActionRange,
+    /// `--net anysize`: the set network for any swarm size, and what its environments
+    /// do (swarm sizes, tracking dropouts). `None`: the MLP on the configured swarm.
+    #[serde(default)]
+    pub anysize: Option<AnySizeEnv>,
+}
+
+impl TrainConfig {
+    /// Length of the observation the networks read: the padded one of an any-size run,
+    /// else the encoding's.
+    pub fn obs_len(&self) -> usize {
+        match &self.anysize {
+            Some(a) => a.obs_len(),
+            None => self.env.obs_len(),
+        }
+    }
 }
 
 impl TrainConfig {
@@ -357,6 +373,7 @@ impl TrainConfig {
             shaping: 0.0,
             step_cost: 0.0,
             action_range: ActionRange::Clip,
+            anysize: None,
         }
     }
 }

@@ -137,26 +137,47 @@ multiversion! {
     /// cost at these small sizes. Every element is a fused multiply-add chain over `r` in
     /// ascending order.
     fn gemm64(a: &[f32], k: usize, b: &[f32], rs: usize, cs: usize, m: usize, c: &mut [f32]) {
-        let a = &a[..MATVEC_ROWS * k];
-        let c = &mut c[..MATVEC_ROWS * m];
-        let mut j = 0;
-        while j + GEMM_BLOCK <= m {
-            gemm64_block::<GEMM_BLOCK>(a, k, b, rs, cs, j, c);
-            j += GEMM_BLOCK;
-        }
-        while j < m {
-            gemm64_block::<1>(a, k, b, rs, cs, j, c);
-            j += 1;
-        }
+        gemm_rows::<MATVEC_ROWS>(a, k, b, rs, cs, m, c);
+    }
+}
+
+multiversion! {
+    /// [`gemm64`] for an `a` (and `c`) of 32 rows: the any-size network's layers.
+    fn gemm32(a: &[f32], k: usize, b: &[f32], rs: usize, cs: usize, m: usize, c: &mut [f32]) {
+        gemm_rows::<32>(a, k, b, rs, cs, m, c);
+    }
+}
+
+/// The product of [`gemm64`] for `a` and `c` of `R` rows.
+#[inline(always)]
+fn gemm_rows<const R: usize>(
+    a: &[f32],
+    k: usize,
+    b: &[f32],
+    rs: usize,
+    cs: usize,
+    m: usize,
+    c: &mut [f32],
+) {
+    let a = &a[..R * k];
+    let c = &mut c[..R * m];
+    let mut j = 0;
+    while j + GEMM_BLOCK <= m {
+        gemm64_block::<R, GEMM_BLOCK>(a, k, b, rs, cs, j, c);
+        j += GEMM_BLOCK;
+    }
+    while j < m {
+        gemm64_block::<R, 1>(a, k, b, rs, cs, j, c);
+        j += 1;
     }
 }
 
 /// Columns of `c` that [`gemm64`] keeps in registers at once: 6 x 4 zmm accumulators.
 const GEMM_BLOCK: usize = 5;
 
-/// Columns `j..j + C` of [`gemm64`]'s product.
+/// Columns `j..j + C` of [`gemm64`]'s product (`R` rows).
 #[inline(always)]
-fn gemm64_block<const C: usize>(
+fn gemm64_block<const R: usize, const C: usize>(
     a: &[f32],
     k: usize,
     b: &[f32],
@@ -165,7 +186,6 @@ fn gemm64_block<const C: usize>(
     j: usize,
     c: &mut [f32],
 ) {
-    const R: usize = MATVEC_ROWS;
     let mut acc = [[0.0f32; R]; C];
     if rs == 1 {
         // b column-major (forward, input gradient): C contiguous columns.

@@ -5,10 +5,12 @@
 //! gradients). Under them: the networks ([`nn`]) on fixed-order kernels, Adam
 //! ([`optim`]), the hyperparameters ([`config`]) and errors ([`error`]); beside them, the
 //! actor as the controller's `OwnedPolicy` ([`policy`]).
+pub mod anysize;
 pub mod config;
 pub mod error;
 pub mod gae;
 pub(crate) mod kernels;
+pub mod net;
 pub mod nn;
 pub mod optim;
 pub mod policy;

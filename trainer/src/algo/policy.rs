@@ -5,18 +5,43 @@
 use super::trainer::Trainer;
 use controller::OwnedPolicy;
 
-/// The actor does not take the observations its configuration produces.
+/// The actor does not take the observations its configuration produces, or is not
+/// of the kind asked for.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("the policy takes {inputs} inputs, but `{encoding}` observations of {swimmers} swimmers have {obs_len}")]
-pub struct PolicyShapeError {
-    /// Inputs of the actor.
-    pub inputs: usize,
-    /// The configured encoding.
-    pub encoding: &'static str,
-    /// The configured swarm size.
-    pub swimmers: usize,
-    /// Length of the configured observation.
-    pub obs_len: usize,
+pub enum PolicyShapeError {
+    /// The MLP's input does not fit the observation.
+    #[error("the policy takes {inputs} inputs, but `{encoding}` observations of {swimmers} swimmers have {obs_len}")]
+    Inputs {
+        /// Inputs of the actor.
+        inputs: usize,
+        /// The configured encoding.
+        encoding: &'static str,
+        /// The configured swarm size.
+        swimmers: usize,
+        /// Length of the configured observation.
+        obs_len: usize,
+    },
+    /// An MLP policy was asked of an any-size run, or the other way round.
+    #[error("the run's actor is {found}, not {wanted}")]
+    Kind {
+        /// The network asked for.
+        wanted: &'static str,
+        /// The run's network.
+        found: &'static str,
+    },
+}
+
+/// The any-size actor of an `--net anysize` run as the controller's owned arrays.
+pub fn owned_anysize(
+    trainer: &Trainer,
+) -> Result<controller::anysize::OwnedAnySize, PolicyShapeError> {
+    match trainer.actor().as_anysize() {
+        Some(a) => Ok(controller::anysize::OwnedAnySize::from_parts(&a.parts())),
+        None => Err(PolicyShapeError::Kind {
+            wanted: "the any-size network (--net anysize)",
+            found: "an MLP",
+        }),
+    }
 }
 
 /// The controller's weight layout: `w[j * out + i]` is the weight from input `j` to
@@ -30,10 +55,15 @@ fn controller_layout(m: nalgebra::DMatrixView<'_, f32>) -> Vec<f32> {
 /// The trainer's actor mean and merged observation statistics, in the controller's
 /// layout.
 pub fn owned_policy(trainer: &Trainer) -> Result<OwnedPolicy, PolicyShapeError> {
-    let actor = trainer.actor();
+    let Some(actor) = trainer.actor().as_mlp() else {
+        return Err(PolicyShapeError::Kind {
+            wanted: "an MLP",
+            found: "the any-size network (--net anysize)",
+        });
+    };
     let env = &trainer.config().env;
     if actor.input_len() != env.obs_len() || actor.output_len() != 1 {
-        return Err(PolicyShapeError {
+        return Err(PolicyShapeError::Inputs {
             inputs: actor.input_len(),
             encoding: env.encoding.name(),
             swimmers: env.swimmers,

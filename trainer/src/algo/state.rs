@@ -6,7 +6,7 @@
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
-use super::nn::{Mlp, Workspace};
+use super::net::{Net, Workspace};
 use super::optim::Adam;
 use crate::env::vecenv::{StepOutcome, VecEnv};
 
@@ -14,8 +14,8 @@ use crate::env::vecenv::{StepOutcome, VecEnv};
 /// and generators, the run's generator and counters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub(super) struct RunState {
-    pub(super) actor: Mlp,
-    pub(super) critic: Mlp,
+    pub(super) actor: Net,
+    pub(super) critic: Net,
     pub(super) log_std: f32,
     pub(super) adam: Adam,
     pub(super) envs: VecEnv,

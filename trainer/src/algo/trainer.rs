@@ -18,9 +18,11 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
+use super::anysize::AnySizeNet;
 use super::config::TrainConfig;
 use super::error::TrainError;
 use super::gae::{compute_gae, explained_variance, GaeInput};
+use super::net::Net;
 use super::nn::{Mlp, Workspace};
 use super::optim::Adam;
 pub use super::rollout::FinishedEpisode;
@@ -93,11 +95,22 @@ impl Trainer {
             .with_shaping(config.shaping)?
             .with_step_cost(config.step_cost)?
             .with_action_range(config.action_range);
+        if let Some(spec) = config.anysize {
+            envs = envs.with_anysize(spec)?;
+        }
         let obs_len = envs.obs_len();
         let mut rng = Pcg64::seed_from_u64(ppo.seed);
         // cleanRL builds the critic before the actor.
-        let critic = Mlp::orthogonal(obs_len, 1, 1.0, &mut rng);
-        let actor = Mlp::orthogonal(obs_len, 1, 0.01, &mut rng);
+        let (critic, actor) = match &config.anysize {
+            None => (
+                Net::Mlp(Mlp::orthogonal(obs_len, 1, 1.0, &mut rng)),
+                Net::Mlp(Mlp::orthogonal(obs_len, 1, 0.01, &mut rng)),
+            ),
+            Some(spec) => (
+                Net::AnySize(AnySizeNet::orthogonal(spec.max_swimmers, 1.0, &mut rng)),
+                Net::AnySize(AnySizeNet::orthogonal(spec.max_swimmers, 0.01, &mut rng)),
+            ),
+        };
         let adam = Adam::new(critic.params().len() + actor.params().len() + 1, 1e-5);
         let mut next_obs = vec![0.0; obs_len * ppo.num_envs()];
         envs.reset(ppo.seed, &mut next_obs)?;
@@ -136,7 +149,19 @@ impl Trainer {
         ppo.validate()?;
         self.config.env.validate()?;
         let st = &self.state;
-        let obs_len = self.config.env.obs_len();
+        let obs_len = self.config.obs_len();
+        if let Some(spec) = &self.config.anysize {
+            if spec.validate().is_err() {
+                return bad("the any-size environment options are out of range");
+            }
+        }
+        let kinds_ok = match self.config.anysize {
+            None => st.actor.as_mlp().is_some() && st.critic.as_mlp().is_some(),
+            Some(_) => st.actor.as_anysize().is_some() && st.critic.as_anysize().is_some(),
+        };
+        if !kinds_ok {
+            return bad("the networks are not of the configured kind");
+        }
         if !(st.actor.is_consistent() && st.critic.is_consistent()) {
             return bad("a network's parameters do not match its sizes");
         }
@@ -196,7 +221,7 @@ impl Trainer {
     }
 
     /// The actor (policy mean) network.
-    pub fn actor(&self) -> &Mlp {
+    pub fn actor(&self) -> &Net {
         &self.state.actor
     }
 
@@ -228,9 +253,15 @@ impl Trainer {
         }
         let mut x = vec![0.0; raw_obs.len()];
         rms.normalize(raw_obs, &mut x);
+        let Some(actor) = self.state.actor.as_mlp() else {
+            return Err(TrainError::Config {
+                field: "net",
+                why: "act_deterministic takes the MLP's observation; an any-size policy acts through controller::AnySizeRef".into(),
+            });
+        };
         let mut ws = Workspace::new(1, 1);
         let mut out = [0.0f32];
-        self.state.actor.forward_one(&x, &mut ws, &mut out);
+        actor.forward_one(&x, &mut ws, &mut out);
         Ok(out[0].clamp(-core::f32::consts::PI, core::f32::consts::PI))
     }
 
@@ -265,10 +296,10 @@ impl Trainer {
                 d_mu: vec![0.0; mb],
                 d_v: vec![0.0; mb],
             },
-            actor_ws: Workspace::new(mb, 1),
-            critic_ws: Workspace::new(mb, 1),
-            step_actor_ws: Workspace::new(ne, 1),
-            step_critic_ws: Workspace::new(ne, 1),
+            actor_ws: self.state.actor.workspace(mb),
+            critic_ws: self.state.critic.workspace(mb),
+            step_actor_ws: self.state.actor.workspace(ne),
+            step_critic_ws: self.state.critic.workspace(ne),
             step_out: vec![
                 StepOutcome {
                     reward: 0.0,
@@ -402,7 +433,7 @@ pub(super) mod tests {
         bad.state.adam = Adam::new(3, 1e-5);
         assert!(bad.check_consistency().is_err());
         let mut bad = t.clone();
-        bad.state.actor = Mlp::zeros(bad.state.actor.input_len() + 1, 1);
+        bad.state.actor = Net::Mlp(Mlp::zeros(bad.state.actor.input_len() + 1, 1));
         assert!(bad.check_consistency().is_err());
         let mut bad = t;
         bad.config.algo.ppo_mut().num_envs = Some(2);

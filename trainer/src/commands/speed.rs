@@ -237,6 +237,7 @@ fn spec(cell: &SpeedCell, ego: bool, steps: u64) -> RunSpec {
     let mut options = RunOptions {
         hyper: Default::default(),
         env: EnvOptions::default(),
+        net: Default::default(),
         checkpoint_every: 50,
         eval_episodes: 100,
     };

@@ -510,6 +510,21 @@ pub struct EnvOptions {
     #[arg(long, value_parser = map_file, value_name = "FILE", help_heading = "Environment")]
     #[serde(default)]
     pub map: Option<Map>,
+    /// With --net anysize: draw each episode's swarm size uniformly from LO..HI
+    /// (inclusive; e.g. 4..25) [default: --swimmers every episode]. --swimmers is then
+    /// ignored: the range's HI sets the padded observation's capacity.
+    #[arg(long, value_parser = swimmers_range, value_name = "LO..HI", help_heading = "Any-size")]
+    #[serde(default)]
+    pub swimmers_range: Option<(usize, usize)>,
+    /// With --net anysize: per-step probability that a tracked swimmer drops out of
+    /// the observation (0: none; see --dropout-return).
+    #[arg(long, value_parser = finite_f32, default_value_t = 0.0, help_heading = "Any-size")]
+    #[serde(default)]
+    pub dropout: f32,
+    /// With --dropout: per-step probability that a lost swimmer is tracked again.
+    #[arg(long, value_parser = finite_f32, default_value_t = 0.2, help_heading = "Any-size")]
+    #[serde(default = "default_dropout_return")]
+    pub dropout_return: f32,
     /// Physical constants.
     #[command(flatten)]
     pub physics: PhysicsOptions,
@@ -519,6 +534,21 @@ pub struct EnvOptions {
     /// The realistic world's effects.
     #[command(flatten)]
     pub world: WorldOptions,
+}
+
+/// `--dropout-return`'s default.
+pub fn default_dropout_return() -> f32 {
+    0.2
+}
+
+/// Parses `LO..HI` (two swarm sizes).
+pub fn swimmers_range(s: &str) -> Result<(usize, usize), String> {
+    let bad = || format!("expected LO..HI (two swarm sizes, e.g. 4..25), got {s:?}");
+    let (lo, hi) = s.split_once("..").ok_or_else(bad)?;
+    let hi = hi.strip_prefix('=').unwrap_or(hi);
+    let lo: usize = lo.trim().parse().map_err(|_| bad())?;
+    let hi: usize = hi.trim().parse().map_err(|_| bad())?;
+    Ok((lo, hi))
 }
 
 /// An environment option that does not fit the preset, or is out of range.

@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 use sim::{Curriculum, EnvConfig, SimError, SwarmEnv, TargetRule};
 
 use crate::algo::config::ActionRange;
+use crate::env::anysize::{write_padded, AnySizeEnv, Tracking, ViewBuf};
 use crate::env::normalize::{RewardScaler, RunningMeanStd};
 
 /// One finished episode, as gymnasium's `RecordEpisodeStatistics` reports it.
@@ -67,8 +68,14 @@ pub struct VecEnv {
     action_range: ActionRange,
     /// Shaping potential of each environment's current state.
     potential: Vec<f32>,
+    /// An any-size run's swarm sizes and tracking ([`VecEnv::with_anysize`]): one
+    /// [`Tracking`] per environment. `None`: every episode has the configured swarm, fully
+    /// tracked, and observations are normalised as cleanRL does.
+    anysize: Option<(AnySizeEnv, Vec<Tracking>)>,
     #[serde(skip)]
     raw: Vec<f32>,
+    #[serde(skip)]
+    view_buf: Box<ViewBuf>,
 }
 
 /// The shaping potential of a state: minus the mean distance (um) of the swimmers
@@ -120,8 +127,34 @@ impl VecEnv {
             step_cost: 0.0,
             action_range: ActionRange::Clip,
             potential: vec![0.0; num_envs],
+            anysize: None,
             raw: vec![0.0; obs_len],
+            view_buf: Box::default(),
         })
+    }
+
+    /// Makes these the environments of an any-size run ([`crate::env::anysize`]): each
+    /// episode draws its swarm size from `spec`'s range, swimmers drop out of tracking
+    /// and come back at `spec`'s rates, and the observation is the padded one of
+    /// [`write_padded`] (`spec.obs_len()` values), not normalised (the features are
+    /// scaled by the controller's encoder). The configuration's encoding must be `ego`
+    /// and its swarm size `spec.max_swimmers`.
+    pub fn with_anysize(mut self, spec: AnySizeEnv) -> Result<Self, SimError> {
+        let config = self.envs.first().map(|e| *e.config());
+        let fits = config.is_some_and(|c| {
+            c.encoding == sim::obs::Encoding::Ego && c.swimmers == spec.max_swimmers
+        });
+        if !fits || spec.validate().is_err() {
+            return Err(SimError::BadParameter {
+                name: "anysize",
+                value: spec.max_swimmers as f32,
+                why: "an any-size run needs the ego encoding, a valid range and dropout rates, and max_swimmers swimmers",
+            });
+        }
+        let n = self.envs.len();
+        self.obs_len = spec.obs_len();
+        self.anysize = Some((spec, vec![Tracking::new(0); n]));
+        Ok(self)
     }
 
     /// Adds distance progress to the reward the learner sees (not to the recorded
@@ -173,7 +206,20 @@ impl VecEnv {
     /// `config` (a decoded checkpoint may claim anything).
     pub fn is_consistent(&self, config: &EnvConfig, num_envs: usize) -> bool {
         let n = num_envs;
-        let obs_len = config.obs_len();
+        let obs_len = match &self.anysize {
+            Some((spec, tracking)) => {
+                if tracking.len() != n || spec.validate().is_err() {
+                    return false;
+                }
+                spec.obs_len()
+            }
+            None => config.obs_len(),
+        };
+        let swimmers_ok = |e: &SwarmEnv| match &self.anysize {
+            Some((spec, _)) => (spec.min_swimmers..=spec.max_swimmers).contains(&e.state().len()),
+            None => e.state().len() == config.swimmers,
+        };
+        let rms_len = config.obs_len();
         self.envs.len() == n
             && self.obs_rms.len() == n
             && self.reward_scalers.len() == n
@@ -181,13 +227,13 @@ impl VecEnv {
             && self.episode_length.len() == n
             && self.potential.len() == n
             && self.obs_len == obs_len
-            && self.obs_rms.iter().all(|r| r.len() == obs_len)
+            && self.obs_rms.iter().all(|r| r.len() == rms_len)
             && self.reward_scalers.iter().all(|r| r.return_rms.len() == 1)
             && self.envs.iter().all(|e| {
                 let c = e.config();
-                c.swimmers == config.swimmers
-                    && c.encoding == config.encoding
-                    && e.state().len() == config.swimmers
+                c.encoding == config.encoding
+                    && (self.anysize.is_some() || c.swimmers == config.swimmers)
+                    && swimmers_ok(e)
             })
     }
 
@@ -225,6 +271,15 @@ impl VecEnv {
         if let Some(c) = &self.curriculum {
             self.envs[i].set_target_half_width(c.half_width(self.episodes_finished))?;
         }
+        if let Some((spec, tracking)) = &mut self.anysize {
+            let t = &mut tracking[i];
+            if let Some(s) = seed {
+                *t = Tracking::new(s);
+            }
+            let n = spec.draw_swimmers(t.rng());
+            self.envs[i].set_swimmers(n)?;
+            t.start(n);
+        }
         self.envs[i].reset(seed)?;
         if self.shaping > 0.0 {
             self.potential[i] = potential(self.envs[i].state());
@@ -236,6 +291,10 @@ impl VecEnv {
 
     fn observe_normalized(&mut self, i: usize, obs: &mut [f32]) -> Result<(), SimError> {
         let n = self.obs_len;
+        if let Some((_, tracking)) = &self.anysize {
+            let view = tracking[i].view(&self.envs[i].camera_view(), &mut self.view_buf);
+            return write_padded(&view, &mut obs[i * n..(i + 1) * n]);
+        }
         self.raw.resize(n, 0.0);
         self.envs[i].observe(&mut self.raw)?;
         self.obs_rms[i].update_one(&self.raw);
@@ -259,8 +318,18 @@ impl VecEnv {
                 ActionRange::Wrap => sim::angle::wrap(actions[i]),
             };
             let env = &self.envs[i];
-            let theta_m = sim::obs::field_angle(env.config().encoding, &env.camera_view(), a);
+            let theta_m = match &self.anysize {
+                // The frame of what the controller saw: the tracked swimmers.
+                Some((_, tracking)) => {
+                    let view = tracking[i].view(&env.camera_view(), &mut self.view_buf);
+                    sim::obs::field_angle(env.config().encoding, &view, a)
+                }
+                None => sim::obs::field_angle(env.config().encoding, &env.camera_view(), a),
+            };
             let r = self.envs[i].step_state(theta_m)?;
+            if let Some((spec, tracking)) = &mut self.anysize {
+                tracking[i].step(spec);
+            }
             let mut learner_reward = r.reward as f64;
             if self.shaping > 0.0 {
                 let next = potential(self.envs[i].state());

@@ -11,7 +11,7 @@ use super::config::RunConfig;
 use super::container;
 use super::metrics::{last_mean, write_metrics, EpisodeRow, IterationRow};
 use super::{RunDirError, CHECKPOINT_FILE};
-use crate::algo::policy::owned_policy;
+use crate::algo::policy::{owned_anysize, owned_policy};
 use crate::algo::trainer::Trainer;
 
 /// The state of a run, as stored in `checkpoint.bin`.
@@ -64,6 +64,30 @@ impl Checkpoint {
     /// state layout changed since (postcard is not self-describing) decodes weights
     /// that act differently, and is refused instead of silently using them.
     pub fn probe(&self) -> Vec<u32> {
+        let mut lcg = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            lcg = lcg
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((lcg >> 40) as f32 / (1u64 << 24) as f32) * 200.0 - 100.0
+        };
+        if self.trainer.config().anysize.is_some() {
+            let Ok(owned) = owned_anysize(&self.trainer) else {
+                return Vec::new();
+            };
+            let Ok(policy) = owned.as_ref() else {
+                return Vec::new();
+            };
+            // Swarms of 1 to 8 swimmers with features of the scale of real ones.
+            return (1..=8)
+                .map(|n| {
+                    let rows: Vec<[f32; controller::anysize::FEATURES]> = (0..n)
+                        .map(|_| [next() / 64.0, next() / 64.0, 0.0, next().abs() / 80.0])
+                        .collect();
+                    policy.mean(&rows).map_or(u32::MAX, f32::to_bits)
+                })
+                .collect();
+        }
         let Ok(owned) = owned_policy(&self.trainer) else {
             return Vec::new();
         };
@@ -71,15 +95,11 @@ impl Checkpoint {
             return Vec::new();
         };
         let n = policy.obs_len();
-        let mut lcg = 0x9e37_79b9_7f4a_7c15u64;
         let mut obs = vec![0.0f32; n];
         (0..8)
             .map(|_| {
                 for o in obs.iter_mut() {
-                    lcg = lcg
-                        .wrapping_mul(6_364_136_223_846_793_005)
-                        .wrapping_add(1_442_695_040_888_963_407);
-                    *o = ((lcg >> 40) as f32 / (1u64 << 24) as f32) * 200.0 - 100.0;
+                    *o = next();
                 }
                 policy.mean(&obs).map_or(u32::MAX, f32::to_bits)
             })
@@ -97,7 +117,7 @@ impl Checkpoint {
             )));
         }
         // The run's own encoding: the preset's, or the one given with --encoding.
-        let obs = env.encoding.len(cfg.swimmers);
+        let obs = cfg.train.obs_len();
         let actor = self.trainer.actor();
         if actor.input_len() != obs || actor.output_len() != 1 {
             return Err(RunDirError::Misfit(format!(

@@ -13,7 +13,9 @@ use serde::{Deserialize, Serialize};
 use super::container::FORMAT_VERSION;
 use crate::algo::config::{Algo, AlgoConfig, RpoConfig, TrainConfig};
 use crate::algo::error::TrainError;
+use crate::algo::net::NetKind;
 use crate::algo::trainer::Trainer;
+use crate::env::anysize::AnySizeEnv;
 use crate::env::options::{env_config, EnvOptions, OptionError, PresetName};
 
 /// Everything that defines a run, stored in `config.json` and in every checkpoint.
@@ -47,6 +49,12 @@ pub struct RunOptions {
     /// Observations, reward shaping, physics, target and curriculum.
     #[command(flatten)]
     pub env: EnvOptions,
+    /// The actor's and critic's network: `mlp` (cleanRL's, on the whole observation) or
+    /// `anysize` (one network per swimmer in the `ego` frame, mean and max pooling, a
+    /// head: one policy for any swarm size; see --swimmers-range, --dropout).
+    #[arg(long, value_enum, default_value_t, help_heading = "Hyperparameters")]
+    #[serde(default)]
+    pub net: NetKind,
     /// Write a checkpoint (and refresh the metrics files) every this many iterations, and at the end
     /// (one checkpoint of a 1M-step env-0 run costs ~20 ms, mostly fsync and the metrics rewrite;
     /// every 50 iterations keeps that near 1% of the run).
@@ -131,7 +139,46 @@ impl RunConfig {
                 AlgoConfig::Ppo(hyper.ppo)
             }
         };
-        let (env, curriculum) = env_config(preset.preset(), *swimmers, &options.env)?;
+        let e = &options.env;
+        let anysize = match options.net {
+            NetKind::Mlp => {
+                if e.swimmers_range.is_some() {
+                    return invalid("--swimmers-range", "applies to --net anysize only".into());
+                }
+                if e.dropout != 0.0 {
+                    return invalid("--dropout", "applies to --net anysize only".into());
+                }
+                None
+            }
+            NetKind::AnySize => {
+                if let Some(enc) = e.encoding {
+                    if sim::obs::Encoding::from(enc) != sim::obs::Encoding::Ego {
+                        return invalid(
+                            "--encoding",
+                            "must be ego (or unset) with --net anysize: the set network reads the ego frame".into(),
+                        );
+                    }
+                }
+                let (lo, hi) = e.swimmers_range.unwrap_or((*swimmers, *swimmers));
+                let spec = AnySizeEnv {
+                    min_swimmers: lo,
+                    max_swimmers: hi,
+                    dropout: e.dropout,
+                    dropout_return: e.dropout_return,
+                };
+                if let Err((option, why)) = spec.validate() {
+                    return invalid(option, why);
+                }
+                Some(spec)
+            }
+        };
+        // An any-size run's environments hold its largest swarm (the observation's
+        // capacity) and are reset with a drawn size each episode.
+        let env_swimmers = anysize.map_or(*swimmers, |a| a.max_swimmers);
+        let (mut env, curriculum) = env_config(preset.preset(), env_swimmers, &options.env)?;
+        if anysize.is_some() {
+            env.encoding = sim::obs::Encoding::Ego;
+        }
         let train = TrainConfig {
             algo: algo_config,
             env,
@@ -139,15 +186,26 @@ impl RunConfig {
             shaping: options.env.shaping,
             step_cost: options.env.step_cost,
             action_range: options.env.action_range,
+            anysize,
         };
         // The trainer's own checks (hyperparameter ranges, a fixed target over a swimmer).
         Trainer::new(train.clone())?;
         Ok(RunConfig {
             trainer_version: env!("CARGO_PKG_VERSION").to_string(),
             checkpoint_format: FORMAT_VERSION,
-            name: run_name(*preset, *swimmers, *algo, train.algo.ppo().seed),
+            name: match anysize {
+                None => run_name(*preset, *swimmers, *algo, train.algo.ppo().seed),
+                Some(a) => format!(
+                    "{}-anysize-n{}-{}-{}-s{}",
+                    preset.name(),
+                    a.min_swimmers,
+                    a.max_swimmers,
+                    algo.name(),
+                    train.algo.ppo().seed
+                ),
+            },
             preset: *preset,
-            swimmers: *swimmers,
+            swimmers: env_swimmers,
             checkpoint_every: options.checkpoint_every,
             eval_episodes: options.eval_episodes,
             train,

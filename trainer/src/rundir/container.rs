@@ -34,7 +34,8 @@ pub const MAGIC: [u8; 8] = *b"SWNVCKPT";
 /// 4: `num_envs` became optional (`--num-envs` unset: the preset's), and the run's
 /// preset an enum. 5: the run's `step_cost` (`--step-cost`). 6: the environment's
 /// `target_sampling` (`--target-sampling`) and the run's `action_range` (`--action-range`).
-pub const FORMAT_VERSION: u32 = 6;
+/// 7: the networks as `Net` (`--net anysize`) and the any-size environments.
+pub const FORMAT_VERSION: u32 = 7;
 
 const HEADER: usize = 24;
 

@@ -1,0 +1,164 @@
+//! The network of a run's actor and critic, chosen by `--net`: the MLP of cleanRL
+//! ([`Mlp`], the default) or the any-size set network ([`AnySizeNet`]). The update
+//! only needs what both have: a batched forward and backward pass over a flat
+//! parameter vector.
+
+use clap::ValueEnum;
+use serde::{Deserialize, Serialize};
+
+use super::anysize::{self, AnySizeNet};
+use super::nn::{self, Mlp};
+
+/// Which network a run trains (`--net`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum NetKind {
+    /// cleanRL's `input -> 64 -> 64 -> 1` tanh MLP on the whole observation.
+    #[default]
+    Mlp,
+    /// A permutation-invariant set network for any swarm size (`ego` frame): one small
+    /// network on every swimmer, mean and max pooling, a head (`algo::anysize`).
+    #[value(name = "anysize")]
+    #[serde(rename = "anysize")]
+    AnySize,
+}
+
+/// An actor or critic.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Net {
+    /// The MLP.
+    Mlp(Mlp),
+    /// The set network.
+    AnySize(AnySizeNet),
+}
+
+/// The buffers of one network's batched passes.
+#[derive(Clone, Debug)]
+pub enum Workspace {
+    /// For an [`Mlp`].
+    Mlp(nn::Workspace),
+    /// For an [`AnySizeNet`].
+    AnySize(anysize::Workspace),
+}
+
+impl Default for Workspace {
+    fn default() -> Self {
+        Workspace::Mlp(nn::Workspace::default())
+    }
+}
+
+impl Workspace {
+    /// The outputs of the last forward pass of `n` samples.
+    pub fn output(&self, n: usize) -> &[f32] {
+        match self {
+            Workspace::Mlp(w) => w.output(n),
+            Workspace::AnySize(w) => w.output(n),
+        }
+    }
+}
+
+impl Net {
+    /// Input length.
+    pub fn input_len(&self) -> usize {
+        match self {
+            Net::Mlp(m) => m.input_len(),
+            Net::AnySize(a) => a.input_len(),
+        }
+    }
+
+    /// Output length (1 for the set network).
+    pub fn output_len(&self) -> usize {
+        match self {
+            Net::Mlp(m) => m.output_len(),
+            Net::AnySize(_) => 1,
+        }
+    }
+
+    /// Sizes and parameter count agree.
+    pub fn is_consistent(&self) -> bool {
+        match self {
+            Net::Mlp(m) => m.is_consistent(),
+            Net::AnySize(a) => a.is_consistent(),
+        }
+    }
+
+    /// The flat parameters.
+    pub fn params(&self) -> &[f32] {
+        match self {
+            Net::Mlp(m) => m.params(),
+            Net::AnySize(a) => a.params(),
+        }
+    }
+
+    /// The flat parameters, mutable.
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        match self {
+            Net::Mlp(m) => m.params_mut(),
+            Net::AnySize(a) => a.params_mut(),
+        }
+    }
+
+    /// The MLP, if this is one.
+    pub fn as_mlp(&self) -> Option<&Mlp> {
+        match self {
+            Net::Mlp(m) => Some(m),
+            Net::AnySize(_) => None,
+        }
+    }
+
+    /// The set network, if this is one.
+    pub fn as_anysize(&self) -> Option<&AnySizeNet> {
+        match self {
+            Net::AnySize(a) => Some(a),
+            Net::Mlp(_) => None,
+        }
+    }
+
+    /// A workspace for batches of up to `cap` samples.
+    pub fn workspace(&self, cap: usize) -> Workspace {
+        match self {
+            Net::Mlp(m) => Workspace::Mlp(nn::Workspace::new(cap, m.output_len())),
+            Net::AnySize(_) => Workspace::AnySize(anysize::Workspace::default()),
+        }
+    }
+
+    /// Batched forward pass; the outputs are `ws.output(n)`.
+    pub fn forward(&self, x: &[f32], n: usize, ws: &mut Workspace) {
+        match self {
+            Net::Mlp(m) => {
+                if !matches!(ws, Workspace::Mlp(_)) {
+                    *ws = self.workspace(n);
+                }
+                if let Workspace::Mlp(w) = ws {
+                    m.forward(x, n, w);
+                }
+            }
+            Net::AnySize(a) => {
+                if !matches!(ws, Workspace::AnySize(_)) {
+                    *ws = self.workspace(n);
+                }
+                if let Workspace::AnySize(w) = ws {
+                    a.forward(x, n, w);
+                }
+            }
+        }
+    }
+
+    /// Backward pass of the batch last given to [`Net::forward`] with the same `ws`.
+    pub fn backward(
+        &self,
+        x: &[f32],
+        n: usize,
+        ws: &mut Workspace,
+        d_out: &[f32],
+        grad: &mut [f32],
+    ) {
+        match (self, ws) {
+            (Net::Mlp(m), Workspace::Mlp(w)) => m.backward(x, n, w, d_out, grad),
+            (Net::AnySize(a), Workspace::AnySize(w)) => a.backward(x, n, w, d_out, grad),
+            // The forward pass sets the workspace's kind; without it there is nothing
+            // to differentiate.
+            _ => grad.fill(0.0),
+        }
+    }
+}
