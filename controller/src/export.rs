@@ -212,6 +212,13 @@ pub fn write_policy_source<W: Weight>(
     field(&mut s, "w3", p.w3);
     let _ = writeln!(s, "    b3: {:?},\n}};\n", p.b3);
 
+    s.push_str(&meta_source(meta));
+    Ok(s)
+}
+
+/// The `pub const META` item of an exported file.
+fn meta_source(meta: &PolicyMeta<'_>) -> String {
+    let mut s = String::new();
     let e = &meta.eval;
     let r = &meta.reference;
     let half_width = match r.target_half_width {
@@ -248,6 +255,7 @@ pub fn write_policy_source<W: Weight>(
         name = meta.name,
         preset = meta.preset,
         n = meta.swimmers,
+        h = meta.hidden,
         enc = encoding_path(meta.encoding),
         alg = match meta.algorithm {
             crate::Algorithm::Ppo => "Ppo",
@@ -266,6 +274,63 @@ pub fn write_policy_source<W: Weight>(
         ra = r.absorbed,
         rd = r.digest,
     );
+    s
+}
+
+/// The source of the exported file of an any-size policy: `pub static POLICY:
+/// controller::AnySizePolicy<P, R>` and `META` (its `swimmers` is the reference
+/// episode's swarm size; `hidden` is `P`). Data only, as [`write_policy_source`].
+pub fn write_anysize_source(
+    policy: &crate::AnySizeRef<'_>,
+    meta: &PolicyMeta<'_>,
+) -> Result<String, ExportError> {
+    check_name(meta.name)?;
+    let p = policy.parts();
+    if meta.hidden != p.phi_hidden {
+        return Err(ExportError::MetaMismatch("hidden"));
+    }
+    if meta.encoding != sim::obs::Encoding::Ego {
+        return Err(ExportError::MetaMismatch("encoding"));
+    }
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "// Exported any-size policy `{}`: written by controller::export, do not edit.\n\
+         // {} policy on {}, any swarm size (reference episode: {} swimmers), seed {}, {} steps.\n\
+         // Data only: the forward pass is controller::anysize.\n",
+        meta.name,
+        meta.algorithm.name(),
+        meta.preset,
+        meta.swimmers,
+        meta.seed,
+        meta.total_steps
+    );
+    let _ = writeln!(
+        s,
+        "/// The any-size actor mean network.\n\
+         pub static POLICY: controller::AnySizePolicy<{}, {}> = controller::AnySizePolicy {{",
+        p.phi_hidden, p.head_hidden
+    );
+    let field = |s: &mut String, name: &str, v: &[f32]| {
+        let _ = write!(s, "    {name}: ");
+        floats(s, v, "    ");
+        s.push_str(",\n");
+    };
+    let mat = |s: &mut String, name: &str, v: &[f32], cols: usize| {
+        let _ = write!(s, "    {name}: ");
+        matrix(s, v, cols, "    ");
+        s.push_str(",\n");
+    };
+    mat(&mut s, "w1", p.w1, p.phi_hidden);
+    field(&mut s, "b1", p.b1);
+    mat(&mut s, "w2", p.w2, p.phi_hidden);
+    field(&mut s, "b2", p.b2);
+    mat(&mut s, "w3_mean", p.w3_mean, p.head_hidden);
+    mat(&mut s, "w3_max", p.w3_max, p.head_hidden);
+    field(&mut s, "b3", p.b3);
+    field(&mut s, "w4", p.w4);
+    let _ = writeln!(s, "    b4: {:?},\n}};\n", p.b4);
+    s.push_str(&meta_source(meta));
     Ok(s)
 }
 
@@ -360,6 +425,32 @@ pub fn register_policy_with(
     doc: &str,
     registry_macro: &str,
 ) -> Result<String, ExportError> {
+    register_in(mod_rs, name, doc, registry_macro, ENTRIES_END)
+}
+
+const ANYSIZE_ENTRIES_END: &str = "// END ANYSIZE ENTRIES";
+
+/// [`register_policy`] for an any-size policy: its `exported_anysize!(name)` entry
+/// goes into `ANYSIZE` (before `// END ANYSIZE ENTRIES`), its module beside the others.
+///
+/// ```
+/// let src = "// BEGIN EXPORTED MODULES\n// END EXPORTED MODULES\n\
+///            // BEGIN ANYSIZE ENTRIES\n    // END ANYSIZE ENTRIES\n";
+/// let out = controller::export::register_anysize(src, "a1", "Any size.").unwrap();
+/// assert!(out.contains("pub mod a1;\n// END EXPORTED MODULES"));
+/// assert!(out.contains("    exported_anysize!(a1),\n    // END ANYSIZE ENTRIES"));
+/// ```
+pub fn register_anysize(mod_rs: &str, name: &str, doc: &str) -> Result<String, ExportError> {
+    register_in(mod_rs, name, doc, "exported_anysize", ANYSIZE_ENTRIES_END)
+}
+
+fn register_in(
+    mod_rs: &str,
+    name: &str,
+    doc: &str,
+    registry_macro: &str,
+    entries_end: &str,
+) -> Result<String, ExportError> {
     check_name(name)?;
     if mod_rs.contains(&format!("pub mod {name};")) {
         return Err(ExportError::AlreadyRegistered(name.into()));
@@ -368,7 +459,7 @@ pub fn register_policy_with(
         .find(MODULES_END)
         .ok_or(ExportError::MissingMarkers)?;
     let e = mod_rs
-        .find(ENTRIES_END)
+        .find(entries_end)
         .ok_or(ExportError::MissingMarkers)?;
     if e < m {
         return Err(ExportError::MissingMarkers);

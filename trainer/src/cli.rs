@@ -60,6 +60,10 @@ pub enum Command {
     /// Fastest delivery: steps to deliver every swimmer under the lower bound, a planner,
     /// the baseline and the policies, on the same episodes; writes results/speed/.
     Speed(Box<SpeedOptions>),
+    /// One any-size policy (--net anysize) on env-2 with 1 to 64 swimmers beside the
+    /// baseline and the per-N ego policies, with and without tracking dropouts; writes
+    /// results/anysize/.
+    Anysize(Box<crate::commands::anysize::AnySizeOptions>),
     /// The readings of the paper's setup SPEC did not adopt, on the random-target cells:
     /// trains what is missing and writes <out>.md and <out>.csv.
     PaperGap(PaperGapArgs),

@@ -72,6 +72,13 @@ fn run() -> Result<()> {
             let md = paper_gap::paper_gap(&a.options()?)?;
             emit(&format!("wrote {}\n", md.display()))
         }
+        Some(Command::Anysize(a)) => {
+            let md = trainer::commands::anysize::anysize(&a)?;
+            emit(&format!(
+                "{md}\nwrote {}/anysize.{{csv,md,png}}\n",
+                a.out.display()
+            ))
+        }
         Some(Command::Speed(a)) => {
             let md = speed::speed(&a)?;
             emit(&format!("wrote {}\n", md.display()))

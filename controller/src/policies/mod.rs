@@ -15,7 +15,9 @@
 //! No policy is checked in until one has been trained: test policies are
 //! generated in the tests, never stored here.
 
-use crate::{Action, Bf16, Controller, Policy, PolicyError, PolicyMeta, PolicyRef};
+use crate::{
+    Action, AnySizePolicy, AnySizeRef, Bf16, Controller, Policy, PolicyError, PolicyMeta, PolicyRef,
+};
 use sim::obs::SwarmView;
 
 /// A checked compiled-in policy in either weight storage.
@@ -169,6 +171,62 @@ macro_rules! exported_bf16 {
     };
 }
 
+/// One compiled-in any-size policy ([`crate::anysize`]): its checked forward pass
+/// and what training recorded (`meta.swimmers` is its reference episode's swarm size;
+/// the policy takes any size from 1 to 64).
+#[derive(Debug, Clone, Copy)]
+pub struct ExportedAnySize {
+    /// The checked forward pass over the `static` arrays.
+    pub policy: AnySizeRef<'static>,
+    /// What training recorded, including the reference rollout.
+    pub meta: &'static PolicyMeta<'static>,
+}
+
+impl ExportedAnySize {
+    /// Checks `policy` ([`AnySizeRef::new`]) and that `meta` agrees with it (the `ego`
+    /// encoding, `hidden` = the width of `phi`).
+    pub const fn new<const P: usize, const R: usize>(
+        policy: &'static AnySizePolicy<P, R>,
+        meta: &'static PolicyMeta<'static>,
+    ) -> Result<ExportedAnySize, PolicyError> {
+        let checked = match policy.checked() {
+            Ok(p) => p,
+            Err(e) => return Err(e),
+        };
+        match check_meta(meta, meta.swimmers, sim::obs::Encoding::Ego, P) {
+            Ok(()) => Ok(ExportedAnySize {
+                policy: checked,
+                meta,
+            }),
+            Err(e) => Err(e),
+        }
+    }
+}
+
+impl Controller for ExportedAnySize {
+    fn act_view(&self, view: &SwarmView<'_>) -> Action {
+        self.policy.act_view(view)
+    }
+}
+
+/// [`exported!`] for an any-size policy.
+#[allow(unused_macros)]
+macro_rules! exported_anysize {
+    ($m:ident) => {
+        match ExportedAnySize::new(&$m::POLICY, &$m::META) {
+            Ok(p) => p,
+            Err(e) => panic_anysize(e),
+        }
+    };
+}
+
+/// [`panic_on`] for an any-size policy.
+#[allow(dead_code)]
+const fn panic_anysize(e: PolicyError) -> ExportedAnySize {
+    let _ = panic_on(e);
+    panic!("exported any-size policy is corrupt")
+}
+
 /// Compile-time failure for a corrupt export (evaluated in `const` context only).
 #[allow(dead_code)]
 const fn panic_on(e: PolicyError) -> ExportedPolicy {
@@ -216,6 +274,18 @@ pub static ALL: &[ExportedPolicy] = &[
     exported!(env_4_fork_n16_rpo_ego_rays_s1),
     // END EXPORTED ENTRIES
 ];
+
+/// Every exported any-size policy ([`crate::anysize`]), in the order they were
+/// registered.
+pub static ANYSIZE: &[ExportedAnySize] = &[
+    // BEGIN ANYSIZE ENTRIES
+    // END ANYSIZE ENTRIES
+];
+
+/// The exported any-size policy named `name`, if any.
+pub fn find_anysize(name: &str) -> Option<&'static ExportedAnySize> {
+    ANYSIZE.iter().find(|p| p.meta.name == name)
+}
 
 /// The exported policy named `name` (its module name), if any.
 ///

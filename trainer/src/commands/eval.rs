@@ -30,7 +30,7 @@ use controller::{rollout, Baseline, Controller, Planner, PolicyRef};
 use serde::Serialize;
 use sim::{EnvConfig, Map, SwarmEnv};
 
-use crate::algo::policy::owned_policy;
+use crate::algo::policy::{owned_anysize, owned_policy};
 use crate::rundir::atomic::write_atomic;
 use crate::rundir::checkpoint::Checkpoint;
 use crate::rundir::config::RunConfig;
@@ -189,15 +189,40 @@ pub fn evaluate_checkpoint(
     map: Option<(&str, Map)>,
 ) -> Result<EvalReport> {
     let cfg = &ck.config;
-    let owned = owned_policy(&ck.trainer)?;
-    let policy: PolicyRef<'_> = owned.as_ref().map_err(not_a_controller_policy)?;
+    // The MLP, or an any-size policy (`--net anysize`, here on the run's largest swarm).
+    let anysize = cfg.train.anysize.is_some();
+    let mlp = if anysize {
+        None
+    } else {
+        Some(owned_policy(&ck.trainer)?)
+    };
+    let any = if anysize {
+        Some(owned_anysize(&ck.trainer)?)
+    } else {
+        None
+    };
+    let mlp_ref: Option<PolicyRef<'_>> = mlp
+        .as_ref()
+        .map(|o| o.as_ref())
+        .transpose()
+        .map_err(not_a_controller_policy)?;
+    let any_ref = any
+        .as_ref()
+        .map(|o| o.as_ref())
+        .transpose()
+        .map_err(not_a_controller_policy)?;
+    let policy: &dyn Controller = match (&mlp_ref, &any_ref) {
+        (Some(p), _) => p,
+        (None, Some(p)) => p,
+        (None, None) => anyhow::bail!("the run has no policy to evaluate"),
+    };
     let seed = seed.unwrap_or(cfg.seed());
     let (mut env, half_width) = eval_env(cfg)?;
     if let Some((file, m)) = map {
         put_map(&mut env, m, &format!("run {}", cfg.name))
             .with_context(|| format!("--map {file}"))?;
     }
-    let policy_figures = evaluate(&policy, env, half_width, seed, episodes)?;
+    let policy_figures = evaluate(policy, env, half_width, seed, episodes)?;
     let baseline = baseline_for(&env);
     let baseline_figures = evaluate(baseline.as_ref(), env, half_width, seed, episodes)?;
     let plain_baseline = match env.map {

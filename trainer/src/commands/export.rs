@@ -26,12 +26,12 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use controller::{rollout, Algorithm, EvalSummary, PolicyMeta, PolicyRef, ReferenceRollout};
+use controller::{rollout, Algorithm, Controller, EvalSummary, PolicyMeta, ReferenceRollout};
 use sim::{EnvConfig, SwarmEnv};
 
 use super::eval::{episode_seed, evaluate_checkpoint, not_a_controller_policy, EvalReport};
 use crate::algo::config::Algo;
-use crate::algo::policy::owned_policy;
+use crate::algo::policy::{owned_anysize, owned_policy};
 use crate::rundir::atomic::write_atomic;
 use crate::rundir::checkpoint::Checkpoint;
 
@@ -42,7 +42,7 @@ pub const FIRST_ACTIONS: usize = 16;
 /// The reference episode the metadata describes, run with `policy`: the preset's
 /// environment in `world`, the half-width `half_width` if set, reset with `seed`.
 pub fn reference_rollout(
-    policy: &PolicyRef<'_>,
+    policy: &dyn Controller,
     preset: sim::Preset,
     swimmers: usize,
     world: sim::World,
@@ -84,8 +84,34 @@ pub fn export_checkpoint(
     controller::export::check_name(name).map_err(|e| anyhow::anyhow!("{e}"))?;
     ck.check_shapes()?;
     let cfg = &ck.config;
-    let owned = owned_policy(&ck.trainer)?;
-    let policy = owned.as_ref().map_err(not_a_controller_policy)?;
+    // An MLP policy, or an any-size one (`--net anysize`, exported as
+    // `controller::AnySizePolicy`, its reference episode with the run's largest swarm).
+    let anysize = cfg.train.anysize.is_some();
+    let mlp = if anysize {
+        None
+    } else {
+        Some(owned_policy(&ck.trainer)?)
+    };
+    let any = if anysize {
+        Some(owned_anysize(&ck.trainer)?)
+    } else {
+        None
+    };
+    let mlp_ref = mlp
+        .as_ref()
+        .map(|o| o.as_ref())
+        .transpose()
+        .map_err(not_a_controller_policy)?;
+    let any_ref = any
+        .as_ref()
+        .map(|o| o.as_ref())
+        .transpose()
+        .map_err(not_a_controller_policy)?;
+    let (policy, hidden): (&dyn Controller, usize) = match (&mlp_ref, &any_ref) {
+        (Some(p), _) => (p, p.hidden()),
+        (None, Some(p)) => (p, p.parts().phi_hidden),
+        (None, None) => bail!("the run has no policy to export"),
+    };
     let seed = seed.unwrap_or(cfg.seed());
     let eval = evaluate_checkpoint(ck, eval_episodes, Some(seed), None)?;
     let half_width = cfg.train.curriculum.map(|c| c.d_f);
@@ -93,7 +119,7 @@ pub fn export_checkpoint(
     let ref_seed = episode_seed(seed, 0);
     let world = cfg.train.env.world;
     let r = reference_rollout(
-        &policy,
+        policy,
         cfg.preset.preset(),
         cfg.swimmers,
         world,
@@ -138,8 +164,8 @@ pub fn export_checkpoint(
         name,
         preset: cfg.preset.name(),
         swimmers: cfg.swimmers,
-        encoding: owned.encoding,
-        hidden: owned.hidden,
+        encoding: cfg.train.env.encoding,
+        hidden,
         algorithm: match cfg.algo() {
             Algo::Ppo => Algorithm::Ppo,
             Algo::Rpo => Algorithm::Rpo,
@@ -155,10 +181,14 @@ pub fn export_checkpoint(
         },
         reference,
     };
-    let source = controller::export::write_policy_source(&policy, &meta)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let source = match (&mlp_ref, &any_ref) {
+        (Some(p), _) => controller::export::write_policy_source(p, &meta),
+        (None, Some(p)) => controller::export::write_anysize_source(p, &meta),
+        (None, None) => bail!("the run has no policy to export"),
+    }
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
     write_atomic(out, source.as_bytes())?;
-    let registered_in = register(out, &meta)?;
+    let registered_in = register(out, &meta, anysize)?;
     Ok(ExportSummary {
         file: out.to_path_buf(),
         registered_in,
@@ -172,7 +202,7 @@ pub fn export_checkpoint(
 }
 
 /// Registers the policy in the `mod.rs` beside `out`, if there is one; idempotent.
-fn register(out: &Path, meta: &PolicyMeta<'_>) -> Result<Option<PathBuf>> {
+fn register(out: &Path, meta: &PolicyMeta<'_>, anysize: bool) -> Result<Option<PathBuf>> {
     let dir = out
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -207,9 +237,12 @@ fn register(out: &Path, meta: &PolicyMeta<'_>) -> Result<Option<PathBuf>> {
         meta.eval.mean_absorbed,
         meta.eval.episodes
     );
-    let new = controller::export::register_policy(&text, meta.name, &doc).map_err(|e| {
-        anyhow::anyhow!("cannot register the policy in {}: {e}", mod_path.display())
-    })?;
+    let new = if anysize {
+        controller::export::register_anysize(&text, meta.name, &doc)
+    } else {
+        controller::export::register_policy(&text, meta.name, &doc)
+    }
+    .map_err(|e| anyhow::anyhow!("cannot register the policy in {}: {e}", mod_path.display()))?;
     write_atomic(&mod_path, new.as_bytes())?;
     Ok(Some(mod_path))
 }

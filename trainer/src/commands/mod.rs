@@ -2,6 +2,7 @@
 //! (configurations, paths, counts) and checkpoints, never the command line, so that
 //! `table` can run `train`'s code for each cell and tests can call any of them.
 pub mod animation;
+pub mod anysize;
 pub mod curves;
 pub mod eval;
 pub mod export;
