@@ -119,19 +119,24 @@ fn main() {
 /// is used as it is, the cases come from its preset, the baseline's rollout runs
 /// in the policy's reference environment (its world, noise on, included).
 fn exported(name: &str, out: &std::path::Path) {
-    let p = controller::policies::find(name)
-        .unwrap_or_else(|| panic!("SWARMNAV_FIRMWARE_POLICY={name}: no such exported policy"));
-    let preset = Preset::from_name(p.meta.preset).expect("exported preset name");
+    // A per-N policy of `policies::ALL`, or an any-size one of `policies::ANYSIZE`
+    // (its cases and rollouts at its reference episode's swarm size).
+    let (meta, policy): (&controller::PolicyMeta<'static>, &dyn Controller) =
+        match controller::policies::find(name) {
+            Some(p) => (p.meta, &p.policy),
+            None => match controller::policies::find_anysize(name) {
+                Some(p) => (p.meta, p),
+                None => panic!("SWARMNAV_FIRMWARE_POLICY={name}: no such exported policy"),
+            },
+        };
+    let preset = Preset::from_name(meta.preset).expect("exported preset name");
     std::fs::write(
         out.join("policy.rs"),
         format!("pub use controller::policies::{name}::{{META, POLICY}};\n"),
     )
     .unwrap();
-    let config = p
-        .meta
-        .reference_config()
-        .expect("exported preset name");
-    write_cases(out, preset, p.meta.swimmers, &p.policy, &config);
+    let config = meta.reference_config().expect("exported preset name");
+    write_cases(out, preset, meta.swimmers, policy, &config);
 }
 
 /// Recorded and hostile states with the host's answers, into `cases.rs`.

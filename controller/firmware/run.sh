@@ -31,6 +31,34 @@ build() {
 }
 section() { llvm-size-22 -A "$bin" | awk -v s="$1" '$1 == s { print $2 }'; }
 
+# Runs the footprint image just built and adds its row to the report: $1 the
+# table's first cells, $2 an awk pattern naming the weights' symbols.
+footprint_row() {
+    out=$(qemu "$bin" -icount shift=0,align=off) || { echo "run.sh: footprint image failed: $out" >&2; status=1; }
+    echo "$out"
+    stack=$(sed -n 's/.*peak stack of act \([0-9]*\) B.*/\1/p' <<<"$out")
+    ticks=$(sed -n 's/.*systick ticks per act \([0-9]*\).*/\1/p' <<<"$out")
+    vt=$(section .vector_table); text=$(section .text); ro=$(section .rodata)
+    data=$(section .data); bss=$(section .bss)
+    # Attribute flash by symbol: the weights, the test harness (semihosting
+    # output, exit, main, startup), everything else (controller, sim's encoder,
+    # libm, compiler builtins) is what a deployment carries besides the weights.
+    sizes=$(llvm-nm-22 -C -S -t d "$bin" | awk -v wpat="$2" '
+        NF >= 4 && $3 ~ /^[tTrR]$/ {
+            name = $4; for (i = 5; i <= NF; i++) name = name " " $i
+            size = $2 + 0
+            if (name ~ wpat) w += size
+            else if (name ~ /swarmnav_firmware::(harness::|__cortex_m_rt_main)|^Reset$|^main$|DefaultPreInit|HardFault|__INTERRUPTS|__EXCEPTIONS|from_utf8|u64_div_rem|__udivmoddi4|__aeabi_uldivmod|cortex_m_semihosting|cortex_m::peripheral/) h += size
+            else c += size
+        }
+        END { printf "%d %d %d", w, h, c }')
+    read -r weights harness code <<<"$sizes"
+    flash=$((vt + text + ro))
+    kib() { awk -v b="$1" 'BEGIN { printf "%.1f KiB", b / 1024 }'; }
+    report+=("| $1 | $flash ($(kib $flash)) | $weights ($(kib "$weights")) | $code ($(kib "$code")) | $harness | $((data + bss)) | ${stack:-?} | ~$((${ticks:-0} * 40)) |")
+    ../scripts/check-no-panic.sh "$bin" llvm-nm-22 act_with_fallback || status=1
+}
+
 status=0
 report=()
 for n in 16 25; do
@@ -46,39 +74,23 @@ for n in 16 25; do
     ../scripts/check-no-panic.sh "$bin" llvm-nm-22 controller::rollout::rollout || status=1
     echo "== $n swimmers: deployment footprint"
     build "footprint${feat:+,$feat}"
-    # -icount shift=0: virtual time runs at one instruction per ns, so SysTick
-    # (25 MHz) ticks once per 40 instructions: an instruction count, not cycles.
-    out=$(qemu "$bin" -icount shift=0,align=off) || { echo "run.sh: footprint image failed: $out" >&2; status=1; }
-    echo "$out"
-    stack=$(sed -n 's/.*peak stack of act \([0-9]*\) B.*/\1/p' <<<"$out")
-    ticks=$(sed -n 's/.*systick ticks per act \([0-9]*\).*/\1/p' <<<"$out")
-    vt=$(section .vector_table); text=$(section .text); ro=$(section .rodata)
-    data=$(section .data); bss=$(section .bss)
-    # Attribute flash by symbol: the weights, the test harness (semihosting
-    # output, exit, main, startup), everything else (controller, sim's encoder,
-    # libm, compiler builtins) is what a deployment carries besides the weights.
-    sizes=$(llvm-nm-22 -C -S -t d "$bin" | awk '
-        NF >= 4 && $3 ~ /^[tTrR]$/ {
-            name = $4; for (i = 5; i <= NF; i++) name = name " " $i
-            size = $2 + 0
-            if (name ~ /policy::POLICY/) w += size
-            else if (name ~ /swarmnav_firmware::(harness::|__cortex_m_rt_main)|^Reset$|^main$|DefaultPreInit|HardFault|__INTERRUPTS|__EXCEPTIONS|from_utf8|u64_div_rem|__udivmoddi4|__aeabi_uldivmod|cortex_m_semihosting|cortex_m::peripheral/) h += size
-            else c += size
-        }
-        END { printf "%d %d %d", w, h, c }')
-    read -r weights harness code <<<"$sizes"
-    flash=$((vt + text + ro))
-    kib() { awk -v b="$1" 'BEGIN { printf "%.1f KiB", b / 1024 }'; }
-    report+=("| $n | $((3 * n + 4)) | $flash ($(kib $flash)) | $weights ($(kib "$weights")) | $code ($(kib "$code")) | $harness | $((data + bss)) | ${stack:-?} | ~$((${ticks:-0} * 40)) |")
-    ../scripts/check-no-panic.sh "$bin" llvm-nm-22 act_with_fallback || status=1
+    footprint_row "$n | $((3 * n + 4))" 'policy::POLICY'
 done
 
 # Every exported (trained) policy: the file as the trainer wrote it, on the MCU.
-for name in $(sed -n 's/^ *exported\(_bf16\)\?!(\([a-z0-9_]*\)),.*/\2/p' ../src/policies/mod.rs); do
+for name in $(sed -n 's/^ *exported\(_bf16\|_anysize\)\?!(\([a-z0-9_]*\)),.*/\2/p' ../src/policies/mod.rs); do
     echo "== exported policy $name: host-vs-firmware check"
     SWARMNAV_FIRMWARE_POLICY=$name build "${extra:-}" || { status=1; continue; }
     qemu "$bin" || { echo "run.sh: firmware check FAILED for $name" >&2; status=1; }
     ../scripts/check-no-panic.sh "$bin" llvm-nm-22 controller::rollout::rollout || status=1
+done
+
+# Every any-size policy: the deployment footprint (the any-size controller and the
+# baseline fallback; N = its reference episode's swarm size, any N up to 64 runs).
+for name in $(sed -n 's/^ *exported_anysize!(\([a-z0-9_]*\)),.*/\1/p' ../src/policies/mod.rs); do
+    echo "== any-size policy $name: deployment footprint"
+    SWARMNAV_FIRMWARE_POLICY=$name build footprint || { status=1; continue; }
+    footprint_row "any ($name) | 4 per swimmer" "policies::$name::POLICY"
 done
 
 echo "== C ABI static library for $target: no panic path"

@@ -47,9 +47,23 @@ fn exported_policies_replay_their_reference_rollout() {
             m.name
         );
     }
+    for p in controller::policies::ANYSIZE {
+        let m = p.meta;
+        let mut env = SwarmEnv::new(m.reference_config().unwrap()).unwrap();
+        let mut first = vec![0u32; m.reference.first_actions.len()];
+        let r = rollout(p, &mut env, m.reference.seed, &mut first).unwrap();
+        assert_eq!(first, m.reference.first_actions, "{}", m.name);
+        assert_eq!(
+            (r.steps, r.absorbed, r.digest),
+            (m.reference.steps, m.reference.absorbed, m.reference.digest),
+            "{}",
+            m.name
+        );
+    }
     eprintln!(
-        "{} exported policies replayed",
-        controller::policies::ALL.len()
+        "{} exported policies and {} any-size policies replayed",
+        controller::policies::ALL.len(),
+        controller::policies::ANYSIZE.len()
     );
 }
 

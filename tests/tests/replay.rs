@@ -20,11 +20,52 @@ fn every_registered_policy_replays_its_reference_exactly() {
             failures.push(m.to_string());
         }
     }
+    for p in controller::policies::ANYSIZE {
+        if let Err(m) = replay(p, p.meta) {
+            failures.push(m.to_string());
+        }
+    }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     eprintln!(
-        "{} registered policies replayed",
-        controller::policies::ALL.len()
+        "{} registered policies and {} any-size policies replayed",
+        controller::policies::ALL.len(),
+        controller::policies::ANYSIZE.len()
     );
+}
+
+#[test]
+fn an_anysize_export_records_the_episode_its_weights_give() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut ck = tiny_checkpoint(Preset::Env2, 6, Algo::Ppo);
+    let spec = trainer::env::anysize::AnySizeEnv {
+        min_swimmers: 3,
+        max_swimmers: 6,
+        dropout: 0.05,
+        dropout_return: 0.3,
+    };
+    ck.config.train.anysize = Some(spec);
+    ck.config.train.env.encoding = sim::obs::Encoding::Ego;
+    ck.trainer = Trainer::new(ck.config.train.clone()).unwrap();
+    ck.trainer.iterate().unwrap();
+    let out = dir.path().join("fresh_any.rs");
+    let summary = export_checkpoint(&ck, &out, "fresh_any", 2, None).unwrap();
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.contains("pub static POLICY: controller::AnySizePolicy<32, 32>"));
+    // The recorded episode is the owned weights' episode with the run's largest swarm.
+    let owned = trainer::algo::policy::owned_anysize(&ck.trainer).unwrap();
+    let policy = owned.as_ref().unwrap();
+    let mut config = sim::EnvConfig::preset(Preset::Env2, 6);
+    config.encoding = sim::obs::Encoding::Ego;
+    let mut env = sim::SwarmEnv::new(config).unwrap();
+    let seed = trainer::commands::eval::episode_seed(5, 0);
+    let r = controller::rollout(&policy, &mut env, seed, &mut []).unwrap();
+    assert_eq!((r.steps, r.absorbed, r.digest), summary.reference);
+    assert!(text.contains(&format!("digest: 0x{:016x}", r.digest)));
+    // One weight moved: another episode.
+    let mut moved = owned.clone();
+    moved.w2[5] += 0.5;
+    let m = controller::rollout(&moved.as_ref().unwrap(), &mut env, seed, &mut []).unwrap();
+    assert_ne!(m.digest, r.digest);
 }
 
 /// A checkpoint after one tiny iteration of `preset` with `swimmers` swimmers.

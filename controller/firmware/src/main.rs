@@ -126,7 +126,8 @@ fn act_with_fallback(
 #[cfg(feature = "footprint")]
 #[entry]
 fn main() -> ! {
-    const N: usize = policy::POLICY.swimmers;
+    // The policy's swarm size (an any-size policy: its reference episode's).
+    const N: usize = policy::META.swimmers;
     let mut x = [0.0f32; N];
     let mut y = [0.0f32; N];
     for (i, (x, y)) in x.iter_mut().zip(y.iter_mut()).enumerate() {
