@@ -7,6 +7,8 @@
 #   controller/firmware/run.sh            # 16- and 25-swimmer checks + footprint
 #   FIRMWARE_FEATURES=fast-math run.sh    # the same with the fast-math tanh
 #   FIRMWARE_FEATURES=bf16 run.sh         # the same with bf16 weight storage
+#   FIRMWARE_ONLY=anysize run.sh          # only the exported policies whose name
+#                                         # contains the text (no test images, no C ABI)
 #
 # Prints the footprint table (flash = vector table + text + rodata, RAM =
 # data + bss + measured peak stack) that the README quotes.
@@ -20,6 +22,7 @@ done
 target=thumbv7em-none-eabihf
 bin=target/$target/release/swarmnav-firmware
 extra=${FIRMWARE_FEATURES:-}
+only=${FIRMWARE_ONLY:-}
 qemu() {
     timeout 120 qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
         -semihosting-config enable=on,target=native "${@:2}" -kernel "$1"
@@ -61,7 +64,7 @@ footprint_row() {
 
 status=0
 report=()
-for n in 16 25; do
+for n in $([ -z "$only" ] && echo 16 25); do
     feat=""
     [ "$n" = 25 ] && feat="n25"
     echo "== $n swimmers: host-vs-firmware check"
@@ -79,6 +82,7 @@ done
 
 # Every exported (trained) policy: the file as the trainer wrote it, on the MCU.
 for name in $(sed -n 's/^ *exported\(_bf16\|_anysize\)\?!(\([a-z0-9_]*\)),.*/\2/p' ../src/policies/mod.rs); do
+    [[ -z "$only" || "$name" == *"$only"* ]] || continue
     echo "== exported policy $name: host-vs-firmware check"
     SWARMNAV_FIRMWARE_POLICY=$name build "${extra:-}" || { status=1; continue; }
     qemu "$bin" || { echo "run.sh: firmware check FAILED for $name" >&2; status=1; }
@@ -88,15 +92,18 @@ done
 # Every any-size policy: the deployment footprint (the any-size controller and the
 # baseline fallback; N = its reference episode's swarm size, any N up to 64 runs).
 for name in $(sed -n 's/^ *exported_anysize!(\([a-z0-9_]*\)),.*/\1/p' ../src/policies/mod.rs); do
+    [[ -z "$only" || "$name" == *"$only"* ]] || continue
     echo "== any-size policy $name: deployment footprint"
     SWARMNAV_FIRMWARE_POLICY=$name build footprint || { status=1; continue; }
     footprint_row "any ($name) | 4 per swimmer" "policies::$name::POLICY"
 done
 
-echo "== C ABI static library for $target: no panic path"
-(cd ../ffi-lib && /usr/bin/cargo build --release --quiet --target $target -Zbuild-std=core \
-    --target-dir ../../target/ffi-lib)
-../scripts/check-no-panic.sh ../../target/ffi-lib/$target/release/libswarmnav.a llvm-nm-22 || status=1
+if [ -z "$only" ]; then
+    echo "== C ABI static library for $target: no panic path"
+    (cd ../ffi-lib && /usr/bin/cargo build --release --quiet --target $target -Zbuild-std=core \
+        --target-dir ../../target/ffi-lib)
+    ../scripts/check-no-panic.sh ../../target/ffi-lib/$target/release/libswarmnav.a llvm-nm-22 || status=1
+fi
 
 echo
 echo "| N | OBS | flash (vector table + text + rodata) | weights | controller + encoder + libm code | test harness + vectors | RAM static B | peak stack B | instructions per act |"

@@ -257,6 +257,10 @@ pub mod env_3_n16_rpo_ego_s1;
 #[rustfmt::skip]
 #[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub mod env_4_fork_n16_rpo_ego_rays_s1;
+/// `ppo` on `env-2`, 25 swimmers, seed 1, 1638400 steps (training return 16.44, eval mean absorbed 24.98 over 100 episodes).
+#[rustfmt::skip]
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+pub mod env_2_anysize_n4_25_ppo_s1;
 // END EXPORTED MODULES
 
 /// Every exported policy, in the order they were registered.
@@ -279,6 +283,7 @@ pub static ALL: &[ExportedPolicy] = &[
 /// registered.
 pub static ANYSIZE: &[ExportedAnySize] = &[
     // BEGIN ANYSIZE ENTRIES
+    exported_anysize!(env_2_anysize_n4_25_ppo_s1),
     // END ANYSIZE ENTRIES
 ];
 

@@ -257,6 +257,7 @@ impl AnySizeNet {
     /// Backward pass of the batch last given to [`AnySizeNet::forward`] (same `x`, `n`,
     /// `ws`): `d_out` is the loss gradient with respect to the `n` outputs; `grad`
     /// (flat layout) is overwritten with the parameter gradient.
+    #[allow(clippy::needless_range_loop)] // sample j of several parallel arrays
     pub fn backward(
         &self,
         _x: &[f32],
