@@ -59,7 +59,8 @@ fn max_difference(trainer: &Trainer, ck_env: (sim::EnvConfig, Option<f32>)) -> (
         rms.normalize(raw, z);
     }
     let mut ws = Workspace::new(count, 1);
-    trainer.actor().forward(&x, count, &mut ws);
+    let actor = trainer.actor().as_mlp().expect("an MLP run");
+    actor.forward(&x, count, &mut ws);
     let trainer_mu = ws.output(count);
     let pi = core::f32::consts::PI;
     let mut worst_mu = 0.0f32;

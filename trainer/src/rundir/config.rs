@@ -227,3 +227,41 @@ impl RunConfig {
 pub fn run_name(preset: PresetName, swimmers: usize, algo: Algo, seed: u64) -> String {
     format!("{}-n{swimmers}-{}-s{seed}", preset.name(), algo.name())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::{Command as ClapCommand, FromArgMatches};
+
+    fn spec(args: &[&str]) -> Result<RunSpec, clap::Error> {
+        let m = RunSpec::augment_args(ClapCommand::new("t"))
+            .try_get_matches_from(std::iter::once("t").chain(args.iter().copied()))?;
+        RunSpec::from_arg_matches(&m)
+    }
+
+    #[test]
+    fn anysize_options_are_checked_and_off_by_default() {
+        let err = |a: &[&str]| RunConfig::new(&spec(a).unwrap()).unwrap_err().to_string();
+        let any = ["--net", "anysize", "--preset", "env-2"];
+        let with = |extra: &[&'static str]| [&any[..], extra].concat();
+        assert!(err(&["--swimmers-range", "4..25"]).contains("applies to --net anysize only"));
+        assert!(err(&["--dropout", "0.1"]).contains("--dropout applies to --net anysize only"));
+        assert!(err(&with(&["--swimmers-range", "9..4"])).contains("--swimmers-range"));
+        assert!(err(&with(&["--swimmers-range", "4..65"])).contains("at most at 64"));
+        assert!(err(&with(&["--encoding", "full"])).contains("--encoding must be ego"));
+        assert!(
+            err(&with(&["--dropout", "0.1", "--dropout-return", "0"])).contains("--dropout-return")
+        );
+        assert!(err(&with(&["--dropout", "1.5"])).contains("--dropout must be a probability"));
+        assert!(spec(&with(&["--swimmers-range", "four"])).is_err());
+        let ok = RunConfig::new(&spec(&with(&["--swimmers-range", "4..25"])).unwrap()).unwrap();
+        assert_eq!(ok.swimmers, 25);
+        assert_eq!(ok.train.env.encoding, sim::obs::Encoding::Ego);
+        assert_eq!(ok.train.obs_len(), 25 * crate::env::anysize::SLOT);
+        assert_eq!(ok.name, "env-2-anysize-n4-25-ppo-s1");
+        // Off by default: an MLP run has no any-size part.
+        let plain = RunConfig::new(&spec(&[]).unwrap()).unwrap();
+        assert!(plain.train.anysize.is_none());
+        assert_eq!(plain.name, "env-0-n4-ppo-s1");
+    }
+}
