@@ -12,8 +12,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{ArgMatches, Args, Command as ClapCommand, FromArgMatches, Parser, Subcommand};
 
-use crate::commands::distill::DistillOptions;
 use crate::commands::bench::BenchOptions;
+use crate::commands::distill::DistillOptions;
 use crate::commands::paper_gap::PaperGapOptions;
 use crate::commands::robustness::{RobustnessOptions, Subject};
 use crate::commands::speed::SpeedOptions;
@@ -68,6 +68,10 @@ pub enum Command {
     /// Speed of one training run: FLOP per step, the FMA peak, the pool's barrier cost,
     /// steps/s on 1 and 2 threads and the fraction of the peak.
     Bench(BenchArgs),
+    /// One any-size policy (--net anysize) on env-2 with 1 to 64 swimmers beside the
+    /// baseline and the per-N ego policies, with and without tracking dropouts; writes
+    /// results/anysize/.
+    Anysize(Box<crate::commands::anysize::AnySizeOptions>),
     /// The readings of the paper's setup SPEC did not adopt, on the random-target cells:
     /// trains what is missing and writes <out>.md and <out>.csv.
     PaperGap(PaperGapArgs),

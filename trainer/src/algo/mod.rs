@@ -7,11 +7,13 @@
 //! actor as the controller's `OwnedPolicy` ([`policy`]), behaviour cloning of the
 //! actor's mean ([`distill`]) to start a run from a teacher's actions, and the thread
 //! pool that splits the update without changing its bits ([`pool`]).
+pub mod anysize;
 pub mod config;
 pub mod distill;
 pub mod error;
 pub mod gae;
 pub(crate) mod kernels;
+pub mod net;
 pub mod nn;
 pub mod optim;
 pub mod policy;

@@ -87,7 +87,7 @@ fn values(st: &RunState, b: &mut Buffers, batch: usize) {
     let n_obs = st.envs.obs_len();
     {
         let x = &b.obs[..batch * n_obs];
-        let ws = b.values_ws.share(batch);
+        let ws = b.values_ws.share(&st.critic, batch);
         let nt = b.pool.threads();
         b.pool
             .run(|t| st.critic.forward_phase(x, batch, &ws, t, nt));

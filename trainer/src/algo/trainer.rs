@@ -18,9 +18,11 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
+use super::anysize::AnySizeNet;
 use super::config::TrainConfig;
 use super::error::TrainError;
 use super::gae::{compute_gae, explained_variance, GaeInput};
+use super::net::Net;
 use super::nn::{Mlp, Workspace};
 use super::optim::Adam;
 use super::pool::Pool;
@@ -96,11 +98,22 @@ impl Trainer {
             .with_shaping(config.shaping)?
             .with_step_cost(config.step_cost)?
             .with_action_range(config.action_range);
+        if let Some(spec) = config.anysize {
+            envs = envs.with_anysize(spec)?;
+        }
         let obs_len = envs.obs_len();
         let mut rng = Pcg64::seed_from_u64(ppo.seed);
         // cleanRL builds the critic before the actor.
-        let critic = Mlp::orthogonal(obs_len, 1, 1.0, &mut rng);
-        let actor = Mlp::orthogonal(obs_len, 1, 0.01, &mut rng);
+        let (critic, actor) = match &config.anysize {
+            None => (
+                Net::Mlp(Mlp::orthogonal(obs_len, 1, 1.0, &mut rng)),
+                Net::Mlp(Mlp::orthogonal(obs_len, 1, 0.01, &mut rng)),
+            ),
+            Some(spec) => (
+                Net::AnySize(AnySizeNet::orthogonal(spec.max_swimmers, 1.0, &mut rng)),
+                Net::AnySize(AnySizeNet::orthogonal(spec.max_swimmers, 0.01, &mut rng)),
+            ),
+        };
         let adam = Adam::new(critic.params().len() + actor.params().len() + 1, 1e-5);
         let mut next_obs = vec![0.0; obs_len * ppo.num_envs()];
         envs.reset(ppo.seed, &mut next_obs)?;
@@ -140,7 +153,19 @@ impl Trainer {
         ppo.validate()?;
         self.config.env.validate()?;
         let st = &self.state;
-        let obs_len = self.config.env.obs_len();
+        let obs_len = self.config.obs_len();
+        if let Some(spec) = &self.config.anysize {
+            if spec.validate().is_err() {
+                return bad("the any-size environment options are out of range");
+            }
+        }
+        let kinds_ok = match self.config.anysize {
+            None => st.actor.as_mlp().is_some() && st.critic.as_mlp().is_some(),
+            Some(_) => st.actor.as_anysize().is_some() && st.critic.as_anysize().is_some(),
+        };
+        if !kinds_ok {
+            return bad("the networks are not of the configured kind");
+        }
         if !(st.actor.is_consistent() && st.critic.is_consistent()) {
             return bad("a network's parameters do not match its sizes");
         }
@@ -233,7 +258,7 @@ impl Trainer {
     }
 
     /// The actor (policy mean) network.
-    pub fn actor(&self) -> &Mlp {
+    pub fn actor(&self) -> &Net {
         &self.state.actor
     }
 
@@ -265,9 +290,15 @@ impl Trainer {
         }
         let mut x = vec![0.0; raw_obs.len()];
         rms.normalize(raw_obs, &mut x);
+        let Some(actor) = self.state.actor.as_mlp() else {
+            return Err(TrainError::Config {
+                field: "net",
+                why: "act_deterministic takes the MLP's observation; an any-size policy acts through controller::AnySizeRef".into(),
+            });
+        };
         let mut ws = Workspace::new(1, 1);
         let mut out = [0.0f32];
-        self.state.actor.forward_one(&x, &mut ws, &mut out);
+        actor.forward_one(&x, &mut ws, &mut out);
         Ok(out[0].clamp(-core::f32::consts::PI, core::f32::consts::PI))
     }
 
@@ -288,6 +319,12 @@ impl Trainer {
             return bad(
                 "warm_start",
                 format!("the run is at iteration {}", self.state.iteration),
+            );
+        }
+        if self.state.actor.as_mlp().is_none() {
+            return bad(
+                "warm_start",
+                "the run's actor is not an MLP (an any-size run starts from its own)".into(),
             );
         }
         let n = self.state.envs.obs_len();
@@ -313,7 +350,7 @@ impl Trainer {
                 format!("log_std must be finite, got {log_std}"),
             );
         }
-        self.state.actor = actor;
+        self.state.actor = super::net::Net::Mlp(actor);
         self.state.log_std = log_std;
         self.state.envs.set_obs_rms(obs);
         let seed = self.config.algo.ppo().seed;
@@ -352,10 +389,10 @@ impl Trainer {
                 d_mu: vec![0.0; mb],
                 d_v: vec![0.0; mb],
             },
-            actor_ws: Workspace::new(mb, 1),
-            critic_ws: Workspace::new(mb, 1),
-            step_actor_ws: Workspace::new(ne, 1),
-            step_critic_ws: Workspace::new(ne, 1),
+            actor_ws: self.state.actor.workspace(mb),
+            critic_ws: self.state.critic.workspace(mb),
+            step_actor_ws: self.state.actor.workspace(ne),
+            step_critic_ws: self.state.critic.workspace(ne),
             step_out: vec![
                 StepOutcome {
                     reward: 0.0,
@@ -366,7 +403,7 @@ impl Trainer {
             step_actions: vec![0.0; ne],
             grad_actor: vec![0.0; self.state.actor.params().len()],
             grad_critic: vec![0.0; self.state.critic.params().len()],
-            values_ws: Workspace::new(batch, 1),
+            values_ws: self.state.critic.workspace(batch),
             pool: Pool::new(self.threads()),
         };
     }
@@ -505,7 +542,7 @@ pub(super) mod tests {
         bad.state.adam = Adam::new(3, 1e-5);
         assert!(bad.check_consistency().is_err());
         let mut bad = t.clone();
-        bad.state.actor = Mlp::zeros(bad.state.actor.input_len() + 1, 1);
+        bad.state.actor = Net::Mlp(Mlp::zeros(bad.state.actor.input_len() + 1, 1));
         assert!(bad.check_consistency().is_err());
         let mut bad = t;
         bad.config.algo.ppo_mut().num_envs = Some(2);
@@ -597,8 +634,12 @@ pub(super) mod tests {
     /// Re-recorded once when the serialised environment configuration gained the
     /// target-sampling and action-range fields (2 and 4 bytes longer); the numbers are
     /// those of 34ae2ac (its binary and this one write byte-identical policy.rs,
-    /// episodes.csv and metrics.csv for three short runs on 1 and 2 threads).
-    const GOLDEN_DIGESTS: [(u32, usize); 2] = [(2_132_134_590, 182_954), (464_963_581, 153_846)];
+    /// episodes.csv and metrics.csv for three short runs on 1 and 2 threads). Re-recorded
+    /// again when the state gained the network's kind (`Net`, one byte each for actor and
+    /// critic) and the any-size option of the environments (one byte): 3 bytes longer,
+    /// the same training (a 2-environment env-2-omc RPO run writes byte-identical
+    /// policy.rs and episodes.csv with the binary of 1dd88d4, before the merges).
+    const GOLDEN_DIGESTS: [(u32, usize); 2] = [(3_305_005_331, 182_957), (813_231_138, 153_849)];
 
     #[test]
     fn runs_keep_their_bits_on_any_number_of_threads() {
@@ -682,12 +723,12 @@ pub(super) mod tests {
     fn a_warm_started_run_keeps_its_actor_through_critic_only_iterations() {
         let mut t = Trainer::new(small_config(2, 64, 4)).unwrap();
         let donor = Trainer::new(small_config(7, 64, 4)).unwrap();
-        let actor = donor.actor().clone();
+        let actor = donor.actor().as_mlp().unwrap().clone();
         let mut rms = RunningMeanStd::new(t.config().env.obs_len());
         rms.mean[0] = 3.0;
         rms.count = 50.0;
         t.warm_start(actor.clone(), &rms, -1.0).unwrap();
-        assert_eq!(t.actor(), &actor);
+        assert_eq!(t.actor().as_mlp(), Some(&actor));
         // The statistics, with the reset's first observation merged.
         let merged = t.obs_normalizer();
         assert_eq!(merged.count, 51.0);
@@ -697,11 +738,15 @@ pub(super) mod tests {
         for _ in 0..2 {
             t.iterate_critic_only().unwrap();
         }
-        assert_eq!(t.actor(), &actor, "the actor moved while frozen");
+        assert_eq!(
+            t.actor().as_mlp(),
+            Some(&actor),
+            "the actor moved while frozen"
+        );
         assert_eq!(t.state.log_std.to_bits(), (-1.0f32).to_bits());
         assert_ne!(t.state.critic, critic, "the critic did not learn");
         t.iterate().unwrap();
-        assert_ne!(t.actor(), &actor);
+        assert_ne!(t.actor().as_mlp(), Some(&actor));
         // Only before the first iteration, and only an actor and statistics that fit.
         assert!(t.warm_start(actor.clone(), &rms, 0.0).is_err());
         let mut fresh = Trainer::new(small_config(2, 64, 4)).unwrap();

@@ -251,7 +251,7 @@ pub(super) fn loss_and_gradients(
         ..
     } = buf;
     let x = &mb.obs[..n * st.envs.obs_len()];
-    let (aw, cw) = (actor_ws.share(n), critic_ws.share(n));
+    let (aw, cw) = (actor_ws.share(&st.actor, n), critic_ws.share(&st.critic, n));
     let (ga, gc) = (SharedSlice::new(grad_actor), SharedSlice::new(grad_critic));
     let (d_mu, d_v) = (&mb.d_mu[..n], &mb.d_v[..n]);
     let nt = pool.threads();
@@ -285,7 +285,7 @@ pub(super) fn losses(
             ..
         } = &mut *buf;
         let x = &mb.obs[..n * n_obs];
-        let (aw, cw) = (actor_ws.share(n), critic_ws.share(n));
+        let (aw, cw) = (actor_ws.share(&st.actor, n), critic_ws.share(&st.critic, n));
         let nt = pool.threads();
         pool.run(|t| {
             st.actor.forward_phase(x, n, &aw, t, nt);

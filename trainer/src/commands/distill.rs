@@ -359,7 +359,10 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
     let planner =
         Planner::new(PlannerConfig::DEFAULT, env.params).map_err(|e| anyhow!("planner: {e}"))?;
     let mut trainer = Trainer::new(config.train.clone()).context("cannot start the trainer")?;
-    let mut actor = trainer.actor().clone();
+    let Some(actor) = trainer.actor().as_mlp() else {
+        bail!("trainer distill fits an MLP actor; --net anysize is not supported");
+    };
+    let mut actor = actor.clone();
     let mut adam = Adam::new(actor.params().len(), 1e-5);
     let seed = config.seed();
     // The fit's own generator (minibatch order), apart from the run's.
@@ -643,6 +646,7 @@ mod tests {
             options: crate::rundir::config::RunOptions {
                 hyper: Default::default(),
                 env: Default::default(),
+                net: Default::default(),
                 checkpoint_every: 50,
                 eval_episodes: 5,
             },

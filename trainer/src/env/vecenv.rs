@@ -25,6 +25,7 @@ use sim::{Curriculum, EnvConfig, SimError, SwarmEnv, TargetRule};
 
 use crate::algo::config::ActionRange;
 use crate::algo::pool::{part, Pool, SharedSlice};
+use crate::env::anysize::{write_padded, AnySizeEnv, Tracking, ViewBuf};
 use crate::env::normalize::{RewardScaler, RunningMeanStd};
 
 /// One finished episode, as gymnasium's `RecordEpisodeStatistics` reports it.
@@ -68,9 +69,16 @@ pub struct VecEnv {
     action_range: ActionRange,
     /// Shaping potential of each environment's current state.
     potential: Vec<f32>,
-    /// Each environment's raw observation (scratch).
+    /// An any-size run's swarm sizes and tracking ([`VecEnv::with_anysize`]): one
+    /// [`Tracking`] per environment. `None`: every episode has the configured swarm, fully
+    /// tracked, and observations are normalised as cleanRL does.
+    anysize: Option<(AnySizeEnv, Vec<Tracking>)>,
+    /// Each environment's raw observation (scratch; not used by an any-size run).
     #[serde(skip)]
     raw: Vec<f32>,
+    /// Each environment's tracked view (scratch; an any-size run's).
+    #[serde(skip)]
+    view_bufs: Vec<ViewBuf>,
     /// Each environment's last step: terminated, or its error (scratch).
     #[serde(skip)]
     terminated: Vec<Result<bool, SimError>>,
@@ -125,9 +133,35 @@ impl VecEnv {
             step_cost: 0.0,
             action_range: ActionRange::Clip,
             potential: vec![0.0; num_envs],
+            anysize: None,
             raw: vec![0.0; num_envs * obs_len],
+            view_bufs: Vec::new(),
             terminated: vec![Ok(false); num_envs],
         })
+    }
+
+    /// Makes these the environments of an any-size run ([`crate::env::anysize`]): each
+    /// episode draws its swarm size from `spec`'s range, swimmers drop out of tracking
+    /// and come back at `spec`'s rates, and the observation is the padded one of
+    /// [`write_padded`] (`spec.obs_len()` values), not normalised (the features are
+    /// scaled by the controller's encoder). The configuration's encoding must be `ego`
+    /// and its swarm size `spec.max_swimmers`.
+    pub fn with_anysize(mut self, spec: AnySizeEnv) -> Result<Self, SimError> {
+        let config = self.envs.first().map(|e| *e.config());
+        let fits = config.is_some_and(|c| {
+            c.encoding == sim::obs::Encoding::Ego && c.swimmers == spec.max_swimmers
+        });
+        if !fits || spec.validate().is_err() {
+            return Err(SimError::BadParameter {
+                name: "anysize",
+                value: spec.max_swimmers as f32,
+                why: "an any-size run needs the ego encoding, a valid range and dropout rates, and max_swimmers swimmers",
+            });
+        }
+        let n = self.envs.len();
+        self.obs_len = spec.obs_len();
+        self.anysize = Some((spec, vec![Tracking::new(0); n]));
+        Ok(self)
     }
 
     /// Adds distance progress to the reward the learner sees (not to the recorded
@@ -179,7 +213,20 @@ impl VecEnv {
     /// `config` (a decoded checkpoint may claim anything).
     pub fn is_consistent(&self, config: &EnvConfig, num_envs: usize) -> bool {
         let n = num_envs;
-        let obs_len = config.obs_len();
+        let obs_len = match &self.anysize {
+            Some((spec, tracking)) => {
+                if tracking.len() != n || spec.validate().is_err() {
+                    return false;
+                }
+                spec.obs_len()
+            }
+            None => config.obs_len(),
+        };
+        let swimmers_ok = |e: &SwarmEnv| match &self.anysize {
+            Some((spec, _)) => (spec.min_swimmers..=spec.max_swimmers).contains(&e.state().len()),
+            None => e.state().len() == config.swimmers,
+        };
+        let rms_len = config.obs_len();
         self.envs.len() == n
             && self.obs_rms.len() == n
             && self.reward_scalers.len() == n
@@ -187,13 +234,13 @@ impl VecEnv {
             && self.episode_length.len() == n
             && self.potential.len() == n
             && self.obs_len == obs_len
-            && self.obs_rms.iter().all(|r| r.len() == obs_len)
+            && self.obs_rms.iter().all(|r| r.len() == rms_len)
             && self.reward_scalers.iter().all(|r| r.return_rms.len() == 1)
             && self.envs.iter().all(|e| {
                 let c = e.config();
-                c.swimmers == config.swimmers
-                    && c.encoding == config.encoding
-                    && e.state().len() == config.swimmers
+                c.encoding == config.encoding
+                    && (self.anysize.is_some() || c.swimmers == config.swimmers)
+                    && swimmers_ok(e)
             })
     }
 
@@ -239,6 +286,15 @@ impl VecEnv {
         if let Some(c) = &self.curriculum {
             self.envs[i].set_target_half_width(c.half_width(self.episodes_finished))?;
         }
+        if let Some((spec, tracking)) = &mut self.anysize {
+            let t = &mut tracking[i];
+            if let Some(s) = seed {
+                *t = Tracking::new(s);
+            }
+            let n = spec.draw_swimmers(t.rng());
+            self.envs[i].set_swimmers(n)?;
+            t.start(n);
+        }
         self.envs[i].reset(seed)?;
         if self.shaping > 0.0 {
             self.potential[i] = potential(self.envs[i].state());
@@ -250,6 +306,12 @@ impl VecEnv {
 
     fn observe_normalized(&mut self, i: usize, obs: &mut [f32]) -> Result<(), SimError> {
         let n = self.obs_len;
+        if let Some((_, tracking)) = &self.anysize {
+            self.view_bufs
+                .resize_with(self.envs.len(), ViewBuf::default);
+            let view = tracking[i].view(&self.envs[i].camera_view(), &mut self.view_bufs[i]);
+            return write_padded(&view, &mut obs[i * n..(i + 1) * n]);
+        }
         self.raw.resize(self.envs.len() * n, 0.0);
         observe_into(
             &self.envs[i],
@@ -288,10 +350,21 @@ impl VecEnv {
     ) -> Result<(), SimError> {
         let ne = self.envs.len();
         let n = self.obs_len;
-        self.raw.resize(ne * n, 0.0);
+        // An any-size run observes through its tracking, without statistics: no raw
+        // observations.
+        let raw_len = if self.anysize.is_some() { 0 } else { n };
+        self.raw.resize(ne * raw_len, 0.0);
         self.terminated.resize(ne, Ok(false));
+        if self.anysize.is_some() {
+            self.view_bufs.resize_with(ne, ViewBuf::default);
+        }
         let settings = (self.action_range, self.shaping, self.step_cost);
         {
+            let (spec, tracking) = match &mut self.anysize {
+                Some((spec, tracking)) => (Some(&*spec), Some(SharedSlice::new(tracking))),
+                None => (None, None),
+            };
+            let view_bufs = SharedSlice::new(&mut self.view_bufs);
             let envs = SharedSlice::new(&mut self.envs);
             let rms = SharedSlice::new(&mut self.obs_rms);
             let scalers = SharedSlice::new(&mut self.reward_scalers);
@@ -314,9 +387,17 @@ impl VecEnv {
                             ret: &mut returns.range_mut(i..i + 1)[0],
                             len: &mut lengths.range_mut(i..i + 1)[0],
                             potential: &mut potentials.range_mut(i..i + 1)[0],
+                            tracking: match (spec, &tracking) {
+                                (Some(spec), Some(t)) => Some((
+                                    spec,
+                                    &mut t.range_mut(i..i + 1)[0],
+                                    &mut view_bufs.range_mut(i..i + 1)[0],
+                                )),
+                                _ => None,
+                            },
                         },
                         obs.range_mut(i * n..(i + 1) * n),
-                        raw.range_mut(i * n..(i + 1) * n),
+                        raw.range_mut(i * raw_len..(i + 1) * raw_len),
                     )
                 };
                 let r = one.advance(settings, actions[i], env_raw, env_obs);
@@ -360,6 +441,8 @@ struct EnvMut<'a> {
     ret: &'a mut f32,
     len: &'a mut u32,
     potential: &'a mut f32,
+    /// An any-size run's swarm sizes, this environment's tracking and its view's scratch.
+    tracking: Option<(&'a AnySizeEnv, &'a mut Tracking, &'a mut ViewBuf)>,
 }
 
 impl EnvMut<'_> {
@@ -367,7 +450,7 @@ impl EnvMut<'_> {
     /// cost)`: its normalised observation into `obs`, its outcome, and whether the
     /// episode terminated (rather than being truncated).
     fn advance(
-        self,
+        mut self,
         (action_range, shaping, step_cost): (ActionRange, f32, f32),
         action: f32,
         raw: &mut [f32],
@@ -377,8 +460,19 @@ impl EnvMut<'_> {
             ActionRange::Clip => action.clamp(-PI, PI),
             ActionRange::Wrap => sim::angle::wrap(action),
         };
-        let theta_m = sim::obs::field_angle(self.env.config().encoding, &self.env.camera_view(), a);
+        let encoding = self.env.config().encoding;
+        let theta_m = match &mut self.tracking {
+            // The frame of what the controller saw: the tracked swimmers.
+            Some((_, tracking, buf)) => {
+                let view = tracking.view(&self.env.camera_view(), buf);
+                sim::obs::field_angle(encoding, &view, a)
+            }
+            None => sim::obs::field_angle(encoding, &self.env.camera_view(), a),
+        };
         let r = self.env.step_state(theta_m)?;
+        if let Some((spec, tracking, _)) = &mut self.tracking {
+            tracking.step(spec);
+        }
         let mut learner_reward = r.reward as f64;
         if shaping > 0.0 {
             let next = potential(self.env.state());
@@ -390,7 +484,12 @@ impl EnvMut<'_> {
         }
         *self.ret += r.reward as f32;
         *self.len += 1;
-        observe_into(self.env, self.rms, raw, obs)?;
+        match self.tracking {
+            Some((_, tracking, buf)) => {
+                write_padded(&tracking.view(&self.env.camera_view(), buf), obs)?
+            }
+            None => observe_into(self.env, self.rms, raw, obs)?,
+        }
         let reward = self.scaler.scale(learner_reward, r.terminated);
         let done = r.terminated || r.truncated;
         Ok((StepOutcome { reward, done }, r.terminated))
