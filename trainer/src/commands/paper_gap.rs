@@ -738,15 +738,20 @@ mod tests {
         assert_eq!(s.extra, ["--target-sampling", "distance"]);
     }
 
-    #[test]
-    fn a_report_from_no_runs_says_so() {
-        let tmp = tempfile::tempdir().unwrap();
-        let opts = PaperGapOptions {
-            out: tmp.path().join("gap"),
+    /// A report of SPEC's row alone, trained nothing, written to `<dir>/gap.{md,csv}`.
+    fn spec_report_in(dir: &Path) -> PaperGapOptions {
+        PaperGapOptions {
+            out: dir.join("gap"),
             base: defaults(),
             only: Some("spec".into()),
             report_only: true,
-        };
+        }
+    }
+
+    #[test]
+    fn a_report_from_no_runs_says_so() {
+        let tmp = tempfile::tempdir().unwrap();
+        let opts = spec_report_in(tmp.path());
         let md = paper_gap(&opts).unwrap();
         assert_eq!(md, tmp.path().join("gap.md"));
         let text = std::fs::read_to_string(&md).unwrap();
@@ -769,12 +774,7 @@ mod tests {
     #[test]
     fn the_csv_record_stands_for_runs_whose_folders_are_gone() {
         let tmp = tempfile::tempdir().unwrap();
-        let opts = PaperGapOptions {
-            out: tmp.path().join("gap"),
-            base: defaults(),
-            only: Some("spec".into()),
-            report_only: true,
-        };
+        let opts = spec_report_in(tmp.path());
         let header = "hypothesis,preset,swimmers,seed,paper,return_last100,tensorboard_final,\
                       eval_absorbed,eval_success,eval_steps,steps,train_seconds\n";
         let rows = "spec,env-2,16,3,14.1,3.5,2.5,3.25,0,410.5,999424,61.0\n\
