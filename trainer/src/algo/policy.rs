@@ -44,6 +44,25 @@ pub fn owned_anysize(
     }
 }
 
+/// The run's actor as the controller's owned arrays: the MLP's ([`owned_policy`]) or,
+/// for an `--net anysize` run, the set network's ([`owned_anysize`]); exactly one is
+/// `Some`.
+pub fn owned_actor(
+    trainer: &Trainer,
+) -> Result<
+    (
+        Option<OwnedPolicy>,
+        Option<controller::anysize::OwnedAnySize>,
+    ),
+    PolicyShapeError,
+> {
+    if trainer.actor().as_anysize().is_some() {
+        Ok((None, Some(owned_anysize(trainer)?)))
+    } else {
+        Ok((Some(owned_policy(trainer)?), None))
+    }
+}
+
 /// The controller's weight layout: `w[j * out + i]` is the weight from input `j` to
 /// unit `i` (an `out x in` matrix stored column by column).
 fn controller_layout(m: nalgebra::DMatrixView<'_, f32>) -> Vec<f32> {

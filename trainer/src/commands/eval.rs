@@ -30,7 +30,7 @@ use controller::{rollout, Baseline, Controller, Planner, PolicyRef};
 use serde::Serialize;
 use sim::{EnvConfig, Map, SwarmEnv};
 
-use crate::algo::policy::{owned_anysize, owned_policy};
+use crate::algo::policy::owned_actor;
 use crate::rundir::atomic::write_atomic;
 use crate::rundir::checkpoint::Checkpoint;
 use crate::rundir::config::RunConfig;
@@ -190,17 +190,7 @@ pub fn evaluate_checkpoint(
 ) -> Result<EvalReport> {
     let cfg = &ck.config;
     // The MLP, or an any-size policy (`--net anysize`, here on the run's largest swarm).
-    let anysize = cfg.train.anysize.is_some();
-    let mlp = if anysize {
-        None
-    } else {
-        Some(owned_policy(&ck.trainer)?)
-    };
-    let any = if anysize {
-        Some(owned_anysize(&ck.trainer)?)
-    } else {
-        None
-    };
+    let (mlp, any) = owned_actor(&ck.trainer)?;
     let mlp_ref: Option<PolicyRef<'_>> = mlp
         .as_ref()
         .map(|o| o.as_ref())

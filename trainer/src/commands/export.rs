@@ -31,7 +31,7 @@ use sim::{EnvConfig, SwarmEnv};
 
 use super::eval::{episode_seed, evaluate_checkpoint, not_a_controller_policy, EvalReport};
 use crate::algo::config::Algo;
-use crate::algo::policy::{owned_anysize, owned_policy};
+use crate::algo::policy::owned_actor;
 use crate::rundir::atomic::write_atomic;
 use crate::rundir::checkpoint::Checkpoint;
 
@@ -87,16 +87,7 @@ pub fn export_checkpoint(
     // An MLP policy, or an any-size one (`--net anysize`, exported as
     // `controller::AnySizePolicy`, its reference episode with the run's largest swarm).
     let anysize = cfg.train.anysize.is_some();
-    let mlp = if anysize {
-        None
-    } else {
-        Some(owned_policy(&ck.trainer)?)
-    };
-    let any = if anysize {
-        Some(owned_anysize(&ck.trainer)?)
-    } else {
-        None
-    };
+    let (mlp, any) = owned_actor(&ck.trainer)?;
     let mlp_ref = mlp
         .as_ref()
         .map(|o| o.as_ref())
