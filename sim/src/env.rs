@@ -689,15 +689,16 @@ impl SwarmEnv {
             Some(map) => {
                 // Ideal moves are `v dt` long: one broad phase for the step.
                 // Noisy ones have no bound: every obstacle is tested.
-                let local = if self.world.conditions().moves_ideally() {
-                    map.near_swarm(state, map.reach(params))
+                let reach = if self.world.conditions().moves_ideally() {
+                    map.reach(params)
                 } else {
-                    *map
+                    f32::INFINITY
                 };
+                let broad = map.broad(reach);
                 let dt = params.dt;
                 self.world
                     .step_with(state, params, theta_m, |x0, y0, x1, y1| {
-                        local.carry(dt, x0, y0, x1, y1)
+                        map.carry(&broad, dt, x0, y0, x1, y1)
                     })?
             }
         };

@@ -53,7 +53,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use crate::obstacles::{
-    closest_on_segment, Circle, Obstacle, Obstacles, Segment, CONTACT_MARGIN, MAX_OBSTACLES,
+    closest_on_segment, Broad, Circle, Obstacle, Obstacles, Segment, CONTACT_MARGIN, MAX_OBSTACLES,
 };
 use crate::rng::{self, EpisodeRng};
 use crate::{Params, SimError, State, StepResult, Target, MAX_SWIMMERS};
@@ -433,46 +433,11 @@ impl Map {
         )
     }
 
-    /// This map with only the obstacles that a move of length at most `reach`
-    /// (um) from some swimmer of `state` can touch: the broad phase of a step,
-    /// once per step instead of once per swimmer. Conservative (bounding boxes,
-    /// `reach` widened by 0.1 percent and two contact margins against rounding),
-    /// so the contact rule gives the same bits with it as without it.
-    pub fn near_swarm(&self, state: &State, reach: f32) -> Map {
-        let (mut x0, mut y0, mut x1, mut y1) = (
-            f32::INFINITY,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::NEG_INFINITY,
-        );
-        for (&x, &y) in state.x().iter().zip(state.y()) {
-            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
-        }
-        let r = reach * 1.001 + 2.0 * CONTACT_MARGIN;
-        if !(r.is_finite() && x0 <= x1 && y0 <= y1) {
-            return *self;
-        }
-        let (x0, y0, x1, y1) = (x0 - r, y0 - r, x1 + r, y1 + r);
-        let mut near = *self;
-        near.obstacles = Obstacles::EMPTY;
-        for o in self.obstacles.as_slice() {
-            let [a0, b0, a1, b1] = match *o {
-                Obstacle::Circle(c) => [c.x - c.r, c.y - c.r, c.x + c.r, c.y + c.r],
-                Obstacle::Segment(s) => [
-                    s.x0.min(s.x1),
-                    s.y0.min(s.y1),
-                    s.x0.max(s.x1),
-                    s.y0.max(s.y1),
-                ],
-            };
-            // NaN compares false: a malformed obstacle is kept.
-            let apart = a0 > x1 || a1 < x0 || b0 > y1 || b1 < y0;
-            if !apart {
-                // Fewer than the map's own, so it fits.
-                let _ = near.obstacles.push(*o);
-            }
-        }
-        near
+    /// The broad phase of a step on this map ([`crate::obstacles::Broad`]) for
+    /// moves of length at most `reach` (um): built once per step, then each
+    /// swimmer's move is tested only against the obstacles within its reach.
+    pub fn broad(&self, reach: f32) -> Broad {
+        Broad::new(self.obstacles.as_slice(), reach)
     }
 
     /// The longest ideal move of a step (um): `v dt`, plus `u_max dt` with a flow.
@@ -482,17 +447,28 @@ impl Map {
     }
 
     /// One swimmer's move of a step from `(x0, y0)` towards `(x1, y1)`: the
-    /// flow's `u dt` at the start added (with a flow), then the contact rule.
-    /// Without a flow, [`Map::slide`] itself.
+    /// flow's `u dt` at the start added (with a flow), then the contact rule
+    /// against the obstacles `broad` finds within reach of `(x0, y0)`
+    /// ([`Map::broad`] of this map). Without a flow and with every obstacle
+    /// in reach, [`Map::slide`] itself.
     #[inline]
-    pub fn carry(&self, dt: f32, x0: f32, y0: f32, x1: f32, y1: f32) -> (f32, f32) {
-        match &self.flow {
-            None => self.slide(x0, y0, x1, y1),
+    pub fn carry(&self, broad: &Broad, dt: f32, x0: f32, y0: f32, x1: f32, y1: f32) -> (f32, f32) {
+        let (x1, y1) = match &self.flow {
+            None => (x1, y1),
             Some(f) => {
                 let (ux, uy) = f.at(x0, y0);
-                self.slide(x0, y0, x1 + ux * dt, y1 + uy * dt)
+                (x1 + ux * dt, y1 + uy * dt)
             }
-        }
+        };
+        crate::obstacles::slide_among(
+            self.obstacles.as_slice(),
+            broad.candidates(x0, y0),
+            Some(&self.bounds),
+            x0,
+            y0,
+            x1,
+            y1,
+        )
     }
 
     /// Centre of the start box.
@@ -691,9 +667,9 @@ impl State {
         map: &Map,
         theta_m: f32,
     ) -> Result<StepResult, SimError> {
-        let local = map.near_swarm(self, map.reach(params));
+        let broad = map.broad(map.reach(params));
         self.step_with(params, theta_m, |x0, y0, x1, y1| {
-            local.carry(params.dt, x0, y0, x1, y1)
+            map.carry(&broad, params.dt, x0, y0, x1, y1)
         })
     }
 }

@@ -40,11 +40,15 @@
 //!
 //! # Cost
 //!
-//! Per moving swimmer and per obstacle one bounding-box rejection (four
-//! comparisons); only obstacles within reach of the move (`v dt = 1` um) run
+//! A step first builds its broad phase ([`Broad`]): every obstacle's bounding
+//! box, widened by the longest move of the step. Per moving swimmer that is
+//! one comparison of its position against every box (four comparisons each, no
+//! branch), which leaves the obstacles its move can touch: usually none or one
+//! (`v dt = 1` um against posts and channels tens of um wide). Only those run
 //! the exact test (a quadratic for a circle, two lines and two end discs for a
 //! segment, one `sqrtf` each). A contact adds up to [`MAX_SLIDES`] more
-//! searches for that swimmer. No allocation, no panic.
+//! searches for that swimmer, among the same few obstacles. No allocation, no
+//! panic.
 
 // `!(a >= b)` on purpose: NaN must take the safe branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -517,9 +521,16 @@ fn hit_bounds(px: f32, py: f32, dx: f32, dy: f32, b: &[f32; 4]) -> Option<Hit> {
     best
 }
 
-/// The earliest contact of the move with the walls.
+/// Every obstacle of a slice, however long, as the candidates of
+/// [`slide_among`] (otherwise bit `k` stands for obstacle `k`).
+pub const ALL: u32 = u32::MAX;
+
+/// The earliest contact of the move with the walls: the bounds, then the
+/// obstacles of `candidates` (bit `k` for `obstacles[k]`) in their order, so
+/// that of two contacts at the same `t` the first obstacle's is taken.
 fn earliest(
     obstacles: &[Obstacle],
+    candidates: u32,
     bounds: Option<&[f32; 4]>,
     px: f32,
     py: f32,
@@ -527,7 +538,7 @@ fn earliest(
     dy: f32,
 ) -> Option<Hit> {
     let mut best = bounds.and_then(|b| hit_bounds(px, py, dx, dy, b));
-    for ob in obstacles {
+    for ob in chosen(obstacles, candidates) {
         let hit = match ob {
             Obstacle::Circle(c) => hit_disc(px, py, dx, dy, c.x, c.y, c.r),
             Obstacle::Segment(s) => hit_capsule(px, py, dx, dy, s),
@@ -535,6 +546,123 @@ fn earliest(
         best = earlier(best, hit);
     }
     best
+}
+
+/// The obstacles of `candidates` in their order: bit `k` for `obstacles[k]`,
+/// and [`ALL`] for the whole slice, however long.
+fn chosen(obstacles: &[Obstacle], candidates: u32) -> impl Iterator<Item = &Obstacle> {
+    let (mut left, whole) = if candidates == ALL {
+        (0, obstacles)
+    } else {
+        (candidates, &[][..])
+    };
+    core::iter::from_fn(move || {
+        if left == 0 {
+            return None;
+        }
+        let k = left.trailing_zeros() as usize;
+        left &= left - 1;
+        obstacles.get(k)
+    })
+    .chain(whole)
+}
+
+/// The broad phase of a step: the bounding box of every obstacle, so that a
+/// move of length at most `reach` from a point is tested only against the
+/// obstacles it can touch ([`Broad::candidates`], then [`slide_among`]).
+///
+/// Conservative: `reach` is widened by 0.1 percent and
+/// two contact margins against rounding, and an obstacle with a NaN is always a
+/// candidate. An obstacle left out is one whose exact test would have found
+/// nothing, so [`slide_among`] with the candidates gives the bits of [`slide`]
+/// with every obstacle (tested over the built-in maps in `sim/tests/obstacles.rs`).
+///
+/// ```
+/// use sim::obstacles::{slide, slide_among, Broad, Circle, Obstacle};
+/// let posts = [
+///     Obstacle::Circle(Circle { x: 0.0, y: 0.0, r: 5.0 }),
+///     Obstacle::Circle(Circle { x: 40.0, y: 0.0, r: 5.0 }),
+/// ];
+/// let broad = Broad::new(&posts, 1.0);
+/// assert_eq!(broad.candidates(-5.5, 0.0), 0b01); // only the first is in reach
+/// let near = broad.candidates(-5.5, 0.0);
+/// assert_eq!(
+///     slide_among(&posts, near, None, -5.5, 0.0, -4.5, 0.0),
+///     slide(&posts, None, -5.5, 0.0, -4.5, 0.0),
+/// );
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct Broad {
+    lo_x: [f32; MAX_OBSTACLES],
+    lo_y: [f32; MAX_OBSTACLES],
+    hi_x: [f32; MAX_OBSTACLES],
+    hi_y: [f32; MAX_OBSTACLES],
+    /// The widened reach; NaN or infinite: every obstacle is a candidate.
+    pad: f32,
+    /// The candidates' mask of the slice's length.
+    present: u32,
+}
+
+impl Broad {
+    /// The broad phase of `obstacles` for moves of length at most `reach` (um).
+    /// A slice longer than [`MAX_OBSTACLES`] (possible for [`slide`]'s callers,
+    /// never for a map) has no broad phase: every obstacle is a candidate.
+    pub fn new(obstacles: &[Obstacle], reach: f32) -> Broad {
+        // An empty slot's box can never be near (lo = +inf, hi = -inf).
+        let mut b = Broad {
+            lo_x: [f32::INFINITY; MAX_OBSTACLES],
+            lo_y: [f32::INFINITY; MAX_OBSTACLES],
+            hi_x: [f32::NEG_INFINITY; MAX_OBSTACLES],
+            hi_y: [f32::NEG_INFINITY; MAX_OBSTACLES],
+            pad: reach * 1.001 + 2.0 * CONTACT_MARGIN,
+            present: 0,
+        };
+        let slots = b
+            .lo_x
+            .iter_mut()
+            .zip(b.lo_y.iter_mut())
+            .zip(b.hi_x.iter_mut().zip(b.hi_y.iter_mut()));
+        for (k, (o, ((lx, ly), (hx, hy)))) in obstacles.iter().zip(slots).enumerate() {
+            [*lx, *ly, *hx, *hy] = match *o {
+                Obstacle::Circle(c) => [c.x - c.r, c.y - c.r, c.x + c.r, c.y + c.r],
+                Obstacle::Segment(s) => [
+                    s.x0.min(s.x1),
+                    s.y0.min(s.y1),
+                    s.x0.max(s.x1),
+                    s.y0.max(s.y1),
+                ],
+            };
+            b.present |= 1 << k;
+        }
+        if obstacles.len() > MAX_OBSTACLES {
+            (b.pad, b.present) = (f32::NAN, ALL);
+        }
+        b
+    }
+
+    /// The obstacles a move of length at most the reach from `(x, y)` can
+    /// touch: bit `k` for obstacle `k`. Every obstacle when the position or
+    /// the reach is not finite.
+    #[inline]
+    pub fn candidates(&self, x: f32, y: f32) -> u32 {
+        let p = self.pad;
+        let (x0, x1, y0, y1) = (x - p, x + p, y - p, y + p);
+        if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
+            return self.present;
+        }
+        let mut near = 0u32;
+        let boxes = self
+            .lo_x
+            .iter()
+            .zip(&self.lo_y)
+            .zip(self.hi_x.iter().zip(&self.hi_y));
+        for (k, ((&lx, &ly), (&hx, &hy))) in boxes.enumerate() {
+            // NaN compares false: a malformed obstacle stays a candidate.
+            let apart = (lx > x1) | (hx < x0) | (ly > y1) | (hy < y0);
+            near |= u32::from(!apart) << k;
+        }
+        near & self.present
+    }
 }
 
 /// The contact rule (module docs): where a swimmer moving from `(x0, y0)`
@@ -558,13 +686,28 @@ pub fn slide(
     x1: f32,
     y1: f32,
 ) -> (f32, f32) {
+    slide_among(obstacles, ALL, bounds, x0, y0, x1, y1)
+}
+
+/// [`slide`] against the obstacles of `candidates` only (bit `k` for
+/// `obstacles[k]`, as [`Broad::candidates`] gives them): the same bits as
+/// [`slide`] when every obstacle left out is beyond the move's reach.
+pub fn slide_among(
+    obstacles: &[Obstacle],
+    candidates: u32,
+    bounds: Option<&[f32; 4]>,
+    x0: f32,
+    y0: f32,
+    x1: f32,
+    y1: f32,
+) -> (f32, f32) {
     let (mut px, mut py) = (x0, y0);
     let (mut dx, mut dy) = (x1 - x0, y1 - y0);
     // The contact points so far: every straight piece between them is clear.
     let mut contacts = [(x0, y0); MAX_SLIDES + 1];
     let mut end = None;
     for k in 0..=MAX_SLIDES {
-        let Some(h) = earliest(obstacles, bounds, px, py, dx, dy) else {
+        let Some(h) = earliest(obstacles, candidates, bounds, px, py, dx, dy) else {
             if k == 0 {
                 return (x1, y1);
             }
@@ -590,12 +733,12 @@ pub fn slide(
     // clip it): else the latest contact point whose straight line from the
     // start is clear (the first always is).
     let last = (px, py);
-    let candidates = end
+    let stops = end
         .into_iter()
         .chain([last])
         .chain(contacts.into_iter().rev());
-    for (ex, ey) in candidates {
-        if !obstacles.iter().any(|o| o.blocks(x0, y0, ex, ey)) {
+    for (ex, ey) in stops {
+        if !chosen(obstacles, candidates).any(|o| o.blocks(x0, y0, ex, ey)) {
             return (ex, ey);
         }
     }
@@ -614,7 +757,7 @@ pub fn ray(
     s: f32,
     range: f32,
 ) -> f32 {
-    match earliest(obstacles, bounds, x, y, range * c, range * s) {
+    match earliest(obstacles, ALL, bounds, x, y, range * c, range * s) {
         Some(h) => h.t * range,
         None => range,
     }

@@ -4,7 +4,9 @@
 use proptest::prelude::*;
 use sim::maps::{Flow, Map, MapError, Reach, CLEARANCE};
 use sim::obs::{encode_in, Encoding, RAYS, RAY_RANGE};
-use sim::obstacles::{slide, Circle, Obstacle, Obstacles, Segment, CONTACT_MARGIN, MAX_OBSTACLES};
+use sim::obstacles::{
+    slide, slide_among, Broad, Circle, Obstacle, Obstacles, Segment, CONTACT_MARGIN, MAX_OBSTACLES,
+};
 use sim::{EnvConfig, Params, Preset, SimError, State, SwarmEnv, Target};
 
 fn seg(x0: f32, y0: f32, x1: f32, y1: f32) -> Obstacle {
@@ -440,8 +442,9 @@ fn the_json_map_format() {
     assert!(serde_json::from_str::<Map>(r#"{"bounds": [0, 0, 1, 1], "start": [0, 0], "targets": {"box": [0, 0, 1, 1], "r": [1, 1]}, "walls": []}"#).is_err());
 }
 
-/// The per-step broad phase (`Map::near_swarm`) changes no bit of the contact
-/// rule for moves of `v dt`.
+/// The per-step broad phase (`Map::broad`, then each swimmer's candidates)
+/// changes no bit of the contact rule for moves of `v dt`, on every built-in
+/// map along real episodes (swimmers in contact with walls and posts).
 #[test]
 fn the_broad_phase_changes_nothing() {
     for preset in [
@@ -452,19 +455,22 @@ fn the_broad_phase_changes_nothing() {
     ] {
         let cfg = EnvConfig::preset(preset, 16);
         let map = cfg.map.unwrap();
+        let broad = map.broad(1.0);
         let mut env = SwarmEnv::new(cfg).unwrap();
         env.reset(Some(5)).unwrap();
+        let (mut pruned, mut contacts) = (0usize, 0usize);
         for k in 0..600u32 {
             let s = env.state().clone();
-            let near = map.near_swarm(&s, 1.0);
-            assert!(near.obstacles.len() <= map.obstacles.len());
             for j in 0..16 {
                 let (sn, cs) = libm::sincosf(j as f32 * 0.39 + k as f32 * 0.01);
                 let (x, y) = (s.x()[j as usize], s.y()[j as usize]);
+                let near = broad.candidates(x, y);
+                pruned += map.obstacles.len() - near.count_ones() as usize;
                 let full = map.slide(x, y, x + cs, y + sn);
+                contacts += usize::from(full != (x + cs, y + sn));
                 assert_eq!(
                     full,
-                    near.slide(x, y, x + cs, y + sn),
+                    map.carry(&broad, 0.1, x, y, x + cs, y + sn),
                     "{} step {k}",
                     preset.name()
                 );
@@ -478,7 +484,68 @@ fn the_broad_phase_changes_nothing() {
                 env.reset(None).unwrap();
             }
         }
+        // The test means something: moves met walls, and most obstacles were
+        // left out of most swimmers' tests.
+        assert!(contacts > 0, "{}: no contact", preset.name());
+        assert!(
+            pruned > 600 * 16 * map.obstacles.len() / 2,
+            "{}: {pruned} pruned",
+            preset.name()
+        );
     }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    /// Over random obstacles and moves of any direction up to the reach, the
+    /// candidates give [`slide`]'s bits; a swimmer touching an obstacle
+    /// always has it among its candidates.
+    #[test]
+    fn candidates_give_the_bits_of_every_obstacle(
+        obs in proptest::collection::vec(arb_obstacle(), 1..MAX_OBSTACLES),
+        reach in 0.1f32..4.0,
+        moves in proptest::collection::vec((-45.0f32..45.0, -45.0f32..45.0, -3.2f32..3.2, 0.0f32..1.0), 1..200),
+    ) {
+        let bounds = [-50.0, -50.0, 50.0, 50.0];
+        let broad = Broad::new(&obs, reach);
+        for (x, y, angle, frac) in moves {
+            let (s, c) = libm::sincosf(angle);
+            let (ex, ey) = (x + frac * reach * c, y + frac * reach * s);
+            let near = broad.candidates(x, y);
+            for (k, o) in obs.iter().enumerate() {
+                if o.distance(x, y) <= 0.5 * reach {
+                    prop_assert!(near & (1 << k) != 0, "obstacle {} left out at ({}, {})", k, x, y);
+                }
+            }
+            prop_assert_eq!(
+                slide(&obs, Some(&bounds), x, y, ex, ey),
+                slide_among(&obs, near, Some(&bounds), x, y, ex, ey)
+            );
+        }
+    }
+}
+
+/// More obstacles than a map holds: no broad phase, every one is tested.
+#[test]
+fn a_long_slice_has_every_obstacle_as_a_candidate() {
+    let many: Vec<Obstacle> = (0..40).map(|k| post(20.0 * k as f32, 0.0, 5.0)).collect();
+    let broad = Broad::new(&many, 1.0);
+    assert_eq!(broad.candidates(0.0, 0.0), sim::obstacles::ALL);
+    // The 36th post stops a move into it, as with slide itself.
+    let (x, _) = slide_among(
+        &many,
+        broad.candidates(694.5, 0.0),
+        None,
+        694.5,
+        0.0,
+        696.0,
+        0.0,
+    );
+    assert!(x < 695.0);
+    let few = Broad::new(&many[..3], 1.0);
+    assert_eq!(few.candidates(f32::NAN, 0.0), 0b111);
+    assert_eq!(few.candidates(1000.0, 0.0), 0);
 }
 
 #[test]
