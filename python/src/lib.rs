@@ -107,6 +107,34 @@ pub fn env_options(json: &str) -> PyResult<EnvOptions> {
         .map_err(|e| value_error(format!("bad option value: {e}")))
 }
 
+/// Refuses the options that act on the trainer's side of the environment, not on the
+/// simulator: the raw environment of `make` would take them and change nothing.
+/// Reward shaping and the step cost change what the learner is paid; the swarm-size
+/// range and the tracking dropouts belong to the any-size trainer's padded
+/// observation. Their defaults are accepted.
+fn learner_side(o: &EnvOptions) -> PyResult<()> {
+    let defaults = EnvOptions::default();
+    let reward = "is the trainer's reward for its learner; make() is the raw environment \
+                  (reward = swimmers absorbed): add it with a gymnasium RewardWrapper";
+    let anysize = "belongs to the any-size trainer (trainer train --net anysize); \
+                   make() has one swarm size and tracks every swimmer";
+    let refused = [
+        ("shaping", o.shaping != defaults.shaping, reward),
+        ("step_cost", o.step_cost != defaults.step_cost, reward),
+        ("swimmers_range", o.swimmers_range.is_some(), anysize),
+        ("dropout", o.dropout != defaults.dropout, anysize),
+        (
+            "dropout_return",
+            o.dropout_return != defaults.dropout_return,
+            anysize,
+        ),
+    ];
+    match refused.iter().find(|(_, given, _)| *given) {
+        Some((name, _, why)) => Err(value_error(format!("option {name} {why}"))),
+        None => Ok(()),
+    }
+}
+
 /// The environment of `preset`, `swimmers` and the options, checked as the trainer checks.
 fn config(
     preset_name: &str,
@@ -121,13 +149,15 @@ fn config(
         )));
     }
     let options = env_options(options_json)?;
-    env_config(p, swimmers as usize, &options).map_err(|e| match e {
+    let checked = env_config(p, swimmers as usize, &options).map_err(|e| match e {
         OptionError::Invalid { option, why } => value_error(format!(
             "option {} {why}",
             option.trim_start_matches("--").replace('-', "_")
         )),
         other => value_error(other.to_string()),
-    })
+    })?;
+    learner_side(&options)?;
+    Ok(checked)
 }
 
 fn f32_bytes<'py>(py: Python<'py>, values: &[f32]) -> Bound<'py, PyBytes> {
