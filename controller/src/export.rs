@@ -122,6 +122,7 @@ fn encoding_path(e: sim::obs::Encoding) -> &'static str {
         Relative => "Relative",
         Ego => "Ego",
         EgoRays => "EgoRays",
+        EgoSorted => "EgoSorted",
     }
 }
 

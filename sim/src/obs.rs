@@ -48,6 +48,13 @@ pub enum Encoding {
     /// hydrodynamics: that turn is left to learn. Orientations are left out: they
     /// never change the dynamics.
     Ego,
+    /// [`Encoding::Ego`] with the swimmers' rows in a canonical order: the free
+    /// swimmers first, nearest to the target centre first, then the absorbed
+    /// ones, ties in index order. The same `3N + 1` values, the same frame and
+    /// actions; the first row is the frame's origin swimmer. Not in the paper: a
+    /// network then sees "the nearest free swimmer", "the next", ... in fixed
+    /// inputs instead of wherever their indices put them (issue 13).
+    EgoSorted,
     /// [`Encoding::Ego`], then [`RAYS`] wall distances (um): rays cast from the
     /// ego frame's origin swimmer (the free swimmer nearest to the target centre;
     /// the mean position when all are absorbed) along `b + 2 pi k / RAYS`,
@@ -70,7 +77,7 @@ pub const RAY_RANGE: f32 = 50.0;
 
 impl Encoding {
     /// Every encoding, in the order of SPEC section 2.
-    pub const ALL: [Encoding; 8] = [
+    pub const ALL: [Encoding; 9] = [
         Encoding::Full,
         Encoding::Positions,
         Encoding::Mean,
@@ -79,6 +86,7 @@ impl Encoding {
         Encoding::Relative,
         Encoding::Ego,
         Encoding::EgoRays,
+        Encoding::EgoSorted,
     ];
 
     /// Length of the observation vector for `n` swimmers.
@@ -94,7 +102,7 @@ impl Encoding {
             Encoding::Positions => 2 * n + 3,
             Encoding::Mean | Encoding::MeanFree => 6,
             Encoding::FullBearing => 3 * n + 4,
-            Encoding::Relative | Encoding::Ego => 3 * n + 1,
+            Encoding::Relative | Encoding::Ego | Encoding::EgoSorted => 3 * n + 1,
             Encoding::EgoRays => 3 * n + 1 + RAYS,
         }
     }
@@ -128,6 +136,7 @@ impl Encoding {
             Encoding::Relative => "relative",
             Encoding::Ego => "ego",
             Encoding::EgoRays => "ego-rays",
+            Encoding::EgoSorted => "ego-sorted",
         }
     }
 
@@ -346,6 +355,58 @@ fn frame(view: &SwarmView<'_>) -> (f32, (f32, f32)) {
     (crate::angle::wrap(libm::atan2f(ty - fy, tx - fx)), (fx, fy))
 }
 
+/// The row order of [`Encoding::EgoSorted`] for `view` into `order` (one entry
+/// per swimmer, `order.len() == view.len()`): free swimmers first by squared
+/// distance to the target centre (the distance [`frame_bearing`] takes its
+/// origin by, so `order[0]` is that swimmer when any is free), then absorbed
+/// ones, each group in index order on ties. A stable insertion sort (at most
+/// 64 swimmers), on `f32::total_cmp`, so every platform gives the same order,
+/// NaN distances included (last among their group).
+///
+/// ```
+/// use sim::obs::{canonical_order, SwarmView};
+/// use sim::Target;
+/// let view = SwarmView {
+///     x: &[30.0, 10.0, 0.0, 10.0], y: &[0.0; 4], phi: &[0.0; 4],
+///     absorbed: &[false, false, true, false],
+///     target: Target { x: 0.0, y: 0.0, r: 2.0 },
+/// };
+/// let mut order = [0u8; 4];
+/// canonical_order(&view, &mut order);
+/// assert_eq!(order, [1, 3, 0, 2]);
+/// ```
+pub fn canonical_order(view: &SwarmView<'_>, order: &mut [u8]) {
+    let (tx, ty) = (view.target.x, view.target.y);
+    let key = |i: u8| {
+        let i = usize::from(i);
+        match (view.x.get(i), view.y.get(i), view.absorbed.get(i)) {
+            (Some(&x), Some(&y), Some(&a)) => (a, (x - tx) * (x - tx) + (y - ty) * (y - ty)),
+            _ => (true, f32::INFINITY),
+        }
+    };
+    let before = |a: (bool, f32), b: (bool, f32)| {
+        a.0 < b.0 || (a.0 == b.0 && a.1.total_cmp(&b.1) == core::cmp::Ordering::Less)
+    };
+    for (k, slot) in order.iter_mut().enumerate() {
+        // Fewer than 256 swimmers (MAX_SWIMMERS = 64), so k fits.
+        *slot = k as u8;
+    }
+    for k in 1..order.len() {
+        let mut j = k;
+        while j > 0 {
+            // A pattern, not `swap`: no bounds check, so no panic path.
+            let Some([prev, cur]) = order.get_mut(j - 1..=j) else {
+                break;
+            };
+            if !before(key(*cur), key(*prev)) {
+                break;
+            }
+            core::mem::swap(prev, cur);
+            j -= 1;
+        }
+    }
+}
+
 /// The field angle `theta_m` for the policy's action `a` (already clipped to
 /// `[-pi, pi]`) under `encoding`: `a` itself for every encoding but
 /// [`Encoding::Ego`], whose actions are relative to its frame, `wrap(a + b)` with
@@ -365,7 +426,9 @@ fn frame(view: &SwarmView<'_>) -> (f32, (f32, f32)) {
 /// ```
 pub fn field_angle(encoding: Encoding, view: &SwarmView<'_>, a: f32) -> f32 {
     match encoding {
-        Encoding::Ego | Encoding::EgoRays => crate::angle::wrap(a + frame_bearing(view)),
+        Encoding::Ego | Encoding::EgoRays | Encoding::EgoSorted => {
+            crate::angle::wrap(a + frame_bearing(view))
+        }
         Encoding::Full
         | Encoding::Positions
         | Encoding::Mean
@@ -508,6 +571,23 @@ pub fn encode_in(
             };
             put(&mut ego.chain([view.target.r]).chain(rays))
         }
+        Encoding::EgoSorted => {
+            let (tx, ty) = (view.target.x, view.target.y);
+            let (s, c) = libm::sincosf(frame_bearing(view));
+            let mut order = [0u8; crate::MAX_SWIMMERS];
+            let order = order.get_mut(..n).unwrap_or(&mut []);
+            canonical_order(view, order);
+            let ego = order.iter().flat_map(|&i| {
+                let i = usize::from(i);
+                let (x, y, a) = match (view.x.get(i), view.y.get(i), view.absorbed.get(i)) {
+                    (Some(&x), Some(&y), Some(&a)) => (x, y, a),
+                    _ => (tx, ty, true),
+                };
+                let (dx, dy) = (x - tx, y - ty);
+                [c * dx + s * dy, c * dy - s * dx, if a { 1.0 } else { 0.0 }]
+            });
+            put(&mut ego.chain([view.target.r]))
+        }
         Encoding::Mean | Encoding::MeanFree => {
             let all = |_: bool| true;
             let m = if encoding == Encoding::MeanFree {
@@ -568,7 +648,7 @@ mod tests {
             crate::angle::wrap(3.0 + FRAC_PI_2)
         );
         // Every other encoding passes the action through, bit for bit.
-        let ego_frame = [Encoding::Ego, Encoding::EgoRays];
+        let ego_frame = [Encoding::Ego, Encoding::EgoRays, Encoding::EgoSorted];
         for e in Encoding::ALL.into_iter().filter(|e| !ego_frame.contains(e)) {
             assert_eq!(field_angle(e, &v, -PI).to_bits(), (-PI).to_bits());
         }
@@ -711,6 +791,59 @@ mod tests {
         encode(Encoding::Mean, &v, &mut b).unwrap();
         assert_eq!(a, b);
         assert_eq!(a[..3], [2.0, 3.0, 0.0]);
+    }
+
+    #[test]
+    fn ego_sorted_is_ego_with_the_rows_in_canonical_order() {
+        // Target (10, 20), as in the `ego` case: swimmer 0 at 10 um (free), 1 at 2 um
+        // (absorbed), 2 at 30 um (free), 3 at 10 um (free, a tie with 0).
+        let v = view(
+            &[10.0, 10.0, 40.0, 20.0],
+            &[10.0, 18.0, 20.0, 20.0],
+            &[1.0; 4],
+            &[false, true, false, false],
+        );
+        let mut ego = [0.0f32; 13];
+        let mut sorted = [0.0f32; 13];
+        assert_eq!(encode(Encoding::Ego, &v, &mut ego), Ok(13));
+        assert_eq!(encode(Encoding::EgoSorted, &v, &mut sorted), Ok(13));
+        // Free by distance (0 and 3 tie at 10 um: index order), then absorbed.
+        let order = [0usize, 3, 2, 1];
+        for (row, &i) in order.iter().enumerate() {
+            assert_eq!(
+                sorted[3 * row..3 * row + 3],
+                ego[3 * i..3 * i + 3],
+                "row {row}"
+            );
+        }
+        assert_eq!(sorted[12], 5.0);
+        // The same frame and actions as `ego`; its origin swimmer is row 0, on +x
+        // (up to the rounding of the turn: sin(pi/2) times 0 and cos times 10).
+        assert!(sorted[1].abs() < 1e-5 && (sorted[0] + 10.0).abs() < 1e-5);
+        assert_eq!(
+            field_angle(Encoding::EgoSorted, &v, 0.3),
+            field_angle(Encoding::Ego, &v, 0.3)
+        );
+    }
+
+    #[test]
+    fn ego_sorted_does_not_depend_on_the_numbering() {
+        // Distinct distances: any numbering of the same swarm gives the same bits.
+        let x = [3.0, -7.0, 12.5, 0.25, 30.0, -2.0];
+        let y = [1.0, 4.0, -9.0, 22.0, 5.0, -0.5];
+        let a = [false, true, false, false, true, false];
+        let perms: [[usize; 6]; 3] = [[0, 1, 2, 3, 4, 5], [5, 4, 3, 2, 1, 0], [2, 0, 5, 1, 3, 4]];
+        let mut first = None;
+        for p in perms {
+            let px: [f32; 6] = core::array::from_fn(|k| x[p[k]]);
+            let py: [f32; 6] = core::array::from_fn(|k| y[p[k]]);
+            let pa: [bool; 6] = core::array::from_fn(|k| a[p[k]]);
+            let v = view(&px, &py, &[0.0; 6], &pa);
+            let mut out = [0.0f32; 19];
+            encode(Encoding::EgoSorted, &v, &mut out).unwrap();
+            let bits = out.map(f32::to_bits);
+            assert_eq!(*first.get_or_insert(bits), bits);
+        }
     }
 
     #[test]

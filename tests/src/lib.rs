@@ -216,6 +216,7 @@ pub fn parse_exported(src: &str) -> Result<ParsedPolicy, String> {
         "Relative" => Encoding::Relative,
         "Ego" => Encoding::Ego,
         "EgoRays" => Encoding::EgoRays,
+        "EgoSorted" => Encoding::EgoSorted,
         other => return Err(format!("unknown encoding `{other}`")),
     };
     let unquote = |s: &str| s.trim().trim_matches('"').to_string();

@@ -130,8 +130,11 @@ pub fn encode(encoding: Encoding, view: &FixedView<'_>, out: &mut [i32]) -> Opti
             });
             put(&mut ego.chain([t.r]));
         }
-        // No integer ray caster (yet): `ego-rays` runs on the float controller.
-        Encoding::Mean | Encoding::MeanFree | Encoding::EgoRays => return None,
+        // No integer ray caster or sort (yet): `ego-rays` and `ego-sorted` run on
+        // the float controller.
+        Encoding::Mean | Encoding::MeanFree | Encoding::EgoRays | Encoding::EgoSorted => {
+            return None
+        }
     }
     Some((needed, turn))
 }

@@ -77,7 +77,9 @@ impl Quantum {
                     Quantum::Position
                 }
             }
-            Encoding::Mean | Encoding::MeanFree | Encoding::EgoRays => return None,
+            Encoding::Mean | Encoding::MeanFree | Encoding::EgoRays | Encoding::EgoSorted => {
+                return None
+            }
         })
     }
 }
@@ -565,6 +567,7 @@ fn encoding_path(e: Encoding) -> &'static str {
         Encoding::Relative => "Relative",
         Encoding::Ego => "Ego",
         Encoding::EgoRays => "EgoRays",
+        Encoding::EgoSorted => "EgoSorted",
     }
 }
 

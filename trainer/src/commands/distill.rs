@@ -211,7 +211,7 @@ pub fn policy_frame_action(
     theta_m: f32,
 ) -> f32 {
     match encoding {
-        Encoding::Ego | Encoding::EgoRays => {
+        Encoding::Ego | Encoding::EgoRays | Encoding::EgoSorted => {
             sim::angle::wrap(theta_m - sim::obs::frame_bearing(view))
         }
         Encoding::Full

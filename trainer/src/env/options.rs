@@ -183,6 +183,9 @@ pub enum EncodingName {
     /// ego, then distances to the walls along 8 rays from the frame's origin swimmer
     /// (obstacle maps; ours).
     EgoRays,
+    /// ego with the swimmers' rows sorted: free ones nearest to the target first, then
+    /// the absorbed (ours).
+    EgoSorted,
 }
 
 impl From<EncodingName> for Encoding {
@@ -196,6 +199,7 @@ impl From<EncodingName> for Encoding {
             EncodingName::Relative => Encoding::Relative,
             EncodingName::Ego => Encoding::Ego,
             EncodingName::EgoRays => Encoding::EgoRays,
+            EncodingName::EgoSorted => Encoding::EgoSorted,
         }
     }
 }
