@@ -384,8 +384,9 @@ pub fn canonical_order(view: &SwarmView<'_>, order: &mut [u8]) {
             _ => (true, f32::INFINITY),
         }
     };
+    // (absorbed, distance) lexicographically: false before true.
     let before = |a: (bool, f32), b: (bool, f32)| {
-        a.0 < b.0 || (a.0 == b.0 && a.1.total_cmp(&b.1) == core::cmp::Ordering::Less)
+        a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)) == core::cmp::Ordering::Less
     };
     for (k, slot) in order.iter_mut().enumerate() {
         // Fewer than 256 swimmers (MAX_SWIMMERS = 64), so k fits.
