@@ -255,6 +255,9 @@ macro_rules! tri {
     };
 }
 
+// After `tri!`, which it uses.
+pub mod anysize;
+
 /// A quantised policy over borrowed slices with runtime sizes: the one
 /// forward pass, used by [`QuantPolicy`] (the compiled-in, fixed-size form)
 /// and by the quantiser (owned vectors). Same fields as [`QuantPolicy`], the
@@ -437,9 +440,7 @@ impl QuantRef<'_> {
         dense_tanh(self.w1, self.b1, self.rq1_mult, self.rq1_shift, z, h1)?;
         dense_tanh(self.w2, self.b2, self.rq2_mult, self.rq2_shift, h1, h2)?;
         let acc = self.b3.wrapping_add(dot(self.w3, h2));
-        let mean = requant(acc, i32::from(self.rq3_mult), self.rq3_shift);
-        let clipped = mean.max(-PI_Q16).min(PI_Q16);
-        Some(if clipped == -PI_Q16 { PI_Q16 } else { clipped })
+        Some(output_angle(acc, self.rq3_mult, self.rq3_shift))
     }
 
     /// Step 2: the integer normalisation of every input.
@@ -474,48 +475,12 @@ impl QuantRef<'_> {
     /// [`MAX_SWIMMERS`] swimmers is [`Status::TooManySwimmers`]. Buffers of
     /// [`MAX_OBS`] and [`MAX_HIDDEN`] on the stack (2.6 KiB).
     pub fn act_view_q(&self, view: &SwarmView<'_>) -> QAction {
-        let n = view.x.len();
-        if view.y.len() != n || view.phi.len() != n || view.absorbed.len() != n {
-            return QAction::failed(Status::LengthMismatch);
-        }
-        if n > MAX_SWIMMERS {
-            return QAction::failed(Status::TooManySwimmers);
-        }
         let mut x = [0i32; MAX_SWIMMERS];
         let mut y = [0i32; MAX_SWIMMERS];
         let mut phi = [0i32; MAX_SWIMMERS];
-        let conv = |src: &[f32], dst: &mut [i32], frac: u32| -> Option<()> {
-            for (d, &s) in dst.iter_mut().zip(src) {
-                *d = fixed::fixed_from_f32(s, frac)?;
-            }
-            Some(())
-        };
-        let t = view.target;
-        let target = match (
-            fixed::fixed_from_f32(t.x, POS_FRAC),
-            fixed::fixed_from_f32(t.y, POS_FRAC),
-            fixed::fixed_from_f32(t.r, POS_FRAC),
-        ) {
-            (Some(x), Some(y), Some(r)) => FixedTarget { x, y, r },
-            _ => return QAction::failed(Status::NonFiniteInput),
-        };
-        let (Some(xs), Some(ys), Some(ps)) = (x.get_mut(..n), y.get_mut(..n), phi.get_mut(..n))
-        else {
-            return QAction::failed(Status::TooManySwimmers);
-        };
-        if conv(view.x, xs, POS_FRAC)
-            .and(conv(view.y, ys, POS_FRAC))
-            .and(conv(view.phi, ps, ANGLE_FRAC))
-            .is_none()
-        {
-            return QAction::failed(Status::NonFiniteInput);
-        }
-        let view = FixedView {
-            x: xs,
-            y: ys,
-            phi: ps,
-            absorbed: view.absorbed,
-            target,
+        let view = match fixed_view_of(view, &mut x, &mut y, &mut phi) {
+            Ok(v) => v,
+            Err(status) => return QAction::failed(status),
         };
         let mut q = [0i32; MAX_OBS];
         let mut z = [0i32; MAX_OBS];
@@ -595,6 +560,72 @@ impl<const OBS: usize, const H: usize> Controller for QuantPolicy<OBS, H> {
     fn act_view(&self, view: &SwarmView<'_>) -> Action {
         QuantPolicy::act_view(self, view)
     }
+}
+
+/// The output stage of every integer policy: `round(acc * mult / 2^shift)` in
+/// Q16 rad, clipped to `[-PI_Q16, PI_Q16]`, with `-PI_Q16` turned into `PI_Q16`
+/// (the float controllers' clip and [`crate::input`]'s half-open range).
+#[inline]
+fn output_angle(acc: i32, mult: i16, shift: u8) -> i32 {
+    let mean = requant(acc, i32::from(mult), shift);
+    let clipped = mean.max(-PI_Q16).min(PI_Q16);
+    if clipped == -PI_Q16 {
+        PI_Q16
+    } else {
+        clipped
+    }
+}
+
+/// The float adapter of every integer policy: `view` converted exactly to fixed
+/// point ([`fixed::fixed_from_f32`]: bit operations, no float instruction) into
+/// the caller's buffers (one per swimmer, [`MAX_SWIMMERS`] long). Slices that
+/// disagree are [`Status::LengthMismatch`], more than [`MAX_SWIMMERS`] swimmers
+/// [`Status::TooManySwimmers`], NaN or infinity anywhere [`Status::NonFiniteInput`].
+fn fixed_view_of<'b>(
+    view: &SwarmView<'b>,
+    x: &'b mut [i32; MAX_SWIMMERS],
+    y: &'b mut [i32; MAX_SWIMMERS],
+    phi: &'b mut [i32; MAX_SWIMMERS],
+) -> Result<FixedView<'b>, Status> {
+    let n = view.x.len();
+    if view.y.len() != n || view.phi.len() != n || view.absorbed.len() != n {
+        return Err(Status::LengthMismatch);
+    }
+    if n > MAX_SWIMMERS {
+        return Err(Status::TooManySwimmers);
+    }
+    let conv = |src: &[f32], dst: &mut [i32], frac: u32| -> Option<()> {
+        for (d, &s) in dst.iter_mut().zip(src) {
+            *d = fixed::fixed_from_f32(s, frac)?;
+        }
+        Some(())
+    };
+    let t = view.target;
+    let target = match (
+        fixed::fixed_from_f32(t.x, POS_FRAC),
+        fixed::fixed_from_f32(t.y, POS_FRAC),
+        fixed::fixed_from_f32(t.r, POS_FRAC),
+    ) {
+        (Some(x), Some(y), Some(r)) => FixedTarget { x, y, r },
+        _ => return Err(Status::NonFiniteInput),
+    };
+    let (Some(xs), Some(ys), Some(ps)) = (x.get_mut(..n), y.get_mut(..n), phi.get_mut(..n)) else {
+        return Err(Status::TooManySwimmers);
+    };
+    if conv(view.x, xs, POS_FRAC)
+        .and(conv(view.y, ys, POS_FRAC))
+        .and(conv(view.phi, ps, ANGLE_FRAC))
+        .is_none()
+    {
+        return Err(Status::NonFiniteInput);
+    }
+    Ok(FixedView {
+        x: xs,
+        y: ys,
+        phi: ps,
+        absorbed: view.absorbed,
+        target,
+    })
 }
 
 /// `sum_j w_j * x_j` in `i32` (exact: callers bound the terms). The plain

@@ -30,9 +30,11 @@ use std::{format, vec};
 use sim::obs::{Encoding, SwarmView};
 use sim::{EnvConfig, Preset, SwarmEnv, Target};
 
+use super::anysize::{QuantAnySizeRef, FEATURE_FRAC};
 use super::fixed::{ACT_MAX, ANGLE_FRAC, POS_FRAC, TANH_IN_FRAC};
 use super::{QuantError, QuantMeta, QuantRef, BIAS_LIMIT};
-use crate::{Controller, PolicyRef, OBS_CLIP, OBS_EPS};
+use crate::anysize::{AnySizeParts, FEATURES};
+use crate::{AnySizeRef, Controller, PolicyRef, OBS_CLIP, OBS_EPS};
 
 /// The clip ratios tried for each channel's weight scale.
 pub const CLIP_RATIOS: [f64; 8] = [1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.6];
@@ -625,6 +627,12 @@ pub fn write_quant_source(q: &QuantRef<'_>, meta: &QuantMeta<'_>) -> String {
         "    b3: {},\n    rq3_mult: [{}],\n    rq3_shift: [{}],\n}};\n",
         q.b3, q.rq3_mult, q.rq3_shift
     );
+    write_meta(&mut s, meta);
+    s
+}
+
+/// The `META` item of a quantised file (per-N or any-size).
+fn write_meta(s: &mut String, meta: &QuantMeta<'_>) {
     let eval = |e: &crate::EvalSummary| {
         format!(
             "controller::EvalSummary {{\n        episodes: {},\n        first_seed: {},\n        \
@@ -672,5 +680,332 @@ pub fn write_quant_source(q: &QuantRef<'_>, meta: &QuantMeta<'_>) -> String {
         r.digest,
         world = crate::export::world_literal(&r.world, "        "),
     );
+}
+
+/// An owned integer any-size policy (the quantiser's output), viewed as a
+/// [`QuantAnySizeRef`] to run it or write it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[allow(missing_docs)]
+pub struct QuantAnySizeOwned {
+    pub phi_hidden: usize,
+    pub head_hidden: usize,
+    pub w1: Vec<i8>,
+    pub b1: Vec<i32>,
+    pub rq1_mult: Vec<i16>,
+    pub rq1_shift: Vec<u8>,
+    pub w2: Vec<i8>,
+    pub b2: Vec<i32>,
+    pub rq2_mult: Vec<i16>,
+    pub rq2_shift: Vec<u8>,
+    pub w3: Vec<i8>,
+    pub b3: Vec<i32>,
+    pub rq3_mult: Vec<i16>,
+    pub rq3_shift: Vec<u8>,
+    pub w4: Vec<i8>,
+    pub b4: i32,
+    pub rq4_mult: i16,
+    pub rq4_shift: u8,
+}
+
+impl QuantAnySizeOwned {
+    /// The borrowed form, which runs the forward pass.
+    pub fn as_ref(&self) -> QuantAnySizeRef<'_> {
+        QuantAnySizeRef {
+            phi_hidden: self.phi_hidden,
+            head_hidden: self.head_hidden,
+            w1: &self.w1,
+            b1: &self.b1,
+            rq1_mult: &self.rq1_mult,
+            rq1_shift: &self.rq1_shift,
+            w2: &self.w2,
+            b2: &self.b2,
+            rq2_mult: &self.rq2_mult,
+            rq2_shift: &self.rq2_shift,
+            w3: &self.w3,
+            b3: &self.b3,
+            rq3_mult: &self.rq3_mult,
+            rq3_shift: &self.rq3_shift,
+            w4: &self.w4,
+            b4: self.b4,
+            rq4_mult: self.rq4_mult,
+            rq4_shift: self.rq4_shift,
+        }
+    }
+}
+
+/// Activation ranges of the f32 any-size network seen on the calibration
+/// states (in the float model's units).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AnySizeCalibration {
+    /// Swarm states used.
+    pub states: usize,
+    /// Swimmer rows used (features, `phi`).
+    pub rows: usize,
+    /// Largest `|feature|` (the integer features saturate at 64).
+    pub max_feature: f64,
+    /// Largest `|pre-activation|` of `phi`'s first layer.
+    pub max_pre1: f64,
+    /// ... of its second layer.
+    pub max_pre2: f64,
+    /// ... of the head.
+    pub max_pre3: f64,
+    /// Largest `|network output|` (rad, before the clip to pi).
+    pub max_out: f64,
+}
+
+/// The f32 any-size network in `f64` on one state: feature rows, `phi`'s first
+/// layer, the pooled `[mean; max]`, the head, the output (calibration only).
+struct AnySizeTrace {
+    rows: Vec<[f64; FEATURES]>,
+    a1: Vec<Vec<f64>>,
+    pre: [f64; 3],
+    pooled: Vec<f64>,
+    h: Vec<f64>,
+    out: f64,
+}
+
+fn anysize_trace(p: &AnySizeParts<'_>, s: &RecordedState) -> Option<AnySizeTrace> {
+    let (ph, rh) = (p.phi_hidden, p.head_hidden);
+    let mut buf = vec![[0.0f32; FEATURES]; s.x.len()];
+    let n = crate::anysize::features(&s.view(), &mut buf).ok()?;
+    let rows: Vec<[f64; FEATURES]> = buf[..n].iter().map(|r| r.map(f64::from)).collect();
+    let layer = |w: &[f32], b: &[f32], x: &[f64], h: usize, pre: &mut f64| -> Vec<f64> {
+        (0..h)
+            .map(|i| {
+                let v = f64::from(b[i])
+                    + x.iter()
+                        .enumerate()
+                        .map(|(j, &xj)| f64::from(w[j * h + i]) * xj)
+                        .sum::<f64>();
+                *pre = pre.max(v.abs());
+                v.tanh()
+            })
+            .collect()
+    };
+    let mut pre = [0.0f64; 3];
+    let mut a1 = Vec::with_capacity(n);
+    let (mut sum, mut max) = (vec![0.0f64; ph], vec![f64::NEG_INFINITY; ph]);
+    for f in &rows {
+        let a = layer(p.w1, p.b1, f, ph, &mut pre[0]);
+        let e = layer(p.w2, p.b2, &a, ph, &mut pre[1]);
+        for k in 0..ph {
+            sum[k] += e[k];
+            max[k] = max[k].max(e[k]);
+        }
+        a1.push(a);
+    }
+    let pooled: Vec<f64> = sum.iter().map(|v| v / n as f64).chain(max).collect();
+    // The head's weights as one input-major [2P][R] matrix, mean first.
+    let w3: Vec<f32> = p.w3_mean.iter().chain(p.w3_max).copied().collect();
+    let h = layer(&w3, p.b3, &pooled, rh, &mut pre[2]);
+    let out = f64::from(p.b4)
+        + h.iter()
+            .zip(p.w4)
+            .map(|(&x, &w)| x * f64::from(w))
+            .sum::<f64>();
+    Some(AnySizeTrace {
+        rows,
+        a1,
+        pre,
+        pooled,
+        h,
+        out,
+    })
+}
+
+/// Quantises the f32 any-size policy `policy` ([`crate::anysize`]) with the
+/// calibration states `calibration` (from `sim` episodes of several swarm
+/// sizes; [`record_states`]): int8 weights with one scale per output channel
+/// (chosen as for the per-N policies, [`CLIP_RATIOS`]), fixed activation
+/// formats (features Q14, `tanh` input Q12, activations Q15, output Q16 rad).
+pub fn quantise_anysize(
+    policy: &AnySizeRef<'_>,
+    calibration: &[RecordedState],
+) -> Result<(QuantAnySizeOwned, AnySizeCalibration), QuantiseError> {
+    let p = policy.parts();
+    let (ph, rh) = (p.phi_hidden, p.head_hidden);
+    // At most 4000 states, and 8000 swimmer rows for the weight scales.
+    let stride = calibration.len().div_ceil(4000).max(1);
+    let traces: Vec<AnySizeTrace> = calibration
+        .iter()
+        .step_by(stride)
+        .filter_map(|s| anysize_trace(p, s))
+        .collect();
+    if traces.is_empty() {
+        return Err(QuantiseError::NoCalibration);
+    }
+    let mut cal = AnySizeCalibration {
+        states: traces.len(),
+        ..AnySizeCalibration::default()
+    };
+    let all_rows: Vec<(&[f64; FEATURES], &Vec<f64>)> = traces
+        .iter()
+        .flat_map(|t| t.rows.iter().zip(&t.a1))
+        .collect();
+    cal.rows = all_rows.len();
+    for t in &traces {
+        cal.max_pre1 = cal.max_pre1.max(t.pre[0]);
+        cal.max_pre2 = cal.max_pre2.max(t.pre[1]);
+        cal.max_pre3 = cal.max_pre3.max(t.pre[2]);
+        cal.max_out = cal.max_out.max(t.out.abs());
+        for r in &t.rows {
+            cal.max_feature = r.iter().fold(cal.max_feature, |m, v| m.max(v.abs()));
+        }
+    }
+    let row_stride = all_rows.len().div_ceil(8000).max(1);
+    let (mut x1, mut x2) = (Vec::new(), Vec::new());
+    for (f, a) in all_rows.iter().step_by(row_stride) {
+        x1.extend_from_slice(&f[..]);
+        x2.extend_from_slice(a);
+    }
+    let x3: Vec<f64> = traces.iter().flat_map(|t| t.pooled.clone()).collect();
+    let x4: Vec<f64> = traces.iter().flat_map(|t| t.h.clone()).collect();
+
+    let tanh_in = f64::from(1u32 << TANH_IN_FRAC);
+    let s_f = 1.0 / f64::from(1u32 << FEATURE_FRAC);
+    let s_h = 1.0 / 32768.0;
+    let bias = |b: f32, s: f64| {
+        (f64::from(b) / s)
+            .round()
+            .clamp(-f64::from(BIAS_LIMIT), f64::from(BIAS_LIMIT)) as i32
+    };
+    // One layer, output-major int8 with per-channel scales: (w, b, mult, shift).
+    type Layer = (Vec<i8>, Vec<i32>, Vec<i16>, Vec<u8>);
+    let layer = |what: &'static str,
+                 w_in_major: &dyn Fn(usize, usize) -> f32,
+                 b: &[f32],
+                 inputs: usize,
+                 xs: &[f64],
+                 s_x: f64,
+                 out_scale: f64|
+     -> Result<Layer, QuantiseError> {
+        let mut l: Layer = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        // One output channel per bias.
+        for (i, &bi) in b.iter().enumerate() {
+            let w: Vec<f64> = (0..inputs).map(|j| f64::from(w_in_major(j, i))).collect();
+            let (wq, s_w) = quantise_channel(&w, xs, inputs);
+            l.0.extend(wq);
+            let s_acc = s_w * s_x;
+            l.1.push(bias(bi, s_acc));
+            let (m, s) = mult_shift(what, i, s_acc * out_scale)?;
+            l.2.push(m);
+            l.3.push(s);
+        }
+        Ok(l)
+    };
+    let (w1, b1, rq1_mult, rq1_shift) = layer(
+        "rq1",
+        &|j, i| p.w1[j * ph + i],
+        p.b1,
+        FEATURES,
+        &x1,
+        s_f,
+        tanh_in,
+    )?;
+    let (w2, b2, rq2_mult, rq2_shift) =
+        layer("rq2", &|j, i| p.w2[j * ph + i], p.b2, ph, &x2, s_h, tanh_in)?;
+    let w3_in = |j: usize, i: usize| {
+        if j < ph {
+            p.w3_mean[j * rh + i]
+        } else {
+            p.w3_max[(j - ph) * rh + i]
+        }
+    };
+    let (w3, b3, rq3_mult, rq3_shift) = layer("rq3", &w3_in, p.b3, 2 * ph, &x3, s_h, tanh_in)?;
+    let (w4, b4, rq4_mult, rq4_shift) = layer(
+        "rq4",
+        &|j, _| p.w4[j],
+        &[p.b4],
+        rh,
+        &x4,
+        s_h,
+        f64::from(1u32 << ANGLE_FRAC),
+    )?;
+    let q = QuantAnySizeOwned {
+        phi_hidden: ph,
+        head_hidden: rh,
+        w1,
+        b1,
+        rq1_mult,
+        rq1_shift,
+        w2,
+        b2,
+        rq2_mult,
+        rq2_shift,
+        w3,
+        b3,
+        rq3_mult,
+        rq3_shift,
+        w4,
+        b4: b4[0],
+        rq4_mult: rq4_mult[0],
+        rq4_shift: rq4_shift[0],
+    };
+    q.as_ref().check().map_err(QuantiseError::Check)?;
+    Ok((q, cal))
+}
+
+/// The source of a quantised any-size policy file: `POLICY` and `META`, data
+/// only, as [`write_quant_source`] writes for the per-N policies.
+pub fn write_quant_anysize_source(q: &QuantAnySizeRef<'_>, meta: &QuantMeta<'_>) -> String {
+    let (ph, rh) = (q.phi_hidden, q.head_hidden);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "// Quantised any-size policy `{}`: written by controller::quant::quantise \
+         (examples/quantize.rs), do not edit.\n\
+         // int8 weights, integer-only forward pass (controller::quant::anysize), from the \
+         f32 policy `{}`.\n",
+        meta.name, meta.source
+    );
+    let _ = writeln!(
+        s,
+        "/// The integer any-size policy.\n\
+         pub static POLICY: controller::quant::anysize::QuantAnySize<{ph}, {rh}> = \
+         controller::quant::anysize::QuantAnySize {{"
+    );
+    let rows = |s: &mut String, name: &str, v: &[i8], cols: usize, group: usize| {
+        let _ = write!(s, "    {name}: [");
+        for unit in v.chunks(cols * group) {
+            s.push_str("\n        ");
+            if group > 1 {
+                s.push('[');
+                for part in unit.chunks(cols) {
+                    s.push_str("\n            ");
+                    ints(s, part, "            ");
+                    s.push(',');
+                }
+                s.push_str("\n        ]");
+            } else {
+                ints(s, unit, "        ");
+            }
+            s.push(',');
+        }
+        s.push_str("\n    ],\n");
+    };
+    let list = |s: &mut String, name: &str, f: &dyn Fn(&mut String)| {
+        let _ = write!(s, "    {name}: ");
+        f(s);
+        s.push_str(",\n");
+    };
+    rows(&mut s, "w1", q.w1, FEATURES, 1);
+    list(&mut s, "b1", &|s| ints(s, q.b1, "    "));
+    list(&mut s, "rq1_mult", &|s| ints(s, q.rq1_mult, "    "));
+    list(&mut s, "rq1_shift", &|s| ints(s, q.rq1_shift, "    "));
+    rows(&mut s, "w2", q.w2, ph, 1);
+    list(&mut s, "b2", &|s| ints(s, q.b2, "    "));
+    list(&mut s, "rq2_mult", &|s| ints(s, q.rq2_mult, "    "));
+    list(&mut s, "rq2_shift", &|s| ints(s, q.rq2_shift, "    "));
+    rows(&mut s, "w3", q.w3, ph, 2);
+    list(&mut s, "b3", &|s| ints(s, q.b3, "    "));
+    list(&mut s, "rq3_mult", &|s| ints(s, q.rq3_mult, "    "));
+    list(&mut s, "rq3_shift", &|s| ints(s, q.rq3_shift, "    "));
+    list(&mut s, "w4", &|s| ints(s, q.w4, "    "));
+    let _ = writeln!(
+        s,
+        "    b4: {},\n    rq4_mult: [{}],\n    rq4_shift: [{}],\n}};\n",
+        q.b4, q.rq4_mult, q.rq4_shift
+    );
+    write_meta(&mut s, meta);
     s
 }

@@ -9,6 +9,7 @@
 
 use sim::obs::SwarmView;
 
+use super::anysize::{QuantAnySize, QuantAnySizeRef};
 use super::{FixedView, QAction, QuantError, QuantPolicy};
 use crate::{Action, Controller, EvalSummary, ReferenceRollout};
 
@@ -127,6 +128,9 @@ pub mod env_2_omc_n16_rpo_s1_int8;
 /// [`crate::policies::env_2_omc_n25_rpo_ego_s1`] in int8 (`ego`, 25 swimmers).
 #[rustfmt::skip]
 pub mod env_2_omc_n25_rpo_ego_s1_int8;
+/// [`crate::policies::env_2_anysize_n4_25_ppo_s1`] in int8 (any size, [`super::anysize`]).
+#[rustfmt::skip]
+pub mod env_2_anysize_n4_25_ppo_s1_int8;
 // END QUANTISED MODULES
 
 /// Every quantised policy.
@@ -146,4 +150,61 @@ pub static ALL: &[QuantExported] = &[
 /// The quantised policy named `name`, if any.
 pub fn find(name: &str) -> Option<&'static QuantExported> {
     ALL.iter().find(|p| p.meta.name == name)
+}
+
+/// One compiled-in quantised any-size policy ([`super::anysize`]) and its record.
+#[derive(Debug, Clone, Copy)]
+pub struct QuantAnySizeExported {
+    /// The checked integer policy.
+    pub policy: QuantAnySizeRef<'static>,
+    /// What the quantiser recorded (its reference rollout at the float
+    /// policy's reference size).
+    pub meta: &'static QuantMeta<'static>,
+}
+
+impl QuantAnySizeExported {
+    /// Checks `policy` ([`QuantAnySize::check`]) and wraps it.
+    pub const fn new<const P: usize, const R: usize>(
+        policy: &'static QuantAnySize<P, R>,
+        meta: &'static QuantMeta<'static>,
+    ) -> Result<QuantAnySizeExported, QuantError> {
+        let policy = policy.parts();
+        match policy.check() {
+            Ok(()) => Ok(QuantAnySizeExported { policy, meta }),
+            Err(e) => Err(e),
+        }
+    }
+}
+
+impl Controller for QuantAnySizeExported {
+    fn act_view(&self, view: &SwarmView<'_>) -> Action {
+        Controller::act_view(&self.policy, view)
+    }
+}
+
+/// Compile-time failure for a corrupt quantised any-size file.
+const fn panic_anysize(_: QuantError) -> QuantAnySizeExported {
+    panic!("quantised any-size policy fails QuantAnySize::check")
+}
+
+/// Every quantised any-size policy.
+///
+/// ```
+/// for p in controller::quant::policies::ANYSIZE {
+///     assert!(controller::policies::find_anysize(p.meta.source).is_some());
+/// }
+/// ```
+pub static ANYSIZE: &[QuantAnySizeExported] = &[
+    match QuantAnySizeExported::new(
+        &env_2_anysize_n4_25_ppo_s1_int8::POLICY,
+        &env_2_anysize_n4_25_ppo_s1_int8::META,
+    ) {
+        Ok(p) => p,
+        Err(e) => panic_anysize(e),
+    },
+];
+
+/// The quantised any-size policy named `name`, if any.
+pub fn find_anysize(name: &str) -> Option<&'static QuantAnySizeExported> {
+    ANYSIZE.iter().find(|p| p.meta.name == name)
 }
