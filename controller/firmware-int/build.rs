@@ -9,7 +9,8 @@ use std::path::PathBuf;
 use controller::quant::fixed::fixed_from_f32;
 use controller::quant::policies;
 use controller::quant::quantise::{eval_env, record_states};
-use controller::quant::{FixedTarget, FixedView};
+use controller::quant::{FixedTarget, FixedView, QAction};
+use controller::Controller;
 
 /// A fixed-point state: x, y, phi, absorbed, target (x, y, r).
 type State = (Vec<i32>, Vec<i32>, Vec<i32>, Vec<bool>, [i32; 3]);
@@ -19,6 +20,7 @@ fn main() {
     println!("cargo:rerun-if-changed=../src");
     println!("cargo:rerun-if-changed=../../sim/src");
     println!("cargo:rerun-if-env-changed=SWARMNAV_INT_POLICY");
+    println!("cargo:rerun-if-env-changed=SWARMNAV_INT_SWIMMERS");
     let out = PathBuf::from(std::env::var("OUT_DIR").unwrap());
     let target = std::env::var("TARGET").unwrap();
     // qemu's memory maps: microbit (nRF51822: 256 KiB flash, 16 KiB RAM) for
@@ -33,30 +35,71 @@ fn main() {
 
     let name = std::env::var("SWARMNAV_INT_POLICY")
         .unwrap_or_else(|_| "env_2_omc_n25_rpo_ego_s1_int8".into());
-    let q = policies::find(&name)
-        .unwrap_or_else(|| panic!("SWARMNAV_INT_POLICY={name}: no such quantised policy"));
-    let src = controller::policies::find(q.meta.source).expect("source policy");
-    let m = src.meta;
+    // A per-N quantised policy, or an any-size one (then at SWARMNAV_INT_SWIMMERS
+    // swimmers, default its reference's 25).
+    let anysize = policies::find_anysize(&name);
+    let (controller, act, source): (&dyn Controller, Box<dyn Fn(&FixedView) -> QAction>, _) =
+        match (policies::find(&name), anysize) {
+            (Some(q), _) => (q, Box::new(|v| q.policy.act_fixed(v)), q.meta.source),
+            (None, Some(q)) => (q, Box::new(|v| q.policy.act_fixed(v)), q.meta.source),
+            _ => panic!("SWARMNAV_INT_POLICY={name}: no such quantised policy"),
+        };
+    let (preset, reference_n, encoding, half_width, float_path) = match anysize {
+        Some(_) => {
+            let m = controller::policies::find_anysize(source)
+                .expect("source policy")
+                .meta;
+            (
+                m.preset,
+                m.swimmers,
+                m.encoding,
+                m.reference.target_half_width,
+                m.name,
+            )
+        }
+        None => {
+            let m = controller::policies::find(source)
+                .expect("source policy")
+                .meta;
+            (
+                m.preset,
+                m.swimmers,
+                m.encoding,
+                m.reference.target_half_width,
+                m.name,
+            )
+        }
+    };
+    let n: usize = match (anysize, std::env::var("SWARMNAV_INT_SWIMMERS")) {
+        (Some(_), Ok(v)) => v.parse().expect("SWARMNAV_INT_SWIMMERS"),
+        _ => reference_n,
+    };
+    // What a swarm of 65 gets: too many for the any-size policy, the wrong size
+    // for a per-N one.
+    let oversize = if anysize.is_some() {
+        "TooManySwimmers"
+    } else {
+        "SwarmSizeMismatch"
+    };
     std::fs::write(
         out.join("policy.rs"),
         format!(
             "pub use controller::quant::policies::{name}::{{META, POLICY}};\n\
-             pub use controller::policies::{}::POLICY as FLOAT_POLICY;\n",
-            m.name
+             pub use controller::policies::{float_path}::POLICY as FLOAT_POLICY;\n\
+             /// Swarm size of this image.\npub const SWIMMERS: usize = {n};\n\
+             /// Swarm size of the reference episode.\npub const REFERENCE_SWIMMERS: usize = {reference_n};\n\
+             /// Observation encoding.\npub const ENCODING: controller::sim::obs::Encoding = \
+             controller::sim::obs::Encoding::{encoding:?};\n\
+             /// Observation length.\npub const OBS: usize = {obs};\n\
+             /// Status for 65 swimmers.\npub const OVERSIZE: controller::Status = controller::Status::{oversize};\n",
+            obs = encoding.len(n),
         ),
     )
     .unwrap();
 
     // States along two episodes of the integer policy, every 10th step.
-    let mut env = eval_env(
-        m.preset,
-        m.swimmers,
-        m.encoding,
-        m.reference.target_half_width,
-    )
-    .unwrap();
-    let recorded = record_states(q, &mut env, 7_000_000, 2).unwrap();
-    let n = m.swimmers;
+    let mut env = eval_env(preset, n, encoding, half_width).unwrap();
+    let recorded = record_states(controller, &mut env, 7_000_000, 2).unwrap();
     let fx = |v: &[f32], f| {
         v.iter()
             .map(|&x| fixed_from_f32(x, f).unwrap())
@@ -137,7 +180,7 @@ fn main() {
                 r: s.4[2],
             },
         };
-        let a = q.policy.act_fixed(&view);
+        let a = act(&view);
         let _ = write!(theta, "{},", a.theta_m);
         let _ = write!(status, "{},", a.status as u8);
     }

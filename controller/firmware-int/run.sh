@@ -8,6 +8,9 @@
 #
 #   controller/firmware-int/run.sh     # checks, footprints, instruction counts
 #
+# Policies: the two per-N quantised policies, and the any-size one
+# (controller::quant::anysize) at 16 and at 25 swimmers (SWARMNAV_INT_SWIMMERS).
+#
 # Prints the table that ../INTEGER.md quotes: flash = vector table + text +
 # rodata, RAM = data + bss + measured peak stack, instructions per call from
 # qemu -icount (one instruction per virtual ns) read with SysTick.
@@ -35,9 +38,12 @@ kib() { awk -v b="$1" 'BEGIN { printf "%.1f KiB", b / 1024 }'; }
 status=0
 report=()
 for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
-    for policy in env_2_omc_n16_rpo_s1_int8 env_2_omc_n25_rpo_ego_s1_int8; do
+    for entry in env_2_omc_n16_rpo_s1_int8:16 env_2_omc_n25_rpo_ego_s1_int8:25 \
+        env_2_anysize_n4_25_ppo_s1_int8:16 env_2_anysize_n4_25_ppo_s1_int8:25; do
+        policy=${entry%%:*} n=${entry##*:}
+        export SWARMNAV_INT_SWIMMERS=$n
         bin=target/$target/release/swarmnav-firmware-int
-        echo "== $policy on the Cortex-$(core $target) ($target, qemu $(machine $target)): host-vs-firmware check"
+        echo "== $policy ($n swimmers) on the Cortex-$(core $target) ($target, qemu $(machine $target)): host-vs-firmware check"
         # The M0 board has 16 KiB of RAM: too little for sim's SwarmEnv (the world's
         # camera frames alone are ~7 KiB), so its image checks the recorded cases only
         # and the M3 image replays the reference episode.
@@ -47,7 +53,7 @@ for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
         # The check image runs sim's whole episode loop on the MCU too.
         ../scripts/check-no-panic.sh "$bin" llvm-nm-22 swarmnav_firmware_int::act || status=1
 
-        echo "== $policy on the Cortex-$(core $target): deployment footprint (integer only)"
+        echo "== $policy ($n swimmers) on the Cortex-$(core $target): deployment footprint (integer only)"
         build $target $policy footprint || { status=1; continue; }
         out=$(qemu $target "$bin" -icount shift=0,align=off) || { echo "run.sh: footprint image failed: $out" >&2; status=1; }
         echo "$out"
@@ -67,29 +73,33 @@ for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
         # exit, the measurement, startup, vectors); the rest is what a
         # deployment carries besides the arrays (integer controller and
         # encoder, tanh and CORDIC tables, compiler builtins).
-        sizes=$(llvm-nm-22 -C -S -t d "$bin" | awk '
+        # The any-size policy's mean divides by N: the u32 division routine is
+        # controller code there, harness elsewhere.
+        case $policy in *anysize*) div_is_harness=0 ;; *) div_is_harness=1 ;; esac
+        sizes=$(llvm-nm-22 -C -S -t d "$bin" | awk -v div_h="$div_is_harness" '
             NF >= 4 && $3 ~ /^[tTrR]$/ {
                 name = $4; for (i = 5; i <= NF; i++) name = name " " $i
                 size = $2 + 0
                 if (name ~ /quant::policies::.*::POLICY/) w += size
-                else if (name ~ /swarmnav_firmware_int::(harness::|footprint|__cortex_m_rt_main)|^Reset$|^main$|DefaultPreInit|HardFault|__INTERRUPTS|__EXCEPTIONS|from_utf8|div_rem|__udivsi3|__aeabi_uidiv|cortex_m_semihosting|cortex_m::peripheral|memclr|memset/) h += size
+                else if (div_h && name ~ /div_rem|__udivsi3|__aeabi_uidiv/) h += size
+                else if (name ~ /swarmnav_firmware_int::(harness::|footprint|__cortex_m_rt_main)|^Reset$|^main$|DefaultPreInit|HardFault|__INTERRUPTS|__EXCEPTIONS|from_utf8|cortex_m_semihosting|cortex_m::peripheral|memclr|memset/) h += size
                 else c += size
             }
             END { printf "%d %d %d", w, h, c }')
         read -r weights harness code <<<"$sizes"
         flash=$((vt + text + ro))
         harness=$((flash - weights - code)) # with the vector table and padding
-        n=${policy#env_2_omc_n}; n=${n%%_*}
         ms=$(awk -v i="${instr:-0}" -v f="$([ $target = thumbv6m-none-eabi ] && echo 16 || echo 25)" 'BEGIN { printf "%.1f", i / f / 1000 }')
-        echo "== $policy on the Cortex-$(core $target): the integer encoder alone"
+        echo "== $policy ($n swimmers) on the Cortex-$(core $target): the integer encoder alone"
         build $target $policy encoder || { status=1; continue; }
         out=$(qemu $target "$bin" -icount shift=0,align=off) || { echo "run.sh: encoder image failed: $out" >&2; status=1; }
         echo "$out"
         ../scripts/check-no-panic.sh "$bin" llvm-nm-22 encode_only || status=1
         enc=$(sed -n 's/.*instructions per act \([0-9]*\).*/\1/p' <<<"$out")
-        report+=("| Cortex-$(core $target) | $n | $flash ($(kib $flash)) | $weights | $code | $harness | $((data + bss)) | ${stack:-?} | ${instr:-?} (encoder ${enc:-?}) | $ms |")
+        report+=("| Cortex-$(core $target), $policy | $n | $flash ($(kib $flash)) | $weights | $code | $harness | $((data + bss)) | ${stack:-?} | ${instr:-?} (encoder ${enc:-?}) | $ms |")
 
-        {
+        # The f32 any-size policy's soft-float cost at 25 only.
+        [ "$entry" = env_2_anysize_n4_25_ppo_s1_int8:16 ] || {
             echo "== $policy's f32 source policy on the Cortex-$(core $target) (soft-float), for comparison"
             build $target $policy float || { status=1; continue; }
             out=$(qemu $target "$bin" -icount shift=0,align=off) || { echo "run.sh: float image failed: $out" >&2; status=1; }
@@ -99,7 +109,7 @@ for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
             stack=$(sed -n 's/.*peak stack of act \([0-9]*\) B.*/\1/p' <<<"$out")
             flash=$((vt + text + ro))
             ms=$(awk -v i="${instr:-0}" -v f="$([ $target = thumbv6m-none-eabi ] && echo 16 || echo 25)" 'BEGIN { printf "%.1f", i / f / 1000 }')
-            report+=("| Cortex-$(core $target), f32 policy (soft-float) | $n | $flash ($(kib $flash)) | | | | | ${stack:-?} | ${instr:-?} | $ms |")
+            report+=("| Cortex-$(core $target), f32 source of $policy (soft-float) | $n | $flash ($(kib $flash)) | | | | | ${stack:-?} | ${instr:-?} | $ms |")
         }
     done
 done

@@ -71,7 +71,7 @@ mod footprint {
     }
 
     pub fn run() -> ! {
-        const N: usize = policy::POLICY.swimmers;
+        const N: usize = policy::SWIMMERS;
         // A 5-column grid 6 um apart, target at (40, -30) um, radius 8 um.
         let mut x = [0i32; N];
         let mut y = [0i32; N];
@@ -171,9 +171,9 @@ mod footprint {
     #[cfg(feature = "encoder")]
     #[inline(never)]
     fn encode_only(view: &controller::quant::FixedView<'_>) -> controller::quant::QAction {
-        const OBS: usize = policy::POLICY.in_offset.len();
+        const OBS: usize = policy::OBS;
         let mut q = [0i32; OBS];
-        match controller::quant::encode::encode(policy::POLICY.encoding, view, &mut q) {
+        match controller::quant::encode::encode(policy::ENCODING, view, &mut q) {
             Some((_, turn)) => controller::quant::QAction {
                 theta_m: turn.wrapping_add(core::hint::black_box(&q)[0]),
                 status: controller::Status::Ok,
@@ -272,6 +272,21 @@ fn main() -> ! {
         failures += u32::from(!check("short", k, p.act_fixed(&short), 0, want));
     }
 
+    // No swimmer, and 65 swimmers (one more than any controller takes).
+    static ZEROS: [i32; 65] = [0; 65];
+    static FREE: [bool; 65] = [false; 65];
+    for (n, want) in [(0, controller::Status::NoSwimmers), (65, policy::OVERSIZE)] {
+        let z = ZEROS.get(..n).unwrap_or(&[]);
+        let v = controller::quant::FixedView {
+            x: z,
+            y: z,
+            phi: z,
+            absorbed: FREE.get(..n).unwrap_or(&[]),
+            target: view(0).target,
+        };
+        failures += u32::from(!check("size", n, p.act_fixed(&v), 0, want as u8));
+    }
+
     // The reference episode, entirely on the MCU (not on the 16 KiB-RAM M0 board:
     // `SwarmEnv` with the realistic world's camera frames does not fit there).
     #[cfg(not(feature = "no-episode"))]
@@ -281,10 +296,10 @@ fn main() -> ! {
     #[cfg(not(feature = "no-episode"))]
     let preset = Preset::from_name(meta.preset).unwrap_or(Preset::Env2Omc);
     #[cfg(not(feature = "no-episode"))]
-    let mut config = EnvConfig::preset(preset, p.swimmers);
+    let mut config = EnvConfig::preset(preset, policy::SWIMMERS);
     #[cfg(not(feature = "no-episode"))]
     {
-        config.encoding = p.encoding;
+        config.encoding = policy::ENCODING;
     }
     #[cfg(feature = "no-episode")]
     let same = {
@@ -292,35 +307,40 @@ fn main() -> ! {
         true
     };
     #[cfg(not(feature = "no-episode"))]
-    let same = match SwarmEnv::new(config) {
-        Ok(mut env) => {
-            if let Some(w) = r.target_half_width {
-                failures += u32::from(env.set_target_half_width(w).is_err());
-            }
-            let mut first = [0u32; 16];
-            match controller::rollout(p, &mut env, r.seed, &mut first) {
-                Ok(got) => {
-                    let same = got.digest == r.digest
-                        && got.steps == r.steps
-                        && got.absorbed == r.absorbed
-                        && first.iter().zip(r.first_actions).all(|(a, b)| a == b);
-                    print("reference rollout: ");
-                    print_u32(got.steps);
-                    print(" steps, ");
-                    print_u32(got.absorbed);
-                    print(" absorbed, digest ");
-                    harness::print_hex(got.digest);
-                    print(if same {
-                        " (matches host)\n"
-                    } else {
-                        " (DIFFERS from host)\n"
-                    });
-                    same
+    let same = if policy::SWIMMERS != policy::REFERENCE_SWIMMERS {
+        print("reference rollout: recorded at another swarm size\n");
+        true
+    } else {
+        match SwarmEnv::new(config) {
+            Ok(mut env) => {
+                if let Some(w) = r.target_half_width {
+                    failures += u32::from(env.set_target_half_width(w).is_err());
                 }
-                Err(_) => false,
+                let mut first = [0u32; 16];
+                match controller::rollout(p, &mut env, r.seed, &mut first) {
+                    Ok(got) => {
+                        let same = got.digest == r.digest
+                            && got.steps == r.steps
+                            && got.absorbed == r.absorbed
+                            && first.iter().zip(r.first_actions).all(|(a, b)| a == b);
+                        print("reference rollout: ");
+                        print_u32(got.steps);
+                        print(" steps, ");
+                        print_u32(got.absorbed);
+                        print(" absorbed, digest ");
+                        harness::print_hex(got.digest);
+                        print(if same {
+                            " (matches host)\n"
+                        } else {
+                            " (DIFFERS from host)\n"
+                        });
+                        same
+                    }
+                    Err(_) => false,
+                }
             }
+            Err(_) => false,
         }
-        Err(_) => false,
     };
     failures += u32::from(!same);
     print("swimmers ");

@@ -11,7 +11,8 @@
 //! 1. encodes it with the integer `ego` encoder ([`encode::encode`], the one of
 //!    the per-N `ego` policies): `u_i`, `w_i` in Q8 um, `absorbed_i` in 0/1, `r_t`
 //!    in Q8 um, and the frame bearing `b`;
-//! 2. makes each swimmer's features in Q[`FEATURE_FRAC`] = Q14 ([`features_q14`]):
+//! 2. makes each swimmer's features in Q[`FEATURE_FRAC`] = Q14 ([`features_q14`],
+//!    one swimmer at a time: no buffer of feature rows):
 //!    `u / 64` and `w / 64` in Q14 are `u` and `w` in Q8 as they are, the flag is
 //!    `2^14`, `r_t / 8` is `8 r_t` (all exact: the float features' scales are
 //!    powers of two), each saturated at `+-FEATURE_LIMIT` (64, that is 4096 um
@@ -72,27 +73,25 @@ fn feature(v: i32, shift: u32) -> i32 {
     v.max(-lim).min(lim) << shift
 }
 
-/// Step 2 of the [module docs](self): the Q14 features of every swimmer from an
-/// integer `ego` observation `ego` (`3 n + 1` values: `u, w, absorbed` per
-/// swimmer, then `r_t`), one row per swimmer into `out`; returns the number of
-/// rows written (`None` if `ego` is empty). The integer counterpart of
-/// [`crate::anysize::features`].
-pub fn features_q14(ego: &[i32], out: &mut [[i32; FEATURES]]) -> Option<usize> {
-    let (&r_t, rows) = ego.split_last()?;
-    let r = feature(r_t, RADIUS_TO_FEATURE_SHIFT);
-    let mut n = 0;
-    for (slot, row) in out.iter_mut().zip(rows.chunks_exact(3)) {
-        if let [u, w, a] = *row {
-            *slot = [
-                feature(u, POS_TO_FEATURE_SHIFT),
-                feature(w, POS_TO_FEATURE_SHIFT),
-                if a != 0 { 1 << FEATURE_FRAC } else { 0 },
-                r,
-            ];
-            n += 1;
-        }
-    }
-    Some(n)
+/// Step 2 of the [module docs](self): the Q14 features of one swimmer from its
+/// integer `ego` values (`u`, `w` in Q8 um, the absorbed flag) and the target
+/// radius `r_t` (Q8 um), each saturated at `+-FEATURE_LIMIT`. The integer
+/// counterpart of one row of [`crate::anysize::features`].
+///
+/// ```
+/// use controller::quant::anysize::features_q14;
+/// // u = -64 um, w = 32 um, absorbed, r = 8 um: features -1, 0.5, 1, 1 in Q14.
+/// assert_eq!(features_q14(-64 * 256, 32 * 256, 1, 8 * 256), [-16384, 8192, 16384, 16384]);
+/// assert_eq!(features_q14(i32::MAX, i32::MIN, 0, i32::MAX), [1 << 20, -(1 << 20), 0, 1 << 20]);
+/// ```
+#[inline]
+pub fn features_q14(u: i32, w: i32, absorbed: i32, r_t: i32) -> [i32; FEATURES] {
+    [
+        feature(u, POS_TO_FEATURE_SHIFT),
+        feature(w, POS_TO_FEATURE_SHIFT),
+        if absorbed != 0 { 1 << FEATURE_FRAC } else { 0 },
+        feature(r_t, RADIUS_TO_FEATURE_SHIFT),
+    ]
 }
 
 /// `round(sum / n)` with ties away from zero, `0` for `n = 0` (never reached:
@@ -250,7 +249,8 @@ impl QuantAnySizeRef<'_> {
     /// [`CAPACITY`] [`Status::TooManySwimmers`], `r <= 0`
     /// [`Status::InvalidTarget`], arrays that do not fit their widths
     /// [`Status::InvalidPolicy`]; each with `theta_m = 0`. Stack: the `ego`
-    /// observation of [`CAPACITY`] swimmers (772 B) and `6 * 64` `i32`s.
+    /// observation of [`CAPACITY`] swimmers (772 B) and `6 * 64` `i32`s
+    /// (1.5 KiB).
     pub fn act_fixed(&self, view: &FixedView<'_>) -> QAction {
         let n = view.x.len();
         if view.y.len() != n || view.phi.len() != n || view.absorbed.len() != n {
@@ -283,9 +283,11 @@ impl QuantAnySizeRef<'_> {
     /// frame, Q16 rad, in `(-PI_Q16, PI_Q16]`. `None` when a length disagrees.
     pub fn forward(&self, ego: &[i32]) -> Option<i32> {
         let (p, r) = (self.phi_hidden, self.head_hidden);
-        let mut rows = [[0i32; FEATURES]; CAPACITY];
-        let n = features_q14(ego, &mut rows)?;
-        let rows = rows.get(..n).filter(|r| !r.is_empty())?;
+        let (&r_t, rows) = ego.split_last()?;
+        let n = rows.len() / 3;
+        if n == 0 || n > CAPACITY || rows.len() % 3 != 0 {
+            return None;
+        }
         let mut a = [0i32; MAX_WIDTH];
         let mut e = [0i32; MAX_WIDTH];
         let mut sum = [0i32; MAX_WIDTH];
@@ -293,8 +295,12 @@ impl QuantAnySizeRef<'_> {
         let mut pooled = [-ACT_MAX; 2 * MAX_WIDTH];
         let (a, e, sum) = (a.get_mut(..p)?, e.get_mut(..p)?, sum.get_mut(..p)?);
         let pooled = pooled.get_mut(..2 * p)?;
-        for f in rows {
-            dense_tanh(self.w1, self.b1, self.rq1_mult, self.rq1_shift, f, a)?;
+        for row in rows.chunks_exact(3) {
+            let [u, w, absorbed] = *row else {
+                return None;
+            };
+            let f = features_q14(u, w, absorbed, r_t);
+            dense_tanh(self.w1, self.b1, self.rq1_mult, self.rq1_shift, &f, a)?;
             dense_tanh(self.w2, self.b2, self.rq2_mult, self.rq2_shift, a, e)?;
             let (_, max) = pooled.split_at_mut(p);
             for ((s, m), &v) in sum.iter_mut().zip(max.iter_mut()).zip(e.iter()) {
