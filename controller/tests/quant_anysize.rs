@@ -455,3 +455,19 @@ proptest! {
         prop_assert_eq!(a.theta_m, want);
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(20_000))]
+
+    /// `requant`'s 32-bit path against the plain 64-bit formula.
+    #[test]
+    fn requant_equals_the_64_bit_formula(
+        acc in prop_oneof![any::<i32>(), Just(i32::MIN), Just(i32::MAX), -70_000i32..70_000],
+        mult in prop_oneof![1i32..32_768, Just(32_767), Just(1), 32_768i32..1 << 20],
+        shift in 1u8..=62,
+    ) {
+        let v = (i64::from(acc) * i64::from(mult) + (1i64 << (shift - 1))) >> shift;
+        let want = v.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+        prop_assert_eq!(controller::quant::fixed::requant(acc, mult, shift), want);
+    }
+}

@@ -154,16 +154,35 @@ pub const fn sat_i32(v: i64) -> i32 {
 
 /// Requantisation: `round(acc * mult / 2^shift)`, saturated to `i32`; the
 /// real factor `mult / 2^shift` (the quantiser uses 15-bit multipliers,
-/// relative precision 2^-15). One 32x32->64 multiply.
+/// relative precision 2^-15).
+///
+/// For the quantiser's multipliers (`0 < mult < 2^15`) and shifts `16..=31`
+/// (all of the compiled-in policies') it works in 32 bits: with
+/// `acc = hi 2^16 + lo` (`lo` the low 16 bits, unsigned),
+/// `floor((acc mult + 2^(shift-1)) / 2^shift) =
+/// floor((hi mult + floor((lo mult + 2^(shift-1)) / 2^16)) / 2^(shift-16))`,
+/// exactly (nested floor divisions by powers of two), with `|hi mult| <= 2^30`
+/// and `lo mult + 2^(shift-1) < 2^32`. Two 32-bit multiplies instead of a
+/// 32x32->64 multiply and two 64-bit shifts, which are library calls on a
+/// Cortex-M0. Other arguments take the 64-bit path; both give the same
+/// result (tested over the whole range).
 ///
 /// ```
 /// use controller::quant::fixed::requant;
 /// assert_eq!(requant(1000, 1 << 14, 15), 500); // * 0.5
 /// assert_eq!(requant(-3, 1 << 14, 15), -1);    // -1.5 rounds up to -1
+/// assert_eq!(requant(-3 << 16, 1 << 14, 17), -24576); // the 32-bit path
+/// assert_eq!(requant(i32::MIN, 32767, 16), -1073709056);
 /// ```
 #[inline]
 pub const fn requant(acc: i32, mult: i32, shift: u8) -> i32 {
-    sat_i32(round_shift(acc as i64 * mult as i64, shift))
+    if mult > 0 && mult < 1 << 15 && shift >= 16 && shift <= 31 {
+        let hi = (acc >> 16) * mult;
+        let lo = (acc as u32 & 0xffff) * mult as u32 + (1u32 << (shift - 1));
+        (hi + (lo >> 16) as i32) >> (shift - 16)
+    } else {
+        sat_i32(round_shift(acc as i64 * mult as i64, shift))
+    }
 }
 
 /// `atan(2^-i)` in Q30 for `i = 0..30`: the CORDIC micro-rotation angles.
