@@ -9,7 +9,7 @@
 #   controller/firmware-int/run.sh     # checks, footprints, instruction counts
 #
 # Policies: the two per-N quantised policies, and the any-size one
-# (controller::quant::anysize) at 16 and at 25 swimmers (SWARMNAV_INT_SWIMMERS).
+# (controller::quant::anysize) at 16, 25 and 64 swimmers (SWARMNAV_INT_SWIMMERS).
 #
 # Prints the table that ../INTEGER.md quotes: flash = vector table + text +
 # rodata, RAM = data + bss + measured peak stack, instructions per call from
@@ -39,7 +39,8 @@ status=0
 report=()
 for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
     for entry in env_2_omc_n16_rpo_s1_int8:16 env_2_omc_n25_rpo_ego_s1_int8:25 \
-        env_2_anysize_n4_25_ppo_s1_int8:16 env_2_anysize_n4_25_ppo_s1_int8:25; do
+        env_2_anysize_n4_25_ppo_s1_int8:16 env_2_anysize_n4_25_ppo_s1_int8:25 \
+        env_2_anysize_n4_25_ppo_s1_int8:64; do
         policy=${entry%%:*} n=${entry##*:}
         export SWARMNAV_INT_SWIMMERS=$n
         bin=target/$target/release/swarmnav-firmware-int
@@ -99,7 +100,7 @@ for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
         report+=("| Cortex-$(core $target), $policy | $n | $flash ($(kib $flash)) | $weights | $code | $harness | $((data + bss)) | ${stack:-?} | ${instr:-?} (encoder ${enc:-?}) | $ms |")
 
         # The f32 any-size policy's soft-float cost at 25 only.
-        [ "$entry" = env_2_anysize_n4_25_ppo_s1_int8:16 ] || {
+        if [[ "$entry" != env_2_anysize_n4_25_ppo_s1_int8:* || $n = 25 ]]; then
             echo "== $policy's f32 source policy on the Cortex-$(core $target) (soft-float), for comparison"
             build $target $policy float || { status=1; continue; }
             out=$(qemu $target "$bin" -icount shift=0,align=off) || { echo "run.sh: float image failed: $out" >&2; status=1; }
@@ -110,7 +111,7 @@ for target in thumbv6m-none-eabi thumbv7m-none-eabi; do
             flash=$((vt + text + ro))
             ms=$(awk -v i="${instr:-0}" -v f="$([ $target = thumbv6m-none-eabi ] && echo 16 || echo 25)" 'BEGIN { printf "%.1f", i / f / 1000 }')
             report+=("| Cortex-$(core $target), f32 source of $policy (soft-float) | $n | $flash ($(kib $flash)) | | | | | ${stack:-?} | ${instr:-?} | $ms |")
-        }
+        fi
     done
 done
 
