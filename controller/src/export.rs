@@ -79,6 +79,22 @@ pub fn check_name(name: &str) -> Result<(), ExportError> {
     }
 }
 
+/// An `f32` as a Rust expression: Debug's shortest form that parses back to the
+/// same bits, and the constants for NaN and the infinities, which Debug spells
+/// `NaN` and `inf` (not Rust). A distilled run has no training return: NaN.
+struct F32Literal(f32);
+
+impl core::fmt::Display for F32Literal {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self.0 {
+            v if v.is_nan() => f.write_str("f32::NAN"),
+            f32::INFINITY => f.write_str("f32::INFINITY"),
+            f32::NEG_INFINITY => f.write_str("f32::NEG_INFINITY"),
+            v => write!(f, "{v:?}"),
+        }
+    }
+}
+
 fn floats<W: Weight>(out: &mut String, values: &[W], indent: &str) {
     out.push('[');
     for (i, v) in values.iter().enumerate() {
@@ -247,9 +263,9 @@ fn meta_source(meta: &PolicyMeta<'_>) -> String {
              name: {name:?},\n    preset: {preset:?},\n    swimmers: {n},\n    \
              encoding: controller::sim::obs::Encoding::{enc},\n    hidden: {h},\n    \
              algorithm: controller::Algorithm::{alg},\n    seed: {seed},\n    \
-             total_steps: {steps},\n    train_return: {ret:?},\n    \
+             total_steps: {steps},\n    train_return: {ret},\n    \
              eval: controller::EvalSummary {{\n        episodes: {ee},\n        \
-             first_seed: {efs},\n        mean_absorbed: {ema:?},\n        success_rate: {esr:?},\n    }},\n    \
+             first_seed: {efs},\n        mean_absorbed: {ema},\n        success_rate: {esr},\n    }},\n    \
              reference: controller::ReferenceRollout {{\n        seed: {rs},\n        \
              target_half_width: {half_width},\n        world: {world},\n        steps: {rst},\n        absorbed: {ra},\n        \
              digest: 0x{rd:016x},\n        first_actions: {first},\n    }},\n}};\n",
@@ -264,11 +280,11 @@ fn meta_source(meta: &PolicyMeta<'_>) -> String {
         },
         seed = meta.seed,
         steps = meta.total_steps,
-        ret = meta.train_return,
+        ret = F32Literal(meta.train_return),
         ee = e.episodes,
         efs = e.first_seed,
-        ema = e.mean_absorbed,
-        esr = e.success_rate,
+        ema = F32Literal(e.mean_absorbed),
+        esr = F32Literal(e.success_rate),
         rs = r.seed,
         world = world_literal(&r.world, "        "),
         rst = r.steps,
@@ -523,4 +539,25 @@ pub fn export_to_dir<W: Weight>(
     write_atomically(&path, &source)?;
     write_atomically(&mod_path, &new_mod)?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::F32Literal;
+    use std::format;
+
+    fn lit(v: f32) -> std::string::String {
+        format!("{}", F32Literal(v))
+    }
+
+    #[test]
+    fn f32_literals_are_rust_and_keep_the_bits() {
+        assert_eq!(lit(f32::NAN), "f32::NAN");
+        assert_eq!(lit(f32::INFINITY), "f32::INFINITY");
+        assert_eq!(lit(f32::NEG_INFINITY), "f32::NEG_INFINITY");
+        for v in [0.0f32, -0.0, 1.0, 0.1, -3.5e-9, f32::MAX, f32::MIN_POSITIVE] {
+            let text = lit(v);
+            assert_eq!(text.parse::<f32>().unwrap().to_bits(), v.to_bits(), "{text}");
+        }
+    }
 }
