@@ -12,7 +12,8 @@
 # CELL is PRESET:SWIMMERS:SEED. Runs go to OUT/<preset>-n<N>-<algo>-s<seed>-distilled/
 # (the distilled run, iteration 0) and OUT/<preset>-n<N>-<algo>-s<seed>-tuned/ (the
 # fine-tuned one); a finished run is not made again. Environment: WARMUP (critic-only
-# iterations of the fine-tuning, default 10), TUNE (0: distil only, default 1).
+# iterations of the fine-tuning, default 10), TUNE (0: distil only, default 1),
+# ENCODING (the actor's observation, default ego; ego-sorted: the rows in canonical order).
 set -euo pipefail
 if [ $# -lt 2 ]; then
     echo "usage: $0 OUT PRESET:SWIMMERS:SEED... [-- OPTIONS...]" >&2
@@ -28,6 +29,7 @@ done
 [ "${1:-}" = "--" ] && shift
 warmup="${WARMUP:-10}"
 tune="${TUNE:-1}"
+encoding="${ENCODING:-ego}"
 cargo build --release -q -p trainer
 trainer=(target/release/trainer)
 report() {
@@ -50,7 +52,7 @@ for c in "${cells[@]}"; do
         src="$out/env-2-n$n-ppo-s$seed-distilled"
         [ "$preset" = env-2-omc ] && [ -f "$src/labels.bin" ] && from=(--labels-from "$src")
         "${trainer[@]}" distill --preset "$preset" --swimmers "$n" --algo "$algo" --seed "$seed" \
-            --encoding ego "$@" "${from[@]}" --out "$base-distilled" --force
+            --encoding "$encoding" "$@" "${from[@]}" --out "$base-distilled" --force
     fi
     [ -f "$base-distilled/eval.json" ] || "${trainer[@]}" eval --run "$base-distilled" --seed 1 >/dev/null
     if [ "$tune" = 1 ]; then
