@@ -48,6 +48,16 @@ pub enum TargetSampling {
     /// Distance and direction each uniform: `d ~ U(0, w)`, then direction
     /// `~ U(-pi, pi)`; near targets are more likely than on the disc.
     Distance,
+    /// On a map only (the map curriculum): a centre at most `w` um from the
+    /// start along the vessel ([`crate::maps::PathLengths`]), and the map's own
+    /// target region, drawn as without this rule, once `w` covers it. An error
+    /// in open space ([`EnvConfig::validate`]).
+    Path,
+    /// On a map only (the reverse curriculum): the target from the map's own
+    /// region, and the swarm's start centre at most `w` um before that region
+    /// along the vessel; the map's own start box once `w` covers the path from
+    /// it ([`crate::maps::PathLengths::near`]). An error in open space.
+    Reverse,
 }
 
 impl TargetSampling {
@@ -64,13 +74,16 @@ impl TargetSampling {
             TargetSampling::Square => "square",
             TargetSampling::Disc => "disc",
             TargetSampling::Distance => "distance",
+            TargetSampling::Path => "path",
+            TargetSampling::Reverse => "reverse",
         }
     }
 
-    /// A centre drawn by this rule with bound `w`.
+    /// A centre drawn by this rule with bound `w` in open space (where
+    /// [`EnvConfig::validate`] refuses `Path`, drawn here as `Square`).
     fn centre(self, rng: &mut EpisodeRng, w: f32) -> (f32, f32) {
         match self {
-            TargetSampling::Square => {
+            TargetSampling::Square | TargetSampling::Path | TargetSampling::Reverse => {
                 let x = rng::uniform(rng, -w, w);
                 (x, rng::uniform(rng, -w, w))
             }
@@ -497,6 +510,17 @@ impl EnvConfig {
         }
         self.world.validate_with(&self.params)?;
         self.target.validate()?;
+        let on_path = matches!(
+            self.target_sampling,
+            TargetSampling::Path | TargetSampling::Reverse
+        );
+        if on_path && self.map.is_none() {
+            return Err(SimError::BadParameter {
+                name: "target_sampling",
+                value: f32::NAN,
+                why: "`path` and `reverse` (the map curricula) need a map; open space has no vessel to follow",
+            });
+        }
         if let Some(map) = &self.map {
             map.validate()?;
             // The reset grid at the start box's centre must fit.
@@ -614,7 +638,12 @@ impl SwarmEnv {
             angle::wrap(rng::uniform(&mut rng, -PI, PI))
         })?;
         if let (Some(map), Some(reach)) = (&cfg.map, &self.reach) {
-            crate::maps::place_start(map, reach, &mut rng, &mut state)?;
+            match (cfg.target_sampling, cfg.target) {
+                (TargetSampling::Reverse, TargetRule::Random { half_width, .. }) => {
+                    crate::maps::place_start_along(map, reach, half_width, &mut rng, &mut state)?
+                }
+                _ => crate::maps::place_start(map, reach, &mut rng, &mut state)?,
+            }
         }
         state.target = match cfg.target {
             TargetRule::Fixed(t) => {
@@ -633,7 +662,12 @@ impl SwarmEnv {
                 r_min,
                 r_max,
             } => match (&cfg.map, &self.reach) {
-                (Some(map), Some(reach)) => crate::maps::draw_target(map, reach, &mut rng, &state)?,
+                (Some(map), Some(reach)) => match cfg.target_sampling {
+                    TargetSampling::Path => {
+                        crate::maps::draw_target_along(map, reach, half_width, &mut rng, &state)?
+                    }
+                    _ => crate::maps::draw_target(map, reach, &mut rng, &state)?,
+                },
                 _ => draw_target(
                     &mut rng,
                     &state,

@@ -722,6 +722,62 @@ pub(crate) fn place_start(
     state: &mut State,
 ) -> Result<(), MapError> {
     let [x0, y0, x1, y1] = map.start;
+    place_start_with(map, reach, rng, state, |rng| {
+        let cx = rng::uniform(rng, x0, x1);
+        (cx, rng::uniform(rng, y0, y1))
+    })
+}
+
+/// The reverse curriculum's start ([`crate::TargetSampling::Reverse`]): the
+/// reset grid's centre at most `limit` um before the target region along the
+/// vessel, i.e. in a reachable cell whose path length from the start
+/// ([`PathLengths`]) lies in `[near - limit, near)`, `near` the path to the
+/// nearest part of the target box ([`PathLengths::near`]); the map's own start
+/// ([`place_start`], the same bits) once `limit` reaches `near`. Each draw takes
+/// one uniform for the cell (row-major order, each equally likely) and two for a
+/// point in it (x, then y), and is drawn again as [`place_start`]'s.
+pub(crate) fn place_start_along(
+    map: &Map,
+    reach: &Reach,
+    limit: f32,
+    rng: &mut EpisodeRng,
+    state: &mut State,
+) -> Result<(), MapError> {
+    let paths = PathLengths::new(map)?;
+    let near = paths.near();
+    if !(limit < near) {
+        return place_start(map, reach, rng, state);
+    }
+    let lo = near - limit;
+    let cells = || {
+        paths.cells_within(near).filter(|&(cx, cy)| {
+            paths
+                .of(cy * GRID + cx)
+                .is_some_and(|d| d >= lo && d < near)
+        })
+    };
+    let count = cells().count();
+    if count == 0 {
+        return Err(MapError::StartUnplaceable(0));
+    }
+    let (w, h) = paths.grid.cell_size();
+    place_start_with(map, reach, rng, state, |rng| {
+        let pick = (rng::uniform(rng, 0.0, count as f32) as usize).min(count - 1);
+        let (cx, cy) = cells().nth(pick).unwrap_or((0, 0));
+        let (mx, my) = paths.grid.centre(cx, cy);
+        let x = rng::uniform(rng, mx - 0.5 * w, mx + 0.5 * w);
+        (x, rng::uniform(rng, my - 0.5 * h, my + 0.5 * h))
+    })
+}
+
+/// [`place_start`] with the centre drawn by `centre`.
+fn place_start_with(
+    map: &Map,
+    reach: &Reach,
+    rng: &mut EpisodeRng,
+    state: &mut State,
+    mut centre: impl FnMut(&mut EpisodeRng) -> (f32, f32),
+) -> Result<(), MapError> {
     let n = state.len();
     let mut x = [0.0f32; MAX_SWIMMERS];
     let mut y = [0.0f32; MAX_SWIMMERS];
@@ -730,8 +786,7 @@ pub(crate) fn place_start(
         y.get_mut(..n).unwrap_or(&mut []),
     );
     for _ in 0..MAX_START_DRAWS {
-        let cx = rng::uniform(rng, x0, x1);
-        let cy = rng::uniform(rng, y0, y1);
+        let (cx, cy) = centre(rng);
         if !reach.contains(cx, cy) {
             continue;
         }
@@ -769,12 +824,63 @@ pub(crate) fn draw_target(
         let y = rng::uniform(rng, b0, b1);
         let r = rng::uniform(rng, lo, hi);
         let t = Target { x, y, r };
-        let holds_swimmer = state
-            .x()
-            .iter()
-            .zip(state.y())
-            .any(|(&sx, &sy)| t.contains(sx, sy));
-        if map.blocked_by(x, y, CLEARANCE).is_none() && reach.contains(x, y) && !holds_swimmer {
+        if target_fits(map, reach, &t, state) {
+            return Ok(t);
+        }
+    }
+    Err(MapError::TargetUnplaceable(MAX_TARGET_DRAWS))
+}
+
+/// True when the centre of `t` is clear of every obstacle by [`CLEARANCE`],
+/// reachable from the start, and the disc holds no swimmer of `state`.
+fn target_fits(map: &Map, reach: &Reach, t: &Target, state: &State) -> bool {
+    let holds_swimmer = state
+        .x()
+        .iter()
+        .zip(state.y())
+        .any(|(&sx, &sy)| t.contains(sx, sy));
+    map.blocked_by(t.x, t.y, CLEARANCE).is_none() && reach.contains(t.x, t.y) && !holds_swimmer
+}
+
+/// The map curriculum's target ([`crate::TargetSampling::Path`]): a centre at
+/// most `limit` um from the start along the vessel ([`PathLengths`]), or the
+/// map's own draw ([`draw_target`], the same bits) once `limit` reaches the
+/// farthest reachable cell of the target box ([`PathLengths::full`]).
+///
+/// Below that, each draw takes one uniform to pick a cell among those within
+/// `limit` (row-major order, every cell equally likely: a uniform draw over
+/// their area), two for a point in it (x, then y) and one for the radius from
+/// the map's range, and is drawn again until [`target_fits`] holds and the
+/// point's own cell is within `limit`.
+pub(crate) fn draw_target_along(
+    map: &Map,
+    reach: &Reach,
+    limit: f32,
+    rng: &mut EpisodeRng,
+    state: &State,
+) -> Result<Target, MapError> {
+    let paths = PathLengths::new(map)?;
+    if !(limit < paths.full()) {
+        return draw_target(map, reach, rng, state);
+    }
+    let count = paths.cells_within(limit).count();
+    if count == 0 {
+        return Err(MapError::TargetUnplaceable(0));
+    }
+    let (w, h) = paths.grid.cell_size();
+    let [lo, hi] = map.targets.r;
+    for _ in 0..MAX_TARGET_DRAWS {
+        let pick = (rng::uniform(rng, 0.0, count as f32) as usize).min(count - 1);
+        let Some((cx, cy)) = paths.cells_within(limit).nth(pick) else {
+            break;
+        };
+        let (mx, my) = paths.grid.centre(cx, cy);
+        let x = rng::uniform(rng, mx - 0.5 * w, mx + 0.5 * w);
+        let y = rng::uniform(rng, my - 0.5 * h, my + 0.5 * h);
+        let r = rng::uniform(rng, lo, hi);
+        let t = Target { x, y, r };
+        let within = paths.at(x, y).is_some_and(|d| d <= limit);
+        if within && target_fits(map, reach, &t, state) {
             return Ok(t);
         }
     }
@@ -926,6 +1032,102 @@ impl Grid {
     }
 }
 
+/// Path lengths along the vessel: the breadth-first [`Grid::distances`] from
+/// the cell of the map's start centre (or the nearest free cell within 2, as
+/// [`Reach`]), each cell step counted as the mean side of a cell, so a length
+/// is in um (4-connected: a diagonal run counts both legs). What the map
+/// curriculum ([`crate::TargetSampling::Path`]) bounds. 8.5 KiB.
+///
+/// ```
+/// use sim::maps::{Map, PathLengths};
+/// let p = PathLengths::new(&Map::MAZE).unwrap();
+/// // Along four lanes of a 200 um box: far longer than the 160 um straight line.
+/// assert!(p.full() > 600.0 && p.full() < 900.0);
+/// let (x, y) = Map::MAZE.start_centre();
+/// assert_eq!(p.at(x, y), Some(0.0));
+/// assert_eq!(p.at(100.0, 50.0), None); // on the first wall
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct PathLengths {
+    grid: Grid,
+    dist: [u16; CELLS],
+    /// The map's target box.
+    target_area: [f32; 4],
+}
+
+impl PathLengths {
+    /// The path lengths of `map` (whose geometry must be valid); an error when
+    /// no free cell lies near the start centre.
+    pub fn new(map: &Map) -> Result<PathLengths, MapError> {
+        let grid = Grid::new(map);
+        let (cx, cy) = map.start_centre();
+        let from = grid
+            .cell_of(cx, cy)
+            .and_then(|(x, y)| grid.nearest_free(x, y, 2))
+            .ok_or(MapError::StartBlocked {
+                obstacle: map.obstacles.len(),
+            })?;
+        let mut dist = [0u16; CELLS];
+        grid.distances(from, &mut dist);
+        Ok(PathLengths {
+            grid,
+            dist,
+            target_area: map.targets.area,
+        })
+    }
+
+    /// The length (um) of one cell step.
+    fn step(&self) -> f32 {
+        let (w, h) = self.grid.cell_size();
+        0.5 * (w + h)
+    }
+
+    /// The path length (um) to the cell of `(x, y)`; `None` outside the bounds
+    /// or for a blocked or unreachable cell.
+    pub fn at(&self, x: f32, y: f32) -> Option<f32> {
+        let (cx, cy) = self.grid.cell_of(x, y)?;
+        self.of(cy * GRID + cx)
+    }
+
+    fn of(&self, k: usize) -> Option<f32> {
+        match self.dist.get(k) {
+            Some(&d) if d != u16::MAX => Some(f32::from(d) * self.step()),
+            _ => None,
+        }
+    }
+
+    /// The reachable cells `(cx, cy)` at most `limit` um along the vessel, in
+    /// row-major order.
+    pub fn cells_within(&self, limit: f32) -> impl Iterator<Item = (usize, usize)> + '_ {
+        (0..CELLS)
+            .filter(move |&k| self.of(k).is_some_and(|d| d <= limit))
+            .map(|k| (k % GRID, k / GRID))
+    }
+
+    /// The longest path (um) to a reachable cell whose centre lies in the map's
+    /// target box: where the curriculum's limit covers the whole target region.
+    /// 0 when no such cell exists (a map that validates has one).
+    pub fn full(&self) -> f32 {
+        self.in_target_box().fold(0.0, f32::max)
+    }
+
+    /// The shortest path (um) to a reachable cell whose centre lies in the map's
+    /// target box: where the reverse curriculum's limit reaches the map's start.
+    /// Infinite when no such cell exists (a map that validates has one).
+    pub fn near(&self) -> f32 {
+        self.in_target_box().fold(f32::INFINITY, f32::min)
+    }
+
+    fn in_target_box(&self) -> impl Iterator<Item = f32> + '_ {
+        let [a0, b0, a1, b1] = self.target_area;
+        (0..CELLS).filter_map(move |k| {
+            let (x, y) = self.grid.centre(k % GRID, k / GRID);
+            let inside = x >= a0 && x <= a1 && y >= b0 && y <= b1;
+            self.of(k).filter(|_| inside)
+        })
+    }
+}
+
 /// The cells reachable from a map's start centre: what a reset may draw from.
 /// 528 bytes.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -940,16 +1142,7 @@ impl Reach {
     /// Flood fill of `map`'s grid from the start centre's cell (or the nearest
     /// free cell within 2).
     pub fn new(map: &Map) -> Result<Reach, MapError> {
-        let grid = Grid::new(map);
-        let (cx, cy) = map.start_centre();
-        let from = grid
-            .cell_of(cx, cy)
-            .and_then(|(x, y)| grid.nearest_free(x, y, 2))
-            .ok_or(MapError::StartBlocked {
-                obstacle: map.obstacles.len(),
-            })?;
-        let mut dist = [0u16; CELLS];
-        grid.distances(from, &mut dist);
+        let PathLengths { dist, .. } = PathLengths::new(map)?;
         let mut reach = Reach {
             bounds: map.bounds,
             rows: [[0; 32]; 2],
@@ -1012,6 +1205,191 @@ mod tests {
             assert!(reach.contains(0.5 * (a0 + a1), 0.5 * (b0 + b1)), "{name}");
         }
         assert_eq!(Map::POSTS.obstacles.len(), 20);
+    }
+
+    /// A maze environment drawing its targets along the vessel within `limit` um.
+    fn maze_along(limit: f32, swimmers: usize) -> crate::SwarmEnv {
+        let mut cfg = crate::EnvConfig::preset(crate::Preset::Env4Maze, swimmers);
+        cfg.target_sampling = crate::TargetSampling::Path;
+        let mut env = crate::SwarmEnv::new(cfg).unwrap();
+        env.set_target_half_width(limit).unwrap();
+        env
+    }
+
+    #[test]
+    fn maze_path_lengths_follow_the_lanes() {
+        let p = PathLengths::new(&Map::MAZE).unwrap();
+        let step = 200.0 / GRID as f32;
+        let near = |a: f32, b: f32| (a - b).abs() <= 2.0 * step;
+        // Hand figures, 4-connected, from the start cell (centre 23.4, 26.6):
+        // along the first lane to its open end, x in (150, 200).
+        assert!(near(p.at(101.6, 26.6).unwrap(), 101.6 - 23.4));
+        // Up through the gap at the right end into the second lane, then back
+        // along it: a point just above the first wall at x = 23.4 is about
+        // (175 - 23.4) + (75 - 26.6) + (175 - 23.4) um away (through the
+        // centre of the gap, the 4-connected shortest path hugs the wall ends,
+        // so it is shorter: bounded, not equal).
+        let back = p.at(23.4, 60.9).unwrap();
+        assert!(
+            back > 2.0 * (150.0 - 23.4) && back < 2.0 * (200.0 - 23.4) + 60.0,
+            "{back}"
+        );
+        // Straight across the first wall is far, not 34 um.
+        assert!(back > 8.0 * (60.9 - 26.6));
+        // The target box lies past all four lanes: over 4 lane lengths of 125 um.
+        assert!(p.full() > 4.0 * 125.0, "{}", p.full());
+        assert!(p.at(100.0, 50.0).is_none() && p.at(-1.0, 10.0).is_none());
+        // Every cell within a limit is reachable and within it.
+        let reach = Reach::new(&Map::MAZE).unwrap();
+        for (cx, cy) in p.cells_within(120.0) {
+            let (x, y) = p.grid.centre(cx, cy);
+            assert!(reach.contains(x, y) && p.at(x, y).unwrap() <= 120.0);
+            assert!(y < 50.0, "within 120 um of the start means the first lane");
+        }
+    }
+
+    #[test]
+    fn path_targets_respect_the_limit_and_are_reachable() {
+        let reach = Reach::new(&Map::MAZE).unwrap();
+        let p = PathLengths::new(&Map::MAZE).unwrap();
+        for (limit, swimmers) in [(40.0, 16), (60.0, 25), (150.0, 16), (400.0, 16), (600.0, 4)] {
+            let mut env = maze_along(limit, swimmers);
+            let (mut far, mut lane) = (0.0f32, [false; 4]);
+            for seed in 0..200 {
+                env.reset(Some(seed)).unwrap();
+                let s = env.state();
+                let t = s.target;
+                let d = p.at(t.x, t.y).expect("a reachable cell");
+                assert!(d <= limit, "limit {limit}, seed {seed}: {d}");
+                assert!(reach.contains(t.x, t.y));
+                assert!(Map::MAZE.blocked_by(t.x, t.y, CLEARANCE).is_none());
+                assert!((5.0..=12.0).contains(&t.r));
+                assert!(!s.x().iter().zip(s.y()).any(|(&x, &y)| t.contains(x, y)));
+                far = far.max(d);
+                lane[((t.y / 50.0) as usize).min(3)] = true;
+            }
+            // The draw spreads over the allowed path, not only near the start.
+            assert!(far > 0.7 * limit, "limit {limit}: farthest {far}");
+            if limit >= 400.0 {
+                assert!(lane[0] && lane[1] && lane[2], "limit {limit}: {lane:?}");
+            } else {
+                assert_eq!(lane, [true, false, false, false], "limit {limit}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_path_limit_past_the_target_region_is_the_maps_own_draw() {
+        let full = PathLengths::new(&Map::MAZE).unwrap().full();
+        let mut plain =
+            crate::SwarmEnv::new(crate::EnvConfig::preset(crate::Preset::Env4Maze, 16)).unwrap();
+        for limit in [full, full + 1.0, 1e6] {
+            let mut along = maze_along(limit, 16);
+            for seed in 0..50 {
+                assert_eq!(
+                    along.reset(Some(seed)).unwrap(),
+                    plain.reset(Some(seed)).unwrap()
+                );
+                assert_eq!(along.state(), plain.state(), "limit {limit}, seed {seed}");
+            }
+        }
+        // Just short of it, the draws differ.
+        let mut along = maze_along(full - 10.0, 16);
+        let differ = (0..50).any(|seed| {
+            along.reset(Some(seed)).unwrap();
+            plain.reset(Some(seed)).unwrap();
+            along.state().target != plain.state().target
+        });
+        assert!(differ);
+    }
+
+    #[test]
+    fn reverse_starts_lie_before_the_target_region_and_end_at_the_maps_start() {
+        let p = PathLengths::new(&Map::MAZE).unwrap();
+        let near = p.near();
+        // The target box (x 10-40, y 160-190) opens on the top lane's left end:
+        // its nearest cell is a lane and a half past the start's lane.
+        assert!(near > 500.0 && near < p.full(), "{near} {}", p.full());
+        let reach = Reach::new(&Map::MAZE).unwrap();
+        for (limit, swimmers) in [(50.0, 16), (50.0, 25), (200.0, 16), (450.0, 16)] {
+            let mut cfg = crate::EnvConfig::preset(crate::Preset::Env4Maze, swimmers);
+            cfg.target_sampling = crate::TargetSampling::Reverse;
+            let mut env = crate::SwarmEnv::new(cfg).unwrap();
+            env.set_target_half_width(limit).unwrap();
+            let mut top = 0;
+            for seed in 0..100 {
+                env.reset(Some(seed)).unwrap();
+                let s = env.state();
+                let n = s.len() as f32;
+                let (mx, my) = (s.x().iter().sum::<f32>() / n, s.y().iter().sum::<f32>() / n);
+                assert!(reach.contains(mx, my));
+                let d = p.at(mx, my).expect("a reachable start");
+                // The grid's mean is its drawn centre up to a cell's rounding.
+                let slack = 2.0 * 200.0 / GRID as f32;
+                assert!(
+                    d >= near - limit - slack && d < near + slack,
+                    "{limit}: {d}"
+                );
+                for (&x, &y) in s.x().iter().zip(s.y()) {
+                    assert!(Map::MAZE.blocked_by(x, y, CLEARANCE).is_none());
+                    assert!(Map::MAZE.line_of_sight(mx, my, x, y));
+                }
+                let t = s.target;
+                let [a0, b0, a1, b1] = Map::MAZE.targets.area;
+                assert!(t.x >= a0 && t.x <= a1 && t.y >= b0 && t.y <= b1);
+                top += usize::from(my > 150.0);
+            }
+            if limit <= 50.0 {
+                assert_eq!(top, 100, "{limit}: within 50 um, the top lane");
+            } else {
+                assert!(top < 100, "{limit}: {top}");
+            }
+        }
+        // Past `near`, the map's own start and target, bit for bit.
+        let mut plain =
+            crate::SwarmEnv::new(crate::EnvConfig::preset(crate::Preset::Env4Maze, 16)).unwrap();
+        let mut cfg = crate::EnvConfig::preset(crate::Preset::Env4Maze, 16);
+        cfg.target_sampling = crate::TargetSampling::Reverse;
+        let mut env = crate::SwarmEnv::new(cfg).unwrap();
+        env.set_target_half_width(near).unwrap();
+        for seed in 0..50 {
+            assert_eq!(
+                env.reset(Some(seed)).unwrap(),
+                plain.reset(Some(seed)).unwrap()
+            );
+            assert_eq!(env.state(), plain.state());
+        }
+    }
+
+    #[test]
+    fn path_sampling_is_off_by_default_and_needs_a_map() {
+        for p in crate::Preset::ALL {
+            let cfg = crate::EnvConfig::preset(p, 16);
+            assert_eq!(cfg.target_sampling, crate::TargetSampling::Square, "{p:?}");
+        }
+        for sampling in [crate::TargetSampling::Path, crate::TargetSampling::Reverse] {
+            let mut open = crate::EnvConfig::preset(crate::Preset::Env2, 16);
+            open.target_sampling = sampling;
+            assert!(matches!(
+                open.validate(),
+                Err(SimError::BadParameter {
+                    name: "target_sampling",
+                    ..
+                })
+            ));
+            assert!(crate::SwarmEnv::new(open).is_err());
+        }
+        // Deterministic: the same seed draws the same target bits.
+        let (mut a, mut b) = (maze_along(200.0, 16), maze_along(200.0, 16));
+        for seed in 0..20 {
+            a.reset(Some(seed)).unwrap();
+            b.reset(Some(seed)).unwrap();
+            let (ta, tb) = (a.state().target, b.state().target);
+            assert_eq!(
+                [ta.x, ta.y, ta.r].map(f32::to_bits),
+                [tb.x, tb.y, tb.r].map(f32::to_bits)
+            );
+        }
     }
 
     #[test]

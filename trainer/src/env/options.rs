@@ -334,7 +334,37 @@ pub struct TargetOptions {
     #[arg(long, value_enum)]
     #[serde(default)]
     pub target_sampling: Option<TargetSamplingName>,
+    /// Map curriculum (env-4-* maps; ours): a path length along the vessel that grows
+    /// with finished episodes as env-2-omc's half-width, d(e) = d_f - (d_f - d_s)
+    /// exp(-e / t_d), until the map's own start and targets, drawn as without the
+    /// curriculum (evaluation runs there) [default: off; --d-s 50 um, --d-f 1.25 times
+    /// the path it must cover, --t-d as env-2-omc's].
+    #[arg(long, value_enum, value_name = "KIND")]
+    #[serde(default)]
+    pub map_curriculum: Option<MapCurriculumName>,
 }
+
+/// The kind of `--map-curriculum`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[value(rename_all = "kebab-case")]
+#[serde(rename_all = "kebab-case")]
+pub enum MapCurriculumName {
+    /// Targets at most d(e) from the start along the vessel (`sim::TargetSampling::Path`),
+    /// up to the farthest part of the target region.
+    Target,
+    /// Targets in the map's region, the swarm starting at most d(e) before it along the
+    /// vessel (`sim::TargetSampling::Reverse`), back to the map's start.
+    Reverse,
+}
+
+/// `--map-curriculum`'s starting path length d_s (um): one lane of the maze.
+pub const MAP_CURRICULUM_D_S: f32 = 50.0;
+
+/// `--map-curriculum`'s final path length d_f as a multiple of the path it must cover (to
+/// the farthest part of the target region for `target`, from the start to its nearest part
+/// for `reverse`): `d(e)` covers it after `t_d ln((d_f - d_s) / (d_f - full))` episodes,
+/// about 1.6 t_d on the maze.
+pub const MAP_CURRICULUM_D_F: f32 = 1.25;
 
 /// How a random target's centre is drawn ([`sim::TargetSampling`]) on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
@@ -721,6 +751,37 @@ pub fn env_config(
             }
         }
     }
+    let full_path = match (t.map_curriculum, &env.map) {
+        (None, _) => None,
+        (Some(_), None) => {
+            return Err(invalid(
+                "--map-curriculum",
+                format!(
+                    "applies to the env-4-* maps; {} is open space",
+                    preset.name()
+                ),
+            ))
+        }
+        (Some(kind), Some(map)) => {
+            let paths = sim::maps::PathLengths::new(map).map_err(|e| OptionError::Env(e.into()))?;
+            let full = match kind {
+                MapCurriculumName::Target => paths.full(),
+                MapCurriculumName::Reverse => paths.near(),
+            };
+            env.target_sampling = match kind {
+                MapCurriculumName::Target => TargetSampling::Path,
+                MapCurriculumName::Reverse => TargetSampling::Reverse,
+            };
+            curriculum = Some(Curriculum {
+                d_s: MAP_CURRICULUM_D_S,
+                d_f: MAP_CURRICULUM_D_F * full,
+                t_d: Preset::Env2Omc
+                    .curriculum_for(swimmers)
+                    .map_or(Curriculum::default().t_d, |c| c.t_d),
+            });
+            Some(full)
+        }
+    };
     match &mut curriculum {
         Some(c) => {
             *c = Curriculum {
@@ -729,6 +790,17 @@ pub fn env_config(
                 t_d: t.t_d.unwrap_or(c.t_d),
             };
             c.validate().map_err(OptionError::Curriculum)?;
+            if let Some(full) = full_path {
+                if c.d_f < full {
+                    return Err(invalid(
+                        "--d-f",
+                        format!(
+                            "({}) must cover the map's whole path, {full} um along the vessel, with --map-curriculum: training ends and evaluation runs on the map's own start and targets",
+                            c.d_f
+                        ),
+                    ));
+                }
+            }
             if let TargetRule::Random { half_width, .. } = &mut env.target {
                 *half_width = c.half_width(0);
             }
@@ -738,7 +810,7 @@ pub fn env_config(
             if let Some((flag, _)) = cur.iter().find(|(_, v)| v.is_some()) {
                 return Err(invalid(
                     flag,
-                    "applies to the curriculum preset env-2-omc only".into(),
+                    "applies to the curriculum preset env-2-omc (or --map-curriculum) only".into(),
                 ));
             }
         }
@@ -863,6 +935,48 @@ mod tests {
             let name = t.to_possible_value().unwrap().get_name().to_string();
             assert_eq!(name, TargetSampling::from(*t).name());
         }
+    }
+
+    #[test]
+    fn the_map_curriculum_is_off_by_default_and_reaches_the_target_region() {
+        for p in [Preset::Env4Bend, Preset::Env4Maze] {
+            let (env, c) = env_config(p, 16, &EnvOptions::default()).unwrap();
+            assert_eq!((env, c), (EnvConfig::preset(p, 16), None));
+        }
+        let mut o = EnvOptions::default();
+        o.target.map_curriculum = Some(MapCurriculumName::Target);
+        let full = sim::maps::PathLengths::new(&Map::MAZE).unwrap().full();
+        let (env, c) = env_config(Preset::Env4Maze, 25, &o).unwrap();
+        let c = c.unwrap();
+        assert_eq!(env.target_sampling, TargetSampling::Path);
+        assert_eq!((c.d_s, c.d_f, c.t_d), (50.0, 1.25 * full, 2000.0));
+        let TargetRule::Random { half_width, .. } = env.target else {
+            panic!("a random target")
+        };
+        assert_eq!(half_width, 50.0);
+        // d(e) passes the whole region after t_d ln((d_f - d_s) / (d_f - full)) episodes.
+        let e = (c.t_d * ((c.d_f - c.d_s) / (c.d_f - full)).ln()) as u64;
+        assert!(c.half_width(e) < full && c.half_width(e + 2) >= full);
+        o.target.d_s = Some(20.0);
+        o.target.d_f = Some(full - 1.0);
+        let e = env_config(Preset::Env4Maze, 16, &o)
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("--d-f ") && e.contains("whole path"), "{e}");
+        o.target.d_f = Some(full);
+        let (_, c) = env_config(Preset::Env4Maze, 16, &o).unwrap();
+        assert_eq!(c.map(|c| (c.d_s, c.d_f, c.t_d)), Some((20.0, full, 1000.0)));
+        let e = env_config(Preset::Env2, 16, &o).unwrap_err().to_string();
+        assert!(
+            e.starts_with("--map-curriculum applies to the env-4-* maps"),
+            "{e}"
+        );
+        let mut o = EnvOptions::default();
+        o.target.map_curriculum = Some(MapCurriculumName::Reverse);
+        let near = sim::maps::PathLengths::new(&Map::MAZE).unwrap().near();
+        let (env, c) = env_config(Preset::Env4Maze, 16, &o).unwrap();
+        assert_eq!(env.target_sampling, TargetSampling::Reverse);
+        assert_eq!(c.map(|c| (c.d_s, c.d_f)), Some((50.0, 1.25 * near)));
     }
 
     /// Writes `text` to a fresh file under the temp folder; returns its path.
