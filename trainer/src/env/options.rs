@@ -810,7 +810,8 @@ pub fn env_config(
             if let Some((flag, _)) = cur.iter().find(|(_, v)| v.is_some()) {
                 return Err(invalid(
                     flag,
-                    "applies to the curriculum preset env-2-omc (or --map-curriculum) only".into(),
+                    "applies to the curriculum preset env-2-omc only (and to --map-curriculum)"
+                        .into(),
                 ));
             }
         }
