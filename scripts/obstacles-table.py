@@ -5,8 +5,13 @@ Reads every SWEEP/runs.csv (one `trainer table` output folder per map and settin
 each run's eval.json (the policy, the planning baseline and the plain nearest-free rule
 on the same 100 evaluation episodes), and writes
   runs.csv  every run: the columns of results/runs.csv (baseline = the planner), then
-            sweep, plain_absorbed, plain_success, plain_steps;
-  table.md  one row per map, swarm size and training length: means over the seeds.
+            sweep, plain_absorbed, plain_success, plain_steps, curriculum;
+  table.md  one row per map, swarm size, training length and map curriculum: means over
+            the seeds.
+The run folders (SWEEP/runs/) are not committed: a run whose eval.json is gone keeps the
+plain rule's figures of the committed runs.csv (the record), and is an error if that has
+none either. The map curriculum (`--map-curriculum KIND`) is read from the sweep's
+settings.json; the bare flag (its first spelling, before `reverse` existed) is `target`.
 
     python3 scripts/obstacles-table.py results/obstacles
 """
@@ -16,11 +21,29 @@ import sys
 from pathlib import Path
 
 
+def curriculum(sweep_dir: Path) -> str:
+    extra = json.loads((sweep_dir / "settings.json").read_text()).get("extra", [])
+    if "--map-curriculum" not in extra:
+        return "-"
+    i = extra.index("--map-curriculum")
+    kind = extra[i + 1] if i + 1 < len(extra) else ""
+    return kind if kind in ("target", "reverse") else "target"
+
+
 def main(out: Path) -> None:
     rows = []
     header = None
+    record = {}
+    if (out / "runs.csv").exists():
+        with (out / "runs.csv").open(newline="") as f:
+            for r in csv.DictReader(f):
+                key = (r["sweep"], r["preset"], r["swimmers"], r["algo"], r["seed"])
+                record[key] = r
     for runs in sorted(out.glob("*/runs.csv")):
+        if runs.parent == out:
+            continue
         sweep = runs.parent.name
+        kind = curriculum(runs.parent)
         with runs.open(newline="") as f:
             reader = csv.DictReader(f)
             if header is None:
@@ -29,18 +52,26 @@ def main(out: Path) -> None:
                 sys.exit(f"{runs}: columns differ from the other sweeps'")
             for r in reader:
                 name = f"{r['preset']}-n{r['swimmers']}-{r['algo']}-s{r['seed']}"
-                ev = json.loads((runs.parent / "runs" / name / "eval.json").read_text())
-                plain = ev.get("plain_baseline")
-                if plain is None:
-                    sys.exit(f"{name}: eval.json has no plain_baseline (not a map run?)")
+                ev_path = runs.parent / "runs" / name / "eval.json"
                 r["sweep"] = sweep
-                r["plain_absorbed"] = plain["mean_absorbed"]
-                r["plain_success"] = plain["success_rate"]
-                r["plain_steps"] = plain["mean_steps"]
+                if ev_path.exists():
+                    plain = json.loads(ev_path.read_text()).get("plain_baseline")
+                    if plain is None:
+                        sys.exit(f"{name}: eval.json has no plain_baseline (not a map run?)")
+                    r["plain_absorbed"] = plain["mean_absorbed"]
+                    r["plain_success"] = plain["success_rate"]
+                    r["plain_steps"] = plain["mean_steps"]
+                else:
+                    old = record.get((sweep, r["preset"], r["swimmers"], r["algo"], r["seed"]))
+                    if old is None:
+                        sys.exit(f"{sweep}/{name}: no eval.json and no row in {out}/runs.csv")
+                    for k in ("plain_absorbed", "plain_success", "plain_steps"):
+                        r[k] = old[k]
+                r["curriculum"] = kind
                 rows.append(r)
     if not rows:
         sys.exit(f"no */runs.csv under {out}: run scripts/reproduce-obstacles.sh")
-    fields = header + ["sweep", "plain_absorbed", "plain_success", "plain_steps"]
+    fields = header + ["sweep", "plain_absorbed", "plain_success", "plain_steps", "curriculum"]
     tmp = out / "runs.csv.tmp"
     with tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields, lineterminator="\n")
@@ -50,21 +81,21 @@ def main(out: Path) -> None:
 
     cells = {}
     for r in rows:
-        key = (r["preset"], int(r["swimmers"]), int(r["steps"]))
+        key = (r["preset"], int(r["swimmers"]), int(r["steps"]), r["curriculum"])
         cells.setdefault(key, []).append(r)
     mean = lambda rs, k: sum(float(r[k]) for r in rs) / len(rs)
     pct = lambda v: f"{100 * v:.0f}%" if round(100 * v, 6).is_integer() else f"{100 * v:.1f}%"
     lines = [
-        "| map | N | steps | seeds | policy absorbed | policy all-in (per seed) | policy steps "
+        "| map | N | steps | map curriculum | seeds | policy absorbed | policy all-in (per seed) | policy steps "
         "| planner absorbed | planner all-in | planner steps | plain rule absorbed | plain rule all-in | plain rule steps |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     order = ["env-4-bend", "env-4-fork", "env-4-posts", "env-4-maze"]
-    for key in sorted(cells, key=lambda k: (order.index(k[0]) if k[0] in order else 9, k[1], k[2])):
+    for key in sorted(cells, key=lambda k: (order.index(k[0]) if k[0] in order else 9, k[1], k[2], k[3])):
         rs = sorted(cells[key], key=lambda r: int(r["seed"]))
         per_seed = ", ".join(pct(float(r["eval_success"])) for r in rs)
         lines.append(
-            f"| {key[0]} | {key[1]} | {key[2] / 1e6:.1f}M | {len(rs)} "
+            f"| {key[0]} | {key[1]} | {key[2] / 1e6:.1f}M | {key[3]} | {len(rs)} "
             f"| {mean(rs, 'eval_absorbed'):.2f} | {pct(mean(rs, 'eval_success'))} ({per_seed}) | {mean(rs, 'eval_steps'):.0f} "
             f"| {mean(rs, 'baseline_absorbed'):.2f} | {pct(mean(rs, 'baseline_success'))} | {mean(rs, 'baseline_steps'):.0f} "
             f"| {mean(rs, 'plain_absorbed'):.2f} | {pct(mean(rs, 'plain_success'))} | {mean(rs, 'plain_steps'):.0f} |"
@@ -76,7 +107,10 @@ def main(out: Path) -> None:
         "episode limit). Every run evaluated on 100 episodes (seeds disjoint from training); the planner "
         "(`controller::Planner`) and the plain nearest-free rule (`controller::Baseline`) on the same "
         "episodes. Means over seeds; all-in: share of episodes with every swimmer delivered; steps: mean "
-        "episode length (a truncated episode counts the limit). Per-run figures: `runs.csv`.\n\n"
+        "episode length (a truncated episode counts the limit). Map curriculum: `--map-curriculum KIND` "
+        "(`target`: targets first near the start along the vessel; `reverse`: the swarm first starting "
+        "near the target region), every run evaluated on the map's own start and target region. "
+        "Per-run figures: `runs.csv`.\n\n"
         + "\n".join(lines)
         + "\n"
     )

@@ -7,6 +7,8 @@
 #   - 25 swimmers, 1M steps, on bend and posts (the same folders);
 #   - 16 swimmers, 3M steps, on fork (results/obstacles/fork-3m/) and one seed on
 #     maze (results/obstacles/maze-3m/): does more training fix what 1M does not?
+#   - 3M steps on posts (16 and 25, posts-3m/) and fork with 25 (fork25-3m/);
+#   - the maze with the two map curricula, 3M steps (maze-c/, maze-r/).
 # Then results/obstacles/runs.csv (every run, the columns of results/runs.csv plus
 # sweep and the plain rule's figures), table.md (per cell: policy, planner and plain
 # rule), and a figure-9 render of seed 1 of each map's 16-swimmer cell (its longest
@@ -45,9 +47,17 @@ for m in bend posts; do
 done
 sweep fork-3m fork "env-2-omc n=16" --seeds 3 --steps 3000000
 sweep maze-3m maze "env-2-omc n=16" --seeds 1 --steps 3000000
+# Does 3M steps fix posts (16 and 25) and 25 swimmers on fork, as it fixed fork 16?
+sweep posts-3m posts "env-2-omc" --seeds 3 --steps 3000000
+sweep fork25-3m fork "env-2-omc n=25" --seeds 3 --steps 3000000
+# The maze with a map curriculum (--map-curriculum, README): targets first near the start
+# along the vessel (maze-c), or the swarm first starting near the target region (maze-r);
+# evaluated on the map's own start and targets.
+sweep maze-c maze "env-2-omc n=16" --seeds 1 --steps 3000000 --map-curriculum target
+sweep maze-r maze "env-2-omc n=16" --seeds 1 --steps 3000000 --map-curriculum reverse
 python3 scripts/obstacles-table.py "$out"
 # Seed 1 of each map's 16-swimmer cell, after its longest training.
-for run in bend/runs/env-4-bend fork-3m/runs/env-4-fork posts/runs/env-4-posts \
+for run in bend/runs/env-4-bend fork-3m/runs/env-4-fork posts-3m/runs/env-4-posts \
     maze-3m/runs/env-4-maze; do
     m="${run%%/*}"
     "$trainer" render --run "$out/$run-n16-rpo-s1" --out "$out/fig9_${m%-3m}.png"
