@@ -7,12 +7,13 @@
 #   - 25 swimmers, 1M steps, on bend and posts (the same folders);
 #   - 16 swimmers, 3M steps, on fork (results/obstacles/fork-3m/) and one seed on
 #     maze (results/obstacles/maze-3m/): does more training fix what 1M does not?
-#   - 3M steps on posts (16 and 25, posts-3m/) and fork with 25 (fork25-3m/);
+#   - 3M steps on posts (16 and 25, posts-3m/), fork with 25 (fork25-3m/) and bend
+#     with 25 (bend-3m/);
 #   - the maze with the two map curricula, 3M steps (maze-c/, maze-r/).
 # Then results/obstacles/runs.csv (every run, the columns of results/runs.csv plus
-# sweep and the plain rule's figures), table.md (per cell: policy, planner and plain
-# rule), and a figure-9 render of seed 1 of each map's 16-swimmer cell (its longest
-# training) with the walls drawn.
+# sweep, the plain rule's figures and the map curriculum), table.md (per cell: policy,
+# planner and plain rule), and a figure-9 render of seed 1 of each map's 16-swimmer cell
+# (its longest training) and of the 25-swimmer bend at 3M steps, with the walls drawn.
 #
 #   scripts/reproduce-obstacles.sh [JOBS]
 #
@@ -47,9 +48,10 @@ for m in bend posts; do
 done
 sweep fork-3m fork "env-2-omc n=16" --seeds 3 --steps 3000000
 sweep maze-3m maze "env-2-omc n=16" --seeds 1 --steps 3000000
-# Does 3M steps fix posts (16 and 25) and 25 swimmers on fork, as it fixed fork 16?
+# Does 3M steps fix posts (16 and 25) and 25 swimmers on fork and bend, as it fixed fork 16?
 sweep posts-3m posts "env-2-omc" --seeds 3 --steps 3000000
 sweep fork25-3m fork "env-2-omc n=25" --seeds 3 --steps 3000000
+sweep bend-3m bend "env-2-omc n=25" --seeds 3 --steps 3000000
 # The maze with a map curriculum (--map-curriculum, README): targets first near the start
 # along the vessel (maze-c), or the swarm first starting near the target region (maze-r);
 # evaluated on the map's own start and targets.
@@ -62,4 +64,6 @@ for run in bend/runs/env-4-bend fork-3m/runs/env-4-fork posts-3m/runs/env-4-post
     m="${run%%/*}"
     "$trainer" render --run "$out/$run-n16-rpo-s1" --out "$out/fig9_${m%-3m}.png"
 done
+# And the 25-swimmer bend after 3M steps, the one 25-swimmer cell at 95% or more.
+"$trainer" render --run "$out/bend-3m/runs/env-4-bend-n25-rpo-s1" --out "$out/fig9_bend_n25.png"
 echo "reproduce-obstacles: done; see $out/"

@@ -1036,7 +1036,10 @@ impl Grid {
 /// the cell of the map's start centre (or the nearest free cell within 2, as
 /// [`Reach`]), each cell step counted as the mean side of a cell, so a length
 /// is in um (4-connected: a diagonal run counts both legs). What the map
-/// curriculum ([`crate::TargetSampling::Path`]) bounds. 8.5 KiB.
+/// curricula ([`crate::TargetSampling::Path`], [`crate::TargetSampling::Reverse`])
+/// bound. 8.5 KiB. Built at each reset that uses a map curriculum (one
+/// [`Grid::new`] and one [`Grid::distances`]: about 0.3 ms per reset, draws
+/// included, on the loaded development host); without one, never.
 ///
 /// ```
 /// use sim::maps::{Map, PathLengths};
