@@ -261,6 +261,12 @@ pub mod env_4_fork_n16_rpo_ego_rays_s1;
 #[rustfmt::skip]
 #[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub mod env_2_anysize_n4_25_ppo_s1;
+/// `env-2`, 16 swimmers, seed 1, `--encoding ego-sorted`: the planner distilled (`trainer distill
+/// --rounds 10`: behaviour cloning and 10 DAgger rounds; no RL step, so no training return), eval
+/// mean absorbed 16.00 over 100 episodes, 164.2 mean steps on the speed table's episodes.
+#[rustfmt::skip]
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+pub mod env_2_n16_ppo_ego_sorted_distilled_s1;
 // END EXPORTED MODULES
 
 /// Every exported policy, in the order they were registered.
@@ -276,6 +282,7 @@ pub static ALL: &[ExportedPolicy] = &[
     exported!(env_2_omc_n25_rpo_ego_s1),
     exported!(env_3_n16_rpo_ego_s1),
     exported!(env_4_fork_n16_rpo_ego_rays_s1),
+    exported!(env_2_n16_ppo_ego_sorted_distilled_s1),
     // END EXPORTED ENTRIES
 ];
 
