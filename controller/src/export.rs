@@ -557,7 +557,11 @@ mod tests {
         assert_eq!(lit(f32::NEG_INFINITY), "f32::NEG_INFINITY");
         for v in [0.0f32, -0.0, 1.0, 0.1, -3.5e-9, f32::MAX, f32::MIN_POSITIVE] {
             let text = lit(v);
-            assert_eq!(text.parse::<f32>().unwrap().to_bits(), v.to_bits(), "{text}");
+            assert_eq!(
+                text.parse::<f32>().unwrap().to_bits(),
+                v.to_bits(),
+                "{text}"
+            );
         }
     }
 }
