@@ -163,12 +163,10 @@ impl Obstacle {
         }
     }
 
-    /// True when the straight move from `(ax, ay)` to `(bx, by)` crosses or ends
-    /// inside the obstacle (the true one, not inflated): a segment is crossed when
-    /// the two segments intersect, a disc when the move comes closer than `r`.
-    pub fn blocks(&self, ax: f32, ay: f32, bx: f32, by: f32) -> bool {
-        // Bounding boxes apart: nothing to test (NaN compares false: tested).
-        let [o0, p0, o1, p1] = match *self {
+    /// The obstacle's bounding box `[x0, y0, x1, y1]` (the true obstacle, not
+    /// inflated).
+    pub fn bounding_box(&self) -> [f32; 4] {
+        match *self {
             Obstacle::Circle(c) => [c.x - c.r, c.y - c.r, c.x + c.r, c.y + c.r],
             Obstacle::Segment(s) => [
                 s.x0.min(s.x1),
@@ -176,7 +174,15 @@ impl Obstacle {
                 s.x0.max(s.x1),
                 s.y0.max(s.y1),
             ],
-        };
+        }
+    }
+
+    /// True when the straight move from `(ax, ay)` to `(bx, by)` crosses or ends
+    /// inside the obstacle (the true one, not inflated): a segment is crossed when
+    /// the two segments intersect, a disc when the move comes closer than `r`.
+    pub fn blocks(&self, ax: f32, ay: f32, bx: f32, by: f32) -> bool {
+        // Bounding boxes apart: nothing to test (NaN compares false: tested).
+        let [o0, p0, o1, p1] = self.bounding_box();
         if ax.min(bx) > o1 || ax.max(bx) < o0 || ay.min(by) > p1 || ay.max(by) < p0 {
             return false;
         }
@@ -623,15 +629,7 @@ impl Broad {
             .zip(b.lo_y.iter_mut())
             .zip(b.hi_x.iter_mut().zip(b.hi_y.iter_mut()));
         for (k, (o, ((lx, ly), (hx, hy)))) in obstacles.iter().zip(slots).enumerate() {
-            [*lx, *ly, *hx, *hy] = match *o {
-                Obstacle::Circle(c) => [c.x - c.r, c.y - c.r, c.x + c.r, c.y + c.r],
-                Obstacle::Segment(s) => [
-                    s.x0.min(s.x1),
-                    s.y0.min(s.y1),
-                    s.x0.max(s.x1),
-                    s.y0.max(s.y1),
-                ],
-            };
+            [*lx, *ly, *hx, *hy] = o.bounding_box();
             b.present |= 1 << k;
         }
         if obstacles.len() > MAX_OBSTACLES {
