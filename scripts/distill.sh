@@ -73,5 +73,5 @@ for c in "${cells[@]}"; do
     [ "$preset" = env-2-omc ] && algo=rpo
     base="$out/$preset-n$n-$algo-s$seed"
     report "$base-distilled/eval.json"
-    [ "$tune" = 1 ] && report "$base-tuned/eval.json"
+    if [ "$tune" = 1 ]; then report "$base-tuned/eval.json"; fi
 done
