@@ -4,6 +4,9 @@
 //! observations, the reference rollouts of the quantised policies, and the
 //! safety contract on hostile inputs.
 
+#[path = "support/int_reference.rs"]
+mod int_reference;
+
 use controller::quant::fixed::{
     atan2_q16, f32_from_fixed, fixed_from_f32, sincos_q30, tanh_q12, wrap_q16, PI_Q16, POS_LIMIT,
     TANH_TABLE,
@@ -15,6 +18,7 @@ use controller::quant::{encode, policies, FixedTarget, FixedView, QuantRef};
 use controller::sim::obs::Encoding;
 use controller::sim::Target;
 use controller::{rollout, Controller, Status};
+use int_reference::{fits, layer, rshift};
 use proptest::prelude::*;
 
 fn quant_refs() -> Vec<(&'static policies::QuantExported, QuantRef<'static>)> {
@@ -88,29 +92,6 @@ fn quantised_policies_replay_their_reference_rollout() {
 #[allow(clippy::needless_range_loop)]
 fn reference_forward(p: &QuantRef<'_>, q: &[i32]) -> i32 {
     let (obs, h) = (p.obs_len(), p.hidden);
-    let fits = |v: i64| {
-        assert!(
-            v >= i64::from(i32::MIN) && v <= i64::from(i32::MAX),
-            "i32 overflow: {v}"
-        );
-        v
-    };
-    let rshift = |v: i64, s: u8| (v + (1i64 << (s - 1))) >> s;
-    let tanh = |t: i64| -> i64 {
-        let a = t.abs();
-        let y = if a >= 8 * 4096 {
-            32767
-        } else {
-            let k = (a / 128) as usize;
-            let (lo, hi) = (i64::from(TANH_TABLE[k]), i64::from(TANH_TABLE[k + 1]));
-            lo + ((hi - lo) * (a % 128) + 64) / 128
-        };
-        if t < 0 {
-            -y
-        } else {
-            y
-        }
-    };
     let mut z = vec![0i64; obs];
     for j in 0..obs {
         let d = (i64::from(q[j]) - i64::from(p.in_offset[j]))
@@ -119,22 +100,8 @@ fn reference_forward(p: &QuantRef<'_>, q: &[i32]) -> i32 {
         let v = fits(d * i64::from(p.in_mult[j]) + i64::from(p.in_bias[j]) + half);
         z[j] = (v >> p.in_shift[j]).clamp(-32767, 32767);
     }
-    let layer = |x: &[i64], w: &[i8], b: &[i32], m: &[i16], s: &[u8]| -> Vec<i64> {
-        let n_in = x.len();
-        (0..h)
-            .map(|i| {
-                let mut acc = i64::from(b[i]);
-                for j in 0..n_in {
-                    acc = fits(acc + i64::from(w[i * n_in + j]) * x[j]);
-                }
-                let t = rshift(acc * i64::from(m[i]), s[i])
-                    .clamp(i64::from(i32::MIN), i64::from(i32::MAX));
-                tanh(t)
-            })
-            .collect()
-    };
-    let h1 = layer(&z, p.w1, p.b1, p.rq1_mult, p.rq1_shift);
-    let h2 = layer(&h1, p.w2, p.b2, p.rq2_mult, p.rq2_shift);
+    let h1 = layer(&z, p.w1, p.b1, p.rq1_mult, p.rq1_shift, h);
+    let h2 = layer(&h1, p.w2, p.b2, p.rq2_mult, p.rq2_shift, h);
     let mut acc = i64::from(p.b3);
     for j in 0..h {
         acc = fits(acc + i64::from(p.w3[j]) * h2[j]);

@@ -5,8 +5,11 @@
 //! reference rollout, the quantiser reproducing the checked-in file, and the
 //! status contract (no swimmer, more than 64, NaN, bad target, bad lengths).
 
+#[path = "support/int_reference.rs"]
+mod int_reference;
+
 use controller::quant::anysize::{QuantAnySize, QuantAnySizeRef};
-use controller::quant::fixed::{fixed_from_f32, PI_Q16, TANH_TABLE};
+use controller::quant::fixed::{fixed_from_f32, PI_Q16};
 use controller::quant::policies::{self, QuantAnySizeExported};
 use controller::quant::quantise::{
     angle_distance, eval_env, quantise_anysize, record_states, write_quant_anysize_source,
@@ -16,6 +19,7 @@ use controller::quant::{encode, FixedTarget, FixedView};
 use controller::sim::obs::Encoding;
 use controller::sim::Target;
 use controller::{rollout, Controller, Status};
+use int_reference::{fits, layer, rshift};
 use proptest::prelude::*;
 
 fn exported() -> &'static QuantAnySizeExported {
@@ -85,43 +89,6 @@ impl Fixed {
 fn reference_forward(p: &QuantAnySizeRef<'_>, ego: &[i32]) -> i32 {
     let (ph, rh) = (p.phi_hidden, p.head_hidden);
     let n = (ego.len() - 1) / 3;
-    let fits = |v: i64| {
-        assert!(
-            v >= i64::from(i32::MIN) && v <= i64::from(i32::MAX),
-            "i32 overflow: {v}"
-        );
-        v
-    };
-    let rshift = |v: i64, s: u8| (v + (1i64 << (s - 1))) >> s;
-    let tanh = |t: i64| -> i64 {
-        let a = t.abs();
-        let y = if a >= 8 * 4096 {
-            32767
-        } else {
-            let k = (a / 128) as usize;
-            let (lo, hi) = (i64::from(TANH_TABLE[k]), i64::from(TANH_TABLE[k + 1]));
-            lo + ((hi - lo) * (a % 128) + 64) / 128
-        };
-        if t < 0 {
-            -y
-        } else {
-            y
-        }
-    };
-    let layer = |x: &[i64], w: &[i8], b: &[i32], m: &[i16], s: &[u8], h: usize| -> Vec<i64> {
-        let n_in = x.len();
-        (0..h)
-            .map(|i| {
-                let mut acc = i64::from(b[i]);
-                for j in 0..n_in {
-                    acc = fits(acc + i64::from(w[i * n_in + j]) * x[j]);
-                }
-                let t = rshift(acc * i64::from(m[i]), s[i])
-                    .clamp(i64::from(i32::MIN), i64::from(i32::MAX));
-                tanh(t)
-            })
-            .collect()
-    };
     let lim = 1i64 << 20;
     let r = (8 * i64::from(ego[3 * n])).clamp(-lim, lim);
     let mut sum = vec![0i64; ph];
