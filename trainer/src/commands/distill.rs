@@ -487,13 +487,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         });
     }
     trainer.warm_start(actor, &rms, opts.init_log_std)?;
-    let ck = Checkpoint {
-        config,
-        trainer,
-        iterations: Vec::new(),
-        episodes: Vec::new(),
-        train_seconds: 0.0,
-    };
+    let ck = Checkpoint::fresh(config, trainer);
     write_run(&dir, &ck, opts.force)?;
     let report = DistillReport {
         run: ck.config.name.clone(),

@@ -151,13 +151,7 @@ pub fn train(job: &TrainJob) -> Result<TrainOutcome> {
                 serde_json::to_string_pretty(&config).context("cannot encode config.json")?;
             write_atomic(&dir.join(CONFIG_FILE), json.as_bytes())?;
             let trainer = Trainer::new(config.train.clone()).context("cannot start the trainer")?;
-            let ck = Checkpoint {
-                config,
-                trainer,
-                iterations: Vec::new(),
-                episodes: Vec::new(),
-                train_seconds: 0.0,
-            };
+            let ck = Checkpoint::fresh(config, trainer);
             ck.save(&dir)?;
             (dir, ck)
         }

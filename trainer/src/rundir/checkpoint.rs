@@ -30,6 +30,18 @@ pub struct Checkpoint {
 }
 
 impl Checkpoint {
+    /// A run at iteration 0: `trainer` as built for `config` (fresh, or warm-started
+    /// by a distillation), nothing trained yet.
+    pub fn fresh(config: RunConfig, trainer: Trainer) -> Checkpoint {
+        Checkpoint {
+            config,
+            trainer,
+            iterations: Vec::new(),
+            episodes: Vec::new(),
+            train_seconds: 0.0,
+        }
+    }
+
     /// Mean return of the last [`super::RETURN_WINDOW`] finished episodes (NaN before any).
     pub fn return_last100(&self) -> f32 {
         last_mean(&self.episodes)
