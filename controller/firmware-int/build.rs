@@ -44,32 +44,19 @@ fn main() {
             (None, Some(q)) => (q, Box::new(|v| q.policy.act_fixed(v)), q.meta.source),
             _ => panic!("SWARMNAV_INT_POLICY={name}: no such quantised policy"),
         };
-    let (preset, reference_n, encoding, half_width, float_path) = match anysize {
-        Some(_) => {
-            let m = controller::policies::find_anysize(source)
-                .expect("source policy")
-                .meta;
-            (
-                m.preset,
-                m.swimmers,
-                m.encoding,
-                m.reference.target_half_width,
-                m.name,
-            )
-        }
-        None => {
-            let m = controller::policies::find(source)
-                .expect("source policy")
-                .meta;
-            (
-                m.preset,
-                m.swimmers,
-                m.encoding,
-                m.reference.target_half_width,
-                m.name,
-            )
-        }
-    };
+    // Both kinds of exported policy carry the same metadata.
+    let m = match anysize {
+        Some(_) => controller::policies::find_anysize(source).map(|p| p.meta),
+        None => controller::policies::find(source).map(|p| p.meta),
+    }
+    .expect("source policy");
+    let (preset, reference_n, encoding, half_width, float_path) = (
+        m.preset,
+        m.swimmers,
+        m.encoding,
+        m.reference.target_half_width,
+        m.name,
+    );
     let n: usize = match (anysize, std::env::var("SWARMNAV_INT_SWIMMERS")) {
         (Some(_), Ok(v)) => v.parse().expect("SWARMNAV_INT_SWIMMERS"),
         _ => reference_n,
