@@ -1,18 +1,22 @@
-//! `trainer distill`: the planning reference ([`crate::plan::Planner`]) distilled into
-//! the actor by behaviour cloning with DAgger, written as a run that `trainer eval`
-//! evaluates and `trainer train --resume` fine-tunes with PPO/RPO (issue 13).
+//! `trainer distill`: a teacher distilled into the actor by behaviour cloning with
+//! DAgger, written as a run that `trainer eval` evaluates and `trainer train --resume`
+//! fine-tunes with PPO/RPO. The teacher is the planning reference
+//! ([`crate::plan::Planner`], issue 13) in open space, and the map planner
+//! ([`controller::Planner`]: a path on the map's grid, the baseline's rule toward the
+//! farthest waypoint in sight) on a map (`env-4-*`, `--map`; issue 12): the search
+//! planner's copies of the sim know no walls.
 //!
 //! # What it does
 //!
-//! 1. Round 0: the planner steers `--episodes` training episodes; every visited state
-//!    is labelled with the planner's action in the policy's frame (for the `ego`
+//! 1. Round 0: the teacher steers `--episodes` training episodes; every visited state
+//!    is labelled with the teacher's action in the policy's frame (for the `ego`
 //!    encodings `a = wrap(theta_m - b)`, `b` the frame's bearing
 //!    ([`sim::obs::frame_bearing`]), the inverse of [`sim::obs::field_angle`]).
 //! 2. The actor's mean is fitted to every label so far ([`crate::algo::distill::fit`],
 //!    the wrapped-angle loss), with the observation statistics of all of them.
 //! 3. Rounds 1..=`--rounds` (DAgger): the fitted policy (its deterministic mean,
 //!    through the controller's forward pass, as deployed) steers `--episodes` new
-//!    training episodes; the planner labels every state it visits; the labels join the
+//!    training episodes; the teacher labels every state it visits; the labels join the
 //!    dataset and the actor is fitted again (continuing from its weights).
 //! 4. The run is written: `config.json` and `checkpoint.bin` of the run `trainer train`
 //!    would start with the same options, its actor, log-std (`--init-log-std`) and
@@ -30,9 +34,9 @@
 //! r * 10_000 + k` ([`distill_seed`]), disjoint from the evaluation's
 //! (`1_000_000 + s * 10_000 + k`, [`super::eval::episode_seed`]) and from PPO's
 //! (`seed + i` and the generators' continuations). They run in the run's evaluation
-//! environment (for a curriculum, the final target half-width). The planner steers
-//! the true state (these presets' camera is ideal); runs on a map are refused (the
-//! planner does not know walls).
+//! environment (for a curriculum, the final target half-width; on a map, the map's
+//! own start and target regions). The search planner steers the true state (these
+//! presets' camera is ideal); the map planner, like the policy, the camera's view.
 //!
 //! # Determinism
 //!
@@ -74,9 +78,12 @@ pub const LABELS_FILE: &str = "labels.bin";
 /// `labels.bin`: what the labels were collected in, and each round's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct LabelFile {
-    /// The episodes' environment ([`labelling_env`]).
+    /// The episodes' environment ([`labelling_env`]); its map, if any, says that the map
+    /// planner labelled them ([`Teacher::for_env`]).
     env: EnvConfig,
     seed: u64,
+    /// The planning reference's settings (also written on a map, where it is unused, so
+    /// that the file's layout does not depend on the teacher).
     planner: PlannerConfig,
     augment: u32,
     round_episodes: u32,
@@ -139,6 +146,50 @@ pub struct DistillOptions {
     pub jobs: usize,
 }
 
+/// Who labels the visited states: the search planner in open space, the map planner
+/// on a map (module docs). Chosen by the environment, so that a `labels.bin` (which
+/// records the environment, map included) also says which teacher labelled it.
+enum Teacher {
+    /// The planning reference.
+    Search(Box<Planner>),
+    /// The classical controller for maps, and its map.
+    Map(Box<controller::Planner>, sim::Map),
+}
+
+impl Teacher {
+    fn for_env(env: &EnvConfig) -> Result<Teacher> {
+        Ok(match env.map {
+            Some(map) => Teacher::Map(Box::new(controller::Planner::new(&map, &env.params)), map),
+            None => Teacher::Search(Box::new(
+                Planner::new(PlannerConfig::DEFAULT, env.params)
+                    .map_err(|e| anyhow!("planner: {e}"))?,
+            )),
+        })
+    }
+
+    /// `distill.json`'s name of the teacher.
+    fn name(&self) -> &'static str {
+        match self {
+            Teacher::Search(_) => "planning reference (trainer::plan::Planner)",
+            Teacher::Map(..) => "map planner (controller::Planner)",
+        }
+    }
+
+    /// The teacher's field angle in the state of `e`.
+    fn act(&self, e: &SwarmEnv) -> Result<f32> {
+        match self {
+            Teacher::Search(p) => Ok(p.plan(e.state())?.0),
+            Teacher::Map(p, map) => {
+                let a = p.act_view_in(&e.camera_view(), Some(map));
+                if a.status != controller::Status::Ok {
+                    bail!("the map planner refused the state: {:?}", a.status);
+                }
+                Ok(a.theta_m)
+            }
+        }
+    }
+}
+
 /// One labelled episode.
 struct Labelled {
     data: Dataset,
@@ -150,7 +201,7 @@ struct Labelled {
 /// One round's figures in `distill.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct RoundReport {
-    /// 0: the planner steered; from 1 the fitted policy.
+    /// 0: the teacher (a planner) steered; from 1 the fitted policy.
     pub round: u32,
     /// Who steered the episodes.
     pub steered_by: String,
@@ -166,7 +217,7 @@ pub struct RoundReport {
     pub labels: usize,
     /// Samples in the dataset after the round (labels and their permuted copies).
     pub dataset: usize,
-    /// Mean wall time of one planner label (ms).
+    /// Mean wall time of one teacher label (ms).
     pub ms_per_label: f64,
     /// The fit on the whole dataset after the round.
     pub fit: FitStats,
@@ -179,8 +230,10 @@ pub struct RoundReport {
 pub struct DistillReport {
     /// Run name.
     pub run: String,
-    /// The planner's settings (the speed table's).
-    pub planner: PlannerConfig,
+    /// Who labelled the states (module docs).
+    pub teacher: String,
+    /// The planning reference's settings (the speed table's; open space only).
+    pub planner: Option<PlannerConfig>,
     /// The fit's settings.
     pub fit: FitConfig,
     /// Log-std the run starts with.
@@ -267,12 +320,12 @@ fn augmented(
     Ok(out)
 }
 
-/// One training episode steered by `policy` (the planner when `None`), every state
-/// labelled by the planner.
+/// One training episode steered by `policy` (the teacher when `None`), every state
+/// labelled by the teacher.
 fn label_episode(
     env: EnvConfig,
     half_width: Option<f32>,
-    planner: &Planner,
+    teacher: &Teacher,
     policy: Option<&PolicyRef<'_>>,
     seed: u64,
     augment: u32,
@@ -288,13 +341,13 @@ fn label_episode(
     loop {
         e.observe(&mut raw)?;
         let t = Instant::now();
-        let (theta_m, _) = planner.plan(e.state())?;
+        let theta_m = teacher.act(&e)?;
         planner_seconds += t.elapsed().as_secs_f64();
         let view = e.camera_view();
         data.push(&raw, policy_frame_action(env.encoding, &view, theta_m));
         let applied = match policy {
             None => theta_m,
-            Some(p) => p.act_view(&view).theta_m,
+            Some(p) => p.act_view_in(&view, env.map.as_ref()).theta_m,
         };
         let r = e.step_state(applied)?;
         if r.terminated || r.truncated {
@@ -343,12 +396,6 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
     }
     let config = RunConfig::new(spec)?;
     let (env, half_width) = eval_env(&config)?;
-    if env.map.is_some() {
-        bail!(
-            "{}: the planner does not know walls; distillation runs in open space only",
-            config.name
-        );
-    }
     let dir = opts.out.clone();
     if holds_run(&dir) && !opts.force {
         bail!(
@@ -356,8 +403,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
             dir.display()
         );
     }
-    let planner =
-        Planner::new(PlannerConfig::DEFAULT, env.params).map_err(|e| anyhow!("planner: {e}"))?;
+    let teacher = Teacher::for_env(&env)?;
     let mut trainer = Trainer::new(config.train.clone()).context("cannot start the trainer")?;
     let Some(actor) = trainer.actor().as_mlp() else {
         bail!("trainer distill fits an MLP actor; --net anysize is not supported");
@@ -407,7 +453,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
                         .into_par_iter()
                         .map(|k| {
                             let s = distill_seed(seed, round, k);
-                            label_episode(env, half_width, &planner, steer, s, opts.augment)
+                            label_episode(env, half_width, &teacher, steer, s, opts.augment)
                                 .with_context(|| format!("round {round}, episode {k} (seed {s})"))
                         })
                         .collect()
@@ -491,7 +537,8 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
     write_run(&dir, &ck, opts.force)?;
     let report = DistillReport {
         run: ck.config.name.clone(),
-        planner: PlannerConfig::DEFAULT,
+        teacher: teacher.name().into(),
+        planner: matches!(teacher, Teacher::Search(_)).then_some(PlannerConfig::DEFAULT),
         fit: fit_cfg,
         init_log_std: opts.init_log_std,
         labels_from: opts.labels_from.clone(),
@@ -621,6 +668,89 @@ mod tests {
         let got = permute_swimmers(Encoding::Ego, &encode(&x, &y, &ab), &perm).unwrap();
         assert_eq!(got, want);
         assert!(permute_swimmers(Encoding::Full, &want, &perm).is_none());
+    }
+
+    /// The run spec of `preset` with `swimmers` (RPO, defaults otherwise).
+    fn map_spec(preset: crate::env::options::PresetName, swimmers: usize) -> RunSpec {
+        RunSpec {
+            preset,
+            swimmers,
+            algo: crate::algo::config::Algo::Rpo,
+            options: crate::rundir::config::RunOptions {
+                hyper: Default::default(),
+                env: Default::default(),
+                net: Default::default(),
+                checkpoint_every: 50,
+                eval_episodes: 5,
+            },
+        }
+    }
+
+    /// On a map the map planner labels: round 0's episode is the controller's own
+    /// rollout of its planner, and every label that planner's angle in the ego frame.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn on_a_map_the_map_planner_steers_and_labels_round_0() {
+        use crate::env::options::PresetName;
+        let config = RunConfig::new(&map_spec(PresetName::Env4Bend, 4)).unwrap();
+        let (env, half_width) = eval_env(&config).unwrap();
+        let map = env.map.expect("env-4-bend has a map");
+        let teacher = Teacher::for_env(&env).unwrap();
+        assert!(matches!(teacher, Teacher::Map(..)));
+        let seed = distill_seed(1, 0, 0);
+        let got = label_episode(env, half_width, &teacher, None, seed, 0).unwrap();
+        let planner = controller::Planner::new(&map, &env.params);
+        let mut e = SwarmEnv::new(env).unwrap();
+        let r = controller::rollout(&planner, &mut e, seed, &mut []).unwrap();
+        assert!(r.first_failure.is_none());
+        assert_eq!(got.steps, r.steps);
+        assert_eq!(got.all_in, r.all_absorbed);
+        assert_eq!(got.data.len(), r.steps as usize);
+        e.reset(Some(seed)).unwrap();
+        for &label in &got.data.actions {
+            let view = e.camera_view();
+            let theta_m = planner.act_view_in(&view, Some(&map)).theta_m;
+            let b = sim::obs::frame_bearing(&view);
+            assert_eq!(label, sim::angle::wrap(theta_m - b));
+            e.step_state(theta_m).unwrap();
+        }
+    }
+
+    /// `trainer distill` on a map (env-4-bend, 4 swimmers, one DAgger round of one
+    /// episode) writes a run, and says the map planner taught it.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn a_map_run_distils_end_to_end() {
+        use crate::env::options::PresetName;
+        let root = std::env::temp_dir().join(format!("distill-map-test-{}", std::process::id()));
+        let opts = DistillOptions {
+            out: root.join("bend"),
+            force: true,
+            rounds: 1,
+            round_episodes: 1,
+            fit_epochs: 1,
+            fit_minibatch: 64,
+            fit_lr: 1e-3,
+            init_log_std: -1.5,
+            augment: 0,
+            labels_from: None,
+            jobs: 1,
+        };
+        let (dir, report) = distill(&map_spec(PresetName::Env4Bend, 4), &opts).unwrap();
+        assert!(report.teacher.contains("map planner"), "{}", report.teacher);
+        assert_eq!(report.planner, None);
+        assert_eq!(report.rounds.len(), 2);
+        // The planner delivers every swimmer of the bend's first training episode.
+        assert_eq!(report.rounds[0].all_in, 1.0);
+        assert!(report.rounds[1].labels > 0);
+        assert!(Checkpoint::load(&dir).is_ok());
+        let _ = std::fs::remove_dir_all(&root);
     }
 
     /// A small distillation (env-0, 4 swimmers, one DAgger round of 2 episodes) on 1 and
