@@ -62,8 +62,9 @@ pub enum Command {
     /// Fastest delivery: steps to deliver every swimmer under the lower bound, a planner,
     /// the baseline and the policies, on the same episodes; writes results/speed/.
     Speed(Box<SpeedOptions>),
-    /// Distil the planning reference into a run's actor (behaviour cloning and DAgger);
-    /// `train --resume DIR` fine-tunes the run.
+    /// Distil a planner into a run's actor (behaviour cloning and DAgger): the planning
+    /// reference in open space, the map planner on a map; `train --resume DIR` fine-tunes
+    /// the run.
     Distill(Box<DistillArgs>),
     /// Speed of one training run: FLOP per step, the FMA peak, the pool's barrier cost,
     /// steps/s on 1 and 2 threads and the fraction of the peak.
