@@ -91,9 +91,10 @@ pub struct FitConfig {
 pub struct FitStats {
     /// Mean of `1 - cos(mu - a)`.
     pub loss: f64,
-    /// Mean of `|wrap(mu - a)|` (rad).
+    /// Mean of `|wrap(c - a)|` (rad), `c = clip(mu, -pi, pi)` the angle the controller
+    /// applies (cleanRL's `ClipAction`).
     pub mean_abs_error: f64,
-    /// Share of samples with `|wrap(mu - a)| < 0.1` rad.
+    /// Share of samples with `|wrap(c - a)| < 0.1` rad.
     pub within_0_1: f64,
     /// Share of samples whose mean lies outside `[-pi, pi]` (the environment clips it).
     pub outside_pi: f64,
@@ -180,7 +181,10 @@ fn evaluate_normalised(actor: &Mlp, x: &[f32], actions: &[f32]) -> FitStats {
         let m = end - start;
         actor.forward(&x[start * len..end * len], m, &mut ws);
         for (mu, a) in ws.output(m).iter().zip(&actions[start..end]) {
-            let e = sim::angle::wrap(*mu - *a) as f64;
+            // The error of the angle the controller applies: the mean clipped to
+            // [-pi, pi] (a mean of pi + 0.2 for a label of -pi + 0.2 is 0.4 rad off).
+            let applied = mu.clamp(-core::f32::consts::PI, core::f32::consts::PI);
+            let e = sim::angle::wrap(applied - *a) as f64;
             loss += 1.0 - libm::cos((*mu as f64) - (*a as f64));
             abs += e.abs();
             within += usize::from(e.abs() < 0.1);
@@ -273,6 +277,30 @@ mod tests {
 
     /// The loss through the network: its gradient against central differences of the
     /// loss in every 7th parameter (every layer, weights and biases).
+    /// The fit's error figures are those of the clipped mean, the angle the controller
+    /// applies: a mean of pi + 0.5 is no error on the circle for a label of -pi + 0.5,
+    /// but the controller applies pi, 0.5 rad off.
+    #[test]
+    fn fit_figures_are_those_of_the_applied_angle() {
+        use std::f32::consts::PI;
+        let mut r = Pcg64::seed_from_u64(2);
+        let mut net = Mlp::orthogonal(2, 1, 1.0, &mut r);
+        // The output layer (its weights, then its bias, last) made the constant pi + 0.5.
+        let p = net.params_mut();
+        let len = p.len();
+        let h = crate::algo::nn::HIDDEN;
+        let out = &mut p[len - h - 1..];
+        out.fill(0.0);
+        out[h] = PI + 0.5;
+        let mut ds = Dataset::new(2);
+        ds.push(&[0.3, -1.0], 0.5 - PI);
+        ds.push(&[-0.2, 0.4], PI - 0.25);
+        let stats = evaluate_fit(&net, &dataset_statistics(&ds), &ds);
+        assert_eq!(stats.outside_pi, 1.0);
+        assert!((stats.mean_abs_error - 0.375).abs() < 1e-6, "{stats:?}");
+        assert_eq!(stats.within_0_1, 0.0);
+    }
+
     #[test]
     fn loss_gradient_through_the_network_matches_finite_differences() {
         let mut r = Pcg64::seed_from_u64(21);
