@@ -12,6 +12,9 @@ The run folders (SWEEP/runs/) are not committed: a run whose eval.json is gone k
 plain rule's figures of the committed runs.csv (the record), and is an error if that has
 none either. The map curriculum (`--map-curriculum KIND`) is read from the sweep's
 settings.json; the bare flag (its first spelling, before `reverse` existed) is `target`.
+A sweep of distilled runs (scripts/distill-obstacles.sh: settings.json has
+"distill_rounds") is its own row, "distilled" in the training column; the others' training
+is their RL steps.
 
     python3 scripts/obstacles-table.py results/obstacles
 """
@@ -30,6 +33,11 @@ def curriculum(sweep_dir: Path) -> str:
     return kind if kind in ("target", "reverse") else "target"
 
 
+def training(sweep_dir: Path) -> str:
+    rounds = json.loads((sweep_dir / "settings.json").read_text()).get("distill_rounds")
+    return "-" if rounds is None else f"distilled, {rounds} rounds"
+
+
 def main(out: Path) -> None:
     rows = []
     header = None
@@ -44,6 +52,7 @@ def main(out: Path) -> None:
             continue
         sweep = runs.parent.name
         kind = curriculum(runs.parent)
+        how = training(runs.parent)
         with runs.open(newline="") as f:
             reader = csv.DictReader(f)
             if header is None:
@@ -68,10 +77,11 @@ def main(out: Path) -> None:
                     for k in ("plain_absorbed", "plain_success", "plain_steps"):
                         r[k] = old[k]
                 r["curriculum"] = kind
+                r["training"] = how
                 rows.append(r)
     if not rows:
         sys.exit(f"no */runs.csv under {out}: run scripts/reproduce-obstacles.sh")
-    fields = header + ["sweep", "plain_absorbed", "plain_success", "plain_steps", "curriculum"]
+    fields = header + ["sweep", "plain_absorbed", "plain_success", "plain_steps", "curriculum", "training"]
     tmp = out / "runs.csv.tmp"
     with tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields, lineterminator="\n")
@@ -81,12 +91,13 @@ def main(out: Path) -> None:
 
     cells = {}
     for r in rows:
-        key = (r["preset"], int(r["swimmers"]), int(r["steps"]), r["curriculum"])
+        steps = f"{int(r['steps']) / 1e6:.1f}M RL" if r["training"] == "-" else r["training"]
+        key = (r["preset"], int(r["swimmers"]), steps, r["curriculum"])
         cells.setdefault(key, []).append(r)
     mean = lambda rs, k: sum(float(r[k]) for r in rs) / len(rs)
     pct = lambda v: f"{100 * v:.0f}%" if round(100 * v, 6).is_integer() else f"{100 * v:.1f}%"
     lines = [
-        "| map | N | steps | map curriculum | seeds | policy absorbed | policy all-in (per seed) | policy steps "
+        "| map | N | training | map curriculum | seeds | policy absorbed | policy all-in (per seed) | policy steps "
         "| planner absorbed | planner all-in | planner steps | plain rule absorbed | plain rule all-in | plain rule steps |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
@@ -95,16 +106,18 @@ def main(out: Path) -> None:
         rs = sorted(cells[key], key=lambda r: int(r["seed"]))
         per_seed = ", ".join(pct(float(r["eval_success"])) for r in rs)
         lines.append(
-            f"| {key[0]} | {key[1]} | {key[2] / 1e6:.1f}M | {key[3]} | {len(rs)} "
+            f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(rs)} "
             f"| {mean(rs, 'eval_absorbed'):.2f} | {pct(mean(rs, 'eval_success'))} ({per_seed}) | {mean(rs, 'eval_steps'):.0f} "
             f"| {mean(rs, 'baseline_absorbed'):.2f} | {pct(mean(rs, 'baseline_success'))} | {mean(rs, 'baseline_steps'):.0f} "
             f"| {mean(rs, 'plain_absorbed'):.2f} | {pct(mean(rs, 'plain_success'))} | {mean(rs, 'plain_steps'):.0f} |"
         )
     text = (
         "# Obstacles and vessels: learned policy, planning baseline, plain rule\n\n"
-        "Produced by `scripts/reproduce-obstacles.sh` (this table: `python3 scripts/obstacles-table.py "
-        "results/obstacles`). RPO, the env-4-* presets' own settings (ego-rays, 2 parallel envs, the map's "
-        "episode limit). Every run evaluated on 100 episodes (seeds disjoint from training); the planner "
+        "Produced by `scripts/reproduce-obstacles.sh` (RL) and `scripts/distill-obstacles.sh` (distilled) "
+        "(this table: `python3 scripts/obstacles-table.py results/obstacles`). RL rows: RPO for the "
+        "training steps shown, the env-4-* presets' own settings (ego-rays, 2 parallel envs, the map's "
+        "episode limit). Distilled rows: `trainer distill`, the planner's actions fitted by behaviour cloning "
+        "and DAgger rounds, no RL (the same network and observation). Every run evaluated on 100 episodes (seeds disjoint from training); the planner "
         "(`controller::Planner`) and the plain nearest-free rule (`controller::Baseline`) on the same "
         "episodes. Means over seeds; all-in: share of episodes with every swimmer delivered; steps: mean "
         "episode length (a truncated episode counts the limit). Map curriculum: `--map-curriculum KIND` "

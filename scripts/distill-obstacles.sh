@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# The distilled map policies of issue 12 (README "Obstacles and vessels", "Distilling the
+# map planner"): `trainer distill` on an env-4-* map fits the actor (ego-rays, the RL runs'
+# network) to the map planner's actions (controller::Planner), with DAgger rounds, and no
+# RL; each run is evaluated on its seed's 100 evaluation episodes, the RL runs' of the same
+# seed, beside the planner and the plain rule. Sweeps, 3 seeds each:
+#   - posts, 16 and 25 swimmers, 10 rounds (results/obstacles/posts-distill/);
+#   - fork, 25 swimmers, 10 rounds (fork25-distill/);
+#   - maze, 16 swimmers, 4 rounds (maze-distill/: its episodes are 2000-3000 steps long).
+# Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
+# table.md (scripts/obstacles-table.py, with the RL sweeps of reproduce-obstacles.sh).
+#
+#   scripts/distill-obstacles.sh [SWEEP...]     (default: all of them)
+#
+# Resumable: a run with its eval.json is not made again. TRAINER=path uses that binary
+# instead of building one; JOBS (default 1) labels on that many threads (the same runs).
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+trainer="${TRAINER:-}"
+if [ -z "$trainer" ]; then
+    cargo build --release -q -p trainer
+    trainer=target/release/trainer
+fi
+jobs="${JOBS:-1}"
+out=results/obstacles
+sweep() { # SWEEP ROUNDS PRESET SWIMMERS...
+    local name="$1" rounds="$2" preset="$3"
+    shift 3
+    local dir="$out/$name"
+    mkdir -p "$dir/runs"
+    printf '{\n  "distill_rounds": %s,\n  "preset": "%s",\n  "swimmers": "%s",\n  "seeds": 3\n}\n' \
+        "$rounds" "$preset" "$*" >"$dir/settings.json.tmp"
+    mv "$dir/settings.json.tmp" "$dir/settings.json"
+    for n in "$@"; do
+        for seed in 1 2 3; do
+            local run="$dir/runs/$preset-n$n-rpo-s$seed"
+            [ -f "$run/eval.json" ] && continue
+            echo "distill-obstacles: $run ($rounds rounds)" >&2
+            "$trainer" distill --preset "$preset" --swimmers "$n" --algo rpo --seed "$seed" \
+                --rounds "$rounds" --distill-jobs "$jobs" --out "$run" --force
+            "$trainer" eval --run "$run" >/dev/null
+        done
+    done
+    python3 scripts/distilled-runs.py "$dir"
+}
+selected=" $* "
+want() { [ "$selected" = "  " ] || [[ "$selected" == *" $1 "* ]]; }
+want posts-distill && sweep posts-distill 10 env-4-posts 16 25
+want fork25-distill && sweep fork25-distill 10 env-4-fork 25
+want maze-distill && sweep maze-distill 4 env-4-maze 16
+python3 scripts/obstacles-table.py "$out"
