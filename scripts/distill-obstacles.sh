@@ -5,8 +5,9 @@
 # RL; each run is evaluated on its seed's 100 evaluation episodes, the RL runs' of the same
 # seed, beside the planner and the plain rule. Sweeps, 3 seeds each:
 #   - posts, 16 and 25 swimmers, 10 rounds (results/obstacles/posts-distill/);
-#   - fork, 25 swimmers, 10 rounds (fork25-distill/);
-#   - maze, 16 swimmers, 4 rounds (maze-distill/: its episodes are 2000-3000 steps long).
+#   - fork, 25 swimmers, 10 rounds (fork25-distill/).
+# (The maze is not here: README "Distilling the map planner" says why and gives the
+# commands of the two runs tried.)
 # Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
 # table.md (scripts/obstacles-table.py, with the RL sweeps of reproduce-obstacles.sh), and
 # a figure-9 render of the 16-swimmer posts policy of seed 1 (fig9_posts_distilled.png).
@@ -48,7 +49,6 @@ selected=" $* "
 want() { [ "$selected" = "  " ] || [[ "$selected" == *" $1 "* ]]; }
 want posts-distill && sweep posts-distill 10 env-4-posts 16 25
 want fork25-distill && sweep fork25-distill 10 env-4-fork 25
-want maze-distill && sweep maze-distill 4 env-4-maze 16
 python3 scripts/obstacles-table.py "$out"
 # A figure-9 render of seed 1 of the distilled 16-swimmer posts policy, walls drawn.
 run="$out/posts-distill/runs/env-4-posts-n16-rpo-s1"
