@@ -152,14 +152,14 @@ pub struct DistillOptions {
 enum Teacher {
     /// The planning reference.
     Search(Box<Planner>),
-    /// The classical controller for maps, and its map.
-    Map(Box<controller::Planner>, sim::Map),
+    /// The classical controller for maps (it holds its map).
+    Map(Box<controller::Planner>),
 }
 
 impl Teacher {
     fn for_env(env: &EnvConfig) -> Result<Teacher> {
         Ok(match env.map {
-            Some(map) => Teacher::Map(Box::new(controller::Planner::new(&map, &env.params)), map),
+            Some(map) => Teacher::Map(Box::new(controller::Planner::new(&map, &env.params))),
             None => Teacher::Search(Box::new(
                 Planner::new(PlannerConfig::DEFAULT, env.params)
                     .map_err(|e| anyhow!("planner: {e}"))?,
@@ -171,7 +171,7 @@ impl Teacher {
     fn name(&self) -> &'static str {
         match self {
             Teacher::Search(_) => "planning reference (trainer::plan::Planner)",
-            Teacher::Map(..) => "map planner (controller::Planner)",
+            Teacher::Map(_) => "map planner (controller::Planner)",
         }
     }
 
@@ -179,8 +179,8 @@ impl Teacher {
     fn act(&self, e: &SwarmEnv) -> Result<f32> {
         match self {
             Teacher::Search(p) => Ok(p.plan(e.state())?.0),
-            Teacher::Map(p, map) => {
-                let a = p.act_view_in(&e.camera_view(), Some(map));
+            Teacher::Map(p) => {
+                let a = p.act_view_in(&e.camera_view(), Some(p.map()));
                 if a.status != controller::Status::Ok {
                     bail!("the map planner refused the state: {:?}", a.status);
                 }
@@ -699,7 +699,7 @@ mod tests {
         let (env, half_width) = eval_env(&config).unwrap();
         let map = env.map.expect("env-4-bend has a map");
         let teacher = Teacher::for_env(&env).unwrap();
-        assert!(matches!(teacher, Teacher::Map(..)));
+        assert!(matches!(teacher, Teacher::Map(_)));
         let seed = distill_seed(1, 0, 0);
         let got = label_episode(env, half_width, &teacher, None, seed, 0).unwrap();
         let planner = controller::Planner::new(&map, &env.params);
