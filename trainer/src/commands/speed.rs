@@ -9,7 +9,7 @@
 //! | `planner` | [`crate::plan::Planner`], a search with full knowledge of the model |
 //! | `baseline` | [`controller::Baseline`], the nearest-free rule |
 //! | `paper` | the policy trained with the preset's own settings (seed 1) |
-//! | `best` | the policy trained with `--encoding ego` (seed 1) |
+//! | `best` | ours (seed 1): the policy trained with `--encoding ego`, or with `--best-distilled` the planner distilled into the actor (`trainer distill`) |
 //!
 //! Episodes follow `trainer eval`'s scheme ([`eval::episode_seed`] with the evaluation
 //! seed, 1 by default) in the preset's paper environment; env-2-omc at the curriculum's
@@ -22,7 +22,11 @@
 //! `<out>/runs/best/<name>` (`<name>` = `<preset>-n<N>-<algo>-s1`, RPO for env-2-omc
 //! and PPO otherwise), or the folders given with `--paper-runs` / `--best-runs` (a
 //! `trainer table` sweep's `runs/`). A finished run is reused, a stopped one continues,
-//! a missing one is trained, so a rerun over finished runs trains nothing. Runs and
+//! a missing one is trained, so a rerun over finished runs trains nothing.
+//! `--best-distilled DIR` takes `best` from `DIR/<name>-distilled` instead, the runs
+//! `trainer distill` writes (as `scripts/distill.sh` names them): one family for every
+//! cell (the same encoding and DAgger rounds, no RL fine-tuning, checked), used as
+//! they are; a missing one is an error naming the command that makes it. Runs and
 //! episodes are spread over `--jobs` threads; each result is placed by its index, so
 //! the outputs do not depend on the thread count.
 
@@ -48,6 +52,7 @@ use crate::plan::{lower_bound, Planner, PlannerConfig};
 use crate::rundir::atomic::write_atomic;
 use crate::rundir::checkpoint::Checkpoint;
 use crate::rundir::config::{run_name, RunOptions, RunSpec};
+use crate::rundir::holds_run;
 use crate::rundir::metrics::{csv_float, to_csv};
 
 /// One cell of the speed table.
@@ -107,7 +112,7 @@ pub enum Method {
     Baseline,
     /// The paper-settings policy.
     Paper,
-    /// Ours: the `ego` policy.
+    /// Ours: the `ego` policy, or the distilled one (`--best-distilled`).
     Best,
 }
 
@@ -151,6 +156,12 @@ pub struct SpeedOptions {
     /// trained into it [default: <out>/runs/best].
     #[arg(long, value_name = "DIR")]
     pub best_runs: Option<PathBuf>,
+    /// Take `best` from the distilled runs in this folder instead of the `--encoding
+    /// ego` runs: `<preset>-n<N>-<algo>-s1-distilled` each, as `scripts/distill.sh`
+    /// makes them (`trainer distill`, no RL fine-tuning), one encoding and number of
+    /// DAgger rounds for every cell. They are not made here: a missing one is an error.
+    #[arg(long, value_name = "DIR", conflicts_with = "best_runs")]
+    pub best_distilled: Option<PathBuf>,
     /// Evaluation episodes per cell.
     #[arg(long, default_value_t = 100)]
     pub episodes: u32,
@@ -230,6 +241,77 @@ fn best_dir(opts: &SpeedOptions) -> PathBuf {
     opts.best_runs
         .clone()
         .unwrap_or_else(|| opts.out.join("runs").join("best"))
+}
+
+/// The run-name suffix of a distilled run (`scripts/distill.sh`'s layout).
+pub const DISTILLED_SUFFIX: &str = "-distilled";
+
+/// What a distilled `best` family is: the actor's encoding and the DAgger rounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct DistilledFamily {
+    encoding: sim::obs::Encoding,
+    rounds: usize,
+}
+
+/// The distilled run of `cell` (seed 1) in `root`, checked to be the cell's run at
+/// iteration 0 (not fine-tuned), with its family.
+fn distilled_run(root: &Path, cell: &SpeedCell) -> Result<(Checkpoint, DistilledFamily)> {
+    let dir = root.join(format!("{}{DISTILLED_SUFFIX}", cell.run_name(1)));
+    let make = format!(
+        "make it with `ENCODING=ego-sorted TUNE=0 scripts/distill.sh {} {}:{}:1 -- --rounds 10` \
+         (or run scripts/speed.sh)",
+        root.display(),
+        cell.preset,
+        cell.swimmers
+    );
+    let report = dir.join(super::distill::DISTILL_FILE);
+    if !holds_run(&dir) || !report.exists() {
+        bail!(
+            "no distilled run of {} in {}: {make}",
+            cell.run_name(1),
+            dir.display()
+        );
+    }
+    let ck = Checkpoint::load(&dir)?;
+    let cfg = &ck.config;
+    if cfg.preset != cell.preset
+        || cfg.swimmers != cell.swimmers
+        || cfg.algo() != cell.algo()
+        || cfg.train.algo.ppo().seed != 1
+    {
+        bail!(
+            "{} holds a {} run of {} swimmers ({}, seed {}), not the {} one the table needs",
+            dir.display(),
+            cfg.preset,
+            cfg.swimmers,
+            cfg.algo(),
+            cfg.train.algo.ppo().seed,
+            cell.run_name(1)
+        );
+    }
+    if ck.trainer.iteration() != 0 {
+        bail!(
+            "{} has been trained for {} iteration(s) after its distillation; the table takes \
+             the distilled runs as they are",
+            dir.display(),
+            ck.trainer.iteration()
+        );
+    }
+    let text = std::fs::read_to_string(&report)
+        .with_context(|| format!("cannot read {}", report.display()))?;
+    let json: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not valid JSON", report.display()))?;
+    // Round 0 is the planner's own; the rest are DAgger rounds.
+    let rounds = json
+        .get("rounds")
+        .and_then(|r| r.as_array())
+        .and_then(|r| r.len().checked_sub(1))
+        .ok_or_else(|| anyhow!("{} lists no rounds", report.display()))?;
+    let family = DistilledFamily {
+        encoding: cfg.train.env.encoding,
+        rounds,
+    };
+    Ok((ck, family))
 }
 
 /// The run of `cell` with the paper's settings (`ego` false) or `--encoding ego`.
@@ -450,9 +532,11 @@ pub fn speed(opts: &SpeedOptions) -> Result<PathBuf> {
         .build()
         .context("cannot start the threads")?;
 
-    // 1. The runs: reuse, continue or train.
+    // 1. The runs: reuse, continue or train (the distilled ones are only read).
+    let distilled = opts.best_distilled.as_deref();
     let runs: Vec<(usize, bool)> = (0..cells.len())
         .flat_map(|c| [(c, false), (c, true)])
+        .filter(|&(_, ego)| !ego || distilled.is_none())
         .collect();
     let trained = AtomicU64::new(0);
     let checkpoints: Vec<Result<Checkpoint>> = pool.install(|| {
@@ -472,14 +556,34 @@ pub fn speed(opts: &SpeedOptions) -> Result<PathBuf> {
     });
     let mut policies = Vec::with_capacity(cells.len());
     let mut cks = checkpoints.into_iter();
+    let mut family: Option<DistilledFamily> = None;
     for cell in &cells {
         let (reference, _) = reference_env(cell)?;
         let paper = cks
             .next()
             .ok_or_else(|| anyhow!("internal: a run is missing"))??;
-        let best = cks
-            .next()
-            .ok_or_else(|| anyhow!("internal: a run is missing"))??;
+        let best = match distilled {
+            Some(root) => {
+                let (ck, f) = distilled_run(root, cell)?;
+                match family {
+                    Some(first) if first != f => bail!(
+                        "the distilled runs in {} are not one family: {} has encoding {} and \
+                         {} DAgger round(s), an earlier cell {} and {}",
+                        root.display(),
+                        cell.run_name(1),
+                        f.encoding.name(),
+                        f.rounds,
+                        first.encoding.name(),
+                        first.rounds
+                    ),
+                    _ => family = Some(f),
+                }
+                ck
+            }
+            None => cks
+                .next()
+                .ok_or_else(|| anyhow!("internal: a run is missing"))??,
+        };
         policies.push(CellPolicies {
             paper: policy_of(&paper, &reference)?,
             best: policy_of(&best, &reference)?,
@@ -510,12 +614,23 @@ pub fn speed(opts: &SpeedOptions) -> Result<PathBuf> {
     });
     let eval_seconds = started.elapsed().as_secs_f64();
     let results: Vec<EpisodeResult> = results.into_iter().collect::<Result<_>>()?;
+    let best = match (distilled, family) {
+        (Some(root), Some(f)) => format!(
+            "the planner distilled into an `--encoding {}` actor (`trainer distill --rounds {}`, \
+             no RL fine-tuning; runs `{}/<name>{DISTILLED_SUFFIX}`), seed 1",
+            f.encoding.name(),
+            f.rounds,
+            root.display()
+        ),
+        _ => "`--encoding ego`, seed 1".to_string(),
+    };
     write_outputs(
         opts,
         &cells,
         &results,
         eval_seconds,
         trained.load(Ordering::SeqCst),
+        &best,
     )
 }
 
@@ -534,6 +649,7 @@ fn write_outputs(
     results: &[EpisodeResult],
     eval_seconds: f64,
     trained: u64,
+    best: &str,
 ) -> Result<PathBuf> {
     let per_cell = opts.episodes as usize;
     let mut rows = Vec::new();
@@ -586,7 +702,7 @@ fn write_outputs(
     let _ = writeln!(md, "# Fastest delivery\n");
     let _ = writeln!(
         md,
-        "Produced by `trainer speed --out {}{}` ({} evaluation episodes per cell, evaluation seed {}: \
+        "Produced by `trainer speed --out {}{}{}` ({} evaluation episodes per cell, evaluation seed {}: \
          episode k is reset with 1_000_000 + {} * 10_000 + k, as `trainer eval`; env-2-omc at the \
          curriculum's final half-width). Steps: the mean over the episodes of the steps until every \
          swimmer is in; an episode that does not deliver every swimmer counts with its length (500 when \
@@ -596,9 +712,13 @@ fn write_outputs(
          the {} free swimmers farthest out), each held {} step(s) on a copy of the state (the baseline's \
          angle also held 1 step) and then steered by the baseline for up to {} steps, scored by the \
          steps taken, plus max remaining distance / (v dt) + {} x mean remaining distance / (v dt) if \
-         swimmers remain; the first step of the cheapest is applied (`trainer/src/plan.rs`). paper: the preset's own settings, seed 1; best: `--encoding ego`, seed 1 \
+         swimmers remain; the first step of the cheapest is applied (`trainer/src/plan.rs`). paper: the preset's own settings, seed 1; best: {best} \
          (RPO for env-2-omc, PPO otherwise). Per-episode figures: `episodes.csv`.\n",
         opts.out.display(),
+        opts.best_distilled
+            .as_ref()
+            .map(|d| format!(" --best-distilled {}", d.display()))
+            .unwrap_or_default(),
         opts.only.as_ref().map(|o| format!(" --only {o}")).unwrap_or_default(),
         opts.episodes,
         opts.seed,
@@ -711,6 +831,63 @@ mod tests {
             names,
             ["lower_bound", "planner", "baseline", "paper", "best"]
         );
+    }
+
+    /// A small distilled run is read with its family; a missing cell and a run under
+    /// another cell's name are errors that say what is wrong.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn distilled_runs_are_found_and_checked() {
+        use super::super::distill::{distill, DistillOptions};
+        let c4 = cell(PresetName::Env0, 4);
+        let mut spec = spec(&c4, false, 2048);
+        spec.options.env.encoding = Some(EncodingName::EgoSorted);
+        spec.options.eval_episodes = 2;
+        let root = std::env::temp_dir().join(format!("speed-distilled-{}", std::process::id()));
+        let dir = root.join(format!("{}{DISTILLED_SUFFIX}", c4.run_name(1)));
+        let opts = DistillOptions {
+            out: dir.clone(),
+            force: true,
+            rounds: 1,
+            round_episodes: 2,
+            fit_epochs: 1,
+            fit_minibatch: 32,
+            fit_lr: 1e-3,
+            init_log_std: -1.5,
+            augment: 0,
+            labels_from: None,
+            jobs: 1,
+        };
+        distill(&spec, &opts).unwrap();
+        let (ck, family) = distilled_run(&root, &c4).unwrap();
+        assert_eq!(ck.config.name, "env-0-n4-ppo-s1");
+        assert_eq!(
+            family,
+            DistilledFamily {
+                encoding: sim::obs::Encoding::EgoSorted,
+                rounds: 1
+            }
+        );
+        let c9 = cell(PresetName::Env0, 9);
+        let missing = distilled_run(&root, &c9).unwrap_err().to_string();
+        assert!(
+            missing.contains("no distilled run of env-0-n9-ppo-s1"),
+            "{missing}"
+        );
+        assert!(missing.contains("scripts/distill.sh"), "{missing}");
+        // The 4-swimmer run under the 9-swimmer name.
+        let wrong = root.join(format!("{}{DISTILLED_SUFFIX}", c9.run_name(1)));
+        std::fs::create_dir_all(&wrong).unwrap();
+        for f in std::fs::read_dir(&dir).unwrap() {
+            let f = f.unwrap().path();
+            std::fs::copy(&f, wrong.join(f.file_name().unwrap())).unwrap();
+        }
+        let err = format!("{:#}", distilled_run(&root, &c9).unwrap_err());
+        assert!(err.contains("not the env-0-n9-ppo-s1 one"), "{err}");
+        let _ = std::fs::remove_dir_all(&root);
     }
 
     #[test]
