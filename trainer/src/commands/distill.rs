@@ -670,12 +670,16 @@ mod tests {
         assert!(permute_swimmers(Encoding::Full, &want, &perm).is_none());
     }
 
-    /// The run spec of `preset` with `swimmers` (RPO, defaults otherwise).
-    fn map_spec(preset: crate::env::options::PresetName, swimmers: usize) -> RunSpec {
+    /// The run spec of `preset` with `swimmers` and `algo`, defaults otherwise.
+    fn test_spec(
+        preset: crate::env::options::PresetName,
+        swimmers: usize,
+        algo: crate::algo::config::Algo,
+    ) -> RunSpec {
         RunSpec {
             preset,
             swimmers,
-            algo: crate::algo::config::Algo::Rpo,
+            algo,
             options: crate::rundir::config::RunOptions {
                 hyper: Default::default(),
                 env: Default::default(),
@@ -695,7 +699,12 @@ mod tests {
     )]
     fn on_a_map_the_map_planner_steers_and_labels_round_0() {
         use crate::env::options::PresetName;
-        let config = RunConfig::new(&map_spec(PresetName::Env4Bend, 4)).unwrap();
+        let config = RunConfig::new(&test_spec(
+            PresetName::Env4Bend,
+            4,
+            crate::algo::config::Algo::Rpo,
+        ))
+        .unwrap();
         let (env, half_width) = eval_env(&config).unwrap();
         let map = env.map.expect("env-4-bend has a map");
         let teacher = Teacher::for_env(&env).unwrap();
@@ -742,7 +751,11 @@ mod tests {
             labels_from: None,
             jobs: 1,
         };
-        let (dir, report) = distill(&map_spec(PresetName::Env4Bend, 4), &opts).unwrap();
+        let (dir, report) = distill(
+            &test_spec(PresetName::Env4Bend, 4, crate::algo::config::Algo::Rpo),
+            &opts,
+        )
+        .unwrap();
         assert!(report.teacher.contains("map planner"), "{}", report.teacher);
         assert_eq!(report.planner, None);
         assert_eq!(report.rounds.len(), 2);
@@ -763,18 +776,7 @@ mod tests {
     )]
     fn distillation_does_not_depend_on_the_thread_count() {
         use crate::env::options::{EncodingName, PresetName};
-        let mut spec = RunSpec {
-            preset: PresetName::Env0,
-            swimmers: 4,
-            algo: crate::algo::config::Algo::Ppo,
-            options: crate::rundir::config::RunOptions {
-                hyper: Default::default(),
-                env: Default::default(),
-                net: Default::default(),
-                checkpoint_every: 50,
-                eval_episodes: 5,
-            },
-        };
+        let mut spec = test_spec(PresetName::Env0, 4, crate::algo::config::Algo::Ppo);
         spec.options.env.encoding = Some(EncodingName::Ego);
         let root = std::env::temp_dir().join(format!("distill-test-{}", std::process::id()));
         let run = |jobs: usize, name: &str, from: Option<PathBuf>| {
