@@ -5,7 +5,10 @@
 # RL; each run is evaluated on its seed's 100 evaluation episodes, the RL runs' of the same
 # seed, beside the planner and the plain rule. Sweeps, 3 seeds each:
 #   - posts, 16 and 25 swimmers, 10 rounds (results/obstacles/posts-distill/);
-#   - fork, 25 swimmers, 10 rounds (fork25-distill/).
+#   - fork, 25 swimmers, 10 rounds (fork25-distill/);
+#   - the same fork runs fine-tuned by RPO for 3M steps (fork25-tuned/): each distilled
+#     again from fork25-distill's labels (the same actor, with the fine-tuning's --steps),
+#     then `trainer train --resume` with a critic warm-up of 10 iterations.
 # (The maze is not here: README "Distilling the map planner" says why and gives the
 # commands of the two runs tried.)
 # Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
@@ -45,10 +48,32 @@ sweep() { # SWEEP ROUNDS PRESET SWIMMERS...
     done
     python3 scripts/distilled-runs.py "$dir"
 }
+tuned() { # SWEEP FROM_SWEEP ROUNDS STEPS PRESET SWIMMERS
+    local name="$1" from="$2" rounds="$3" steps="$4" preset="$5" n="$6"
+    local dir="$out/$name"
+    mkdir -p "$dir/runs"
+    printf '{\n  "distill_rounds": %s,\n  "rl_steps": %s,\n  "preset": "%s",\n  "swimmers": "%s",\n  "seeds": 3\n}\n' \
+        "$rounds" "$steps" "$preset" "$n" >"$dir/settings.json.tmp"
+    mv "$dir/settings.json.tmp" "$dir/settings.json"
+    for seed in 1 2 3; do
+        local run="$dir/runs/$preset-n$n-rpo-s$seed"
+        [ -f "$run/eval.json" ] && continue
+        echo "distill-obstacles: $run ($rounds rounds, then $steps RL steps)" >&2
+        if [ ! -f "$run/policy.rs" ]; then
+            "$trainer" distill --preset "$preset" --swimmers "$n" --algo rpo --seed "$seed" \
+                --rounds "$rounds" --steps "$steps" --distill-jobs "$jobs" --force --out "$run" \
+                --labels-from "$out/$from/runs/$preset-n$n-rpo-s$seed"
+            "$trainer" train --resume "$run" --critic-warmup 10 --no-progress
+        fi
+        "$trainer" eval --run "$run" >/dev/null
+    done
+    python3 scripts/distilled-runs.py "$dir"
+}
 selected=" $* "
 want() { [ "$selected" = "  " ] || [[ "$selected" == *" $1 "* ]]; }
 want posts-distill && sweep posts-distill 10 env-4-posts 16 25
 want fork25-distill && sweep fork25-distill 10 env-4-fork 25
+want fork25-tuned && tuned fork25-tuned fork25-distill 10 3000000 env-4-fork 25
 python3 scripts/obstacles-table.py "$out"
 # A figure-9 render of seed 1 of the distilled 16-swimmer posts policy, walls drawn.
 run="$out/posts-distill/runs/env-4-posts-n16-rpo-s1"

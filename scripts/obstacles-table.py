@@ -13,8 +13,8 @@ plain rule's figures of the committed runs.csv (the record), and is an error if 
 none either. The map curriculum (`--map-curriculum KIND`) is read from the sweep's
 settings.json; the bare flag (its first spelling, before `reverse` existed) is `target`.
 A sweep of distilled runs (scripts/distill-obstacles.sh: settings.json has
-"distill_rounds") is its own row, "distilled" in the training column; the others' training
-is their RL steps.
+"distill_rounds", and "rl_steps" when they were fine-tuned) is its own row, "distilled" in
+the training column; the others' training is their RL steps.
 
     python3 scripts/obstacles-table.py results/obstacles
 """
@@ -34,8 +34,13 @@ def curriculum(sweep_dir: Path) -> str:
 
 
 def training(sweep_dir: Path) -> str:
-    rounds = json.loads((sweep_dir / "settings.json").read_text()).get("distill_rounds")
-    return "-" if rounds is None else f"distilled, {rounds} rounds"
+    settings = json.loads((sweep_dir / "settings.json").read_text())
+    rounds = settings.get("distill_rounds")
+    if rounds is None:
+        return "-"
+    tuned = settings.get("rl_steps")
+    then = f", then {tuned / 1e6:.1f}M RL" if tuned else ""
+    return f"distilled, {rounds} rounds{then}"
 
 
 def main(out: Path) -> None:
@@ -117,7 +122,7 @@ def main(out: Path) -> None:
         "(this table: `python3 scripts/obstacles-table.py results/obstacles`). RL rows: RPO for the "
         "training steps shown, the env-4-* presets' own settings (ego-rays, 2 parallel envs, the map's "
         "episode limit). Distilled rows: `trainer distill`, the planner's actions fitted by behaviour cloning "
-        "and DAgger rounds, no RL (the same network and observation). Every run evaluated on 100 episodes (seeds disjoint from training); the planner "
+        "and DAgger rounds (the same network and observation), with no RL or then fine-tuned by RPO (`trainer train --resume`) for the steps shown. Every run evaluated on 100 episodes (seeds disjoint from training); the planner "
         "(`controller::Planner`) and the plain nearest-free rule (`controller::Baseline`) on the same "
         "episodes. Means over seeds; all-in: share of episodes with every swimmer delivered; steps: mean "
         "episode length (a truncated episode counts the limit). Map curriculum: `--map-curriculum KIND` "
