@@ -8,7 +8,8 @@
 #   - fork, 25 swimmers, 10 rounds (fork25-distill/);
 #   - the same fork runs fine-tuned by RPO for 3M steps (fork25-tuned/): each distilled
 #     again from fork25-distill's labels (the same actor, with the fine-tuning's --steps),
-#     then `trainer train --resume` with a critic warm-up of 10 iterations.
+#     then `trainer train --resume` with a critic warm-up of 10 iterations; and for 6M
+#     steps (fork25-tuned-6m/).
 # (The maze is not here: README "Distilling the map planner" says why and gives the
 # commands of the two runs tried.)
 # Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
@@ -74,6 +75,7 @@ want() { [ "$selected" = "  " ] || [[ "$selected" == *" $1 "* ]]; }
 want posts-distill && sweep posts-distill 10 env-4-posts 16 25
 want fork25-distill && sweep fork25-distill 10 env-4-fork 25
 want fork25-tuned && tuned fork25-tuned fork25-distill 10 3000000 env-4-fork 25
+want fork25-tuned-6m && tuned fork25-tuned-6m fork25-distill 10 6000000 env-4-fork 25
 python3 scripts/obstacles-table.py "$out"
 # A figure-9 render of seed 1 of the distilled 16-swimmer posts policy, walls drawn.
 run="$out/posts-distill/runs/env-4-posts-n16-rpo-s1"
