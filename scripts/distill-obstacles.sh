@@ -29,14 +29,19 @@ if [ -z "$trainer" ]; then
 fi
 jobs="${JOBS:-1}"
 out=results/obstacles
+settings() { # DIR ROUNDS RL_STEPS(empty: none) PRESET SWIMMERS: DIR/settings.json
+    local rl=""
+    [ -n "$3" ] && rl="$(printf '\n  "rl_steps": %s,' "$3")"
+    mkdir -p "$1/runs"
+    printf '{\n  "distill_rounds": %s,%s\n  "preset": "%s",\n  "swimmers": "%s",\n  "seeds": 3\n}\n' \
+        "$2" "$rl" "$4" "$5" >"$1/settings.json.tmp"
+    mv "$1/settings.json.tmp" "$1/settings.json"
+}
 sweep() { # SWEEP ROUNDS PRESET SWIMMERS...
     local name="$1" rounds="$2" preset="$3"
     shift 3
     local dir="$out/$name"
-    mkdir -p "$dir/runs"
-    printf '{\n  "distill_rounds": %s,\n  "preset": "%s",\n  "swimmers": "%s",\n  "seeds": 3\n}\n' \
-        "$rounds" "$preset" "$*" >"$dir/settings.json.tmp"
-    mv "$dir/settings.json.tmp" "$dir/settings.json"
+    settings "$dir" "$rounds" "" "$preset" "$*"
     for n in "$@"; do
         for seed in 1 2 3; do
             local run="$dir/runs/$preset-n$n-rpo-s$seed"
@@ -52,10 +57,7 @@ sweep() { # SWEEP ROUNDS PRESET SWIMMERS...
 tuned() { # SWEEP FROM_SWEEP ROUNDS STEPS PRESET SWIMMERS
     local name="$1" from="$2" rounds="$3" steps="$4" preset="$5" n="$6"
     local dir="$out/$name"
-    mkdir -p "$dir/runs"
-    printf '{\n  "distill_rounds": %s,\n  "rl_steps": %s,\n  "preset": "%s",\n  "swimmers": "%s",\n  "seeds": 3\n}\n' \
-        "$rounds" "$steps" "$preset" "$n" >"$dir/settings.json.tmp"
-    mv "$dir/settings.json.tmp" "$dir/settings.json"
+    settings "$dir" "$rounds" "$steps" "$preset" "$n"
     for seed in 1 2 3; do
         local run="$dir/runs/$preset-n$n-rpo-s$seed"
         [ -f "$run/eval.json" ] && continue

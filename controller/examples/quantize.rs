@@ -29,7 +29,7 @@ use controller::quant::quantise::{
 };
 use controller::quant::QuantMeta;
 use controller::sim::obs::Encoding;
-use controller::{rollout, Controller, ReferenceRollout};
+use controller::{rollout, Controller, ReferenceRollout, RolloutSummary};
 
 const CALIBRATION_FIRST_SEED: u64 = 5_000_000;
 const CALIBRATION_EPISODES: u32 = 16;
@@ -48,6 +48,25 @@ fn write_atomic(path: &std::path::Path, text: &str) {
     std::fs::write(&tmp, text).unwrap_or_else(|e| panic!("{}: {e}", tmp.display()));
     std::fs::rename(&tmp, path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     println!("wrote {}", path.display());
+}
+
+/// The exported reference `r` replayed by the quantised policy: its episode (seed,
+/// target, world) with the quantised run's steps, absorbed swimmers, digest and first
+/// actions.
+fn replayed<'a>(
+    r: &ReferenceRollout<'_>,
+    run: &RolloutSummary,
+    first: &'a [u32],
+) -> ReferenceRollout<'a> {
+    ReferenceRollout {
+        seed: r.seed,
+        target_half_width: r.target_half_width,
+        world: r.world,
+        steps: run.steps,
+        absorbed: run.absorbed,
+        digest: run.digest,
+        first_actions: first,
+    }
 }
 
 fn anysize(write: bool, episodes: u32) {
@@ -131,15 +150,7 @@ fn anysize(write: bool, episodes: u32) {
             calibration_mean_error: mean_err as f32,
             eval: int_eval,
             float_eval,
-            reference: ReferenceRollout {
-                seed: r.seed,
-                target_half_width: r.target_half_width,
-                world: r.world,
-                steps: reference.steps,
-                absorbed: reference.absorbed,
-                digest: reference.digest,
-                first_actions: &first,
-            },
+            reference: replayed(r, &reference, &first),
         };
         if write {
             let path = root.join(format!("src/quant/policies/{name}.rs"));
@@ -247,20 +258,11 @@ fn main() {
             calibration_mean_error: mean_err as f32,
             eval: int_eval,
             float_eval,
-            reference: ReferenceRollout {
-                seed: r.seed,
-                target_half_width: r.target_half_width,
-                world: r.world,
-                steps: reference.steps,
-                absorbed: reference.absorbed,
-                digest: reference.digest,
-                first_actions: &first,
-            },
+            reference: replayed(r, &reference, &first),
         };
         if write {
             let path = dir.join(format!("{name}.rs"));
-            std::fs::write(&path, write_quant_source(&qr, &meta)).unwrap();
-            println!("wrote {}", path.display());
+            write_atomic(&path, &write_quant_source(&qr, &meta));
         }
     }
 }
