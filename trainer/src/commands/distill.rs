@@ -175,13 +175,14 @@ impl Teacher {
         }
     }
 
-    /// The teacher's field angle in the state of `e`.
-    fn act(&self, e: &SwarmEnv) -> Result<f32> {
+    /// The teacher's field angle: the search planner's in the true `state`, the map
+    /// planner's in the camera's `view` of it.
+    fn act(&self, state: &sim::State, view: &sim::obs::SwarmView<'_>) -> Result<f32> {
         match self {
-            Teacher::Search(p) => Ok(p.plan(e.state())?.0),
+            Teacher::Search(p) => Ok(p.plan(state)?.0),
             Teacher::Map(p) => {
-                let a = p.act_view_in(&e.camera_view(), Some(p.map()));
-                if a.status != controller::Status::Ok {
+                let a = p.act_view_in(view, Some(p.map()));
+                if !a.is_ok() {
                     bail!("the map planner refused the state: {:?}", a.status);
                 }
                 Ok(a.theta_m)
@@ -340,10 +341,10 @@ fn label_episode(
     let mut planner_seconds = 0.0;
     loop {
         e.observe(&mut raw)?;
-        let t = Instant::now();
-        let theta_m = teacher.act(&e)?;
-        planner_seconds += t.elapsed().as_secs_f64();
         let view = e.camera_view();
+        let t = Instant::now();
+        let theta_m = teacher.act(e.state(), &view)?;
+        planner_seconds += t.elapsed().as_secs_f64();
         data.push(&raw, policy_frame_action(env.encoding, &view, theta_m));
         let applied = match policy {
             None => theta_m,
