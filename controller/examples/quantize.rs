@@ -25,7 +25,7 @@
 use controller::policies::StoredPolicy;
 use controller::quant::quantise::{
     angle_distance, eval_env, evaluate, quantise, quantise_anysize, record_states,
-    write_quant_anysize_source, write_quant_source,
+    write_quant_anysize_source, write_quant_source, QuantiseError,
 };
 use controller::quant::QuantMeta;
 use controller::sim::obs::Encoding;
@@ -188,7 +188,14 @@ fn main() {
             CALIBRATION_EPISODES,
         )
         .unwrap();
-        let (q, cal) = quantise(&float, &calib).unwrap_or_else(|err| panic!("{}: {err}", m.name));
+        let (q, cal) = match quantise(&float, &calib) {
+            Ok(qc) => qc,
+            Err(err @ QuantiseError::UnsupportedEncoding(_)) => {
+                println!("{}: {err}, skipped", m.name);
+                continue;
+            }
+            Err(err) => panic!("{}: {err}", m.name),
+        };
         let qr = q.as_ref();
         let (mut max_err, mut sum_err) = (0.0f64, 0.0f64);
         for s in &calib {
