@@ -139,6 +139,7 @@ fn encoding_path(e: sim::obs::Encoding) -> &'static str {
         Ego => "Ego",
         EgoRays => "EgoRays",
         EgoSorted => "EgoSorted",
+        EgoPath => "EgoPath",
     }
 }
 

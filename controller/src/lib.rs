@@ -187,6 +187,21 @@ pub trait Controller {
         self.act_view(view)
     }
 
+    /// [`Controller::act_view_in`] with `nav`, when given, the map's grid built
+    /// once by the caller ([`sim::SwarmEnv::navigator`]): controllers that plan
+    /// on the grid (a policy trained on `ego-path`, [`Planner`]) use it instead
+    /// of building one. A `nav` of another map than `map` is ignored. Same
+    /// bits as [`Controller::act_view_in`].
+    fn act_view_nav(
+        &self,
+        view: &SwarmView<'_>,
+        map: Option<&sim::Map>,
+        nav: Option<&sim::nav::Navigator>,
+    ) -> Action {
+        let _ = nav;
+        self.act_view_in(view, map)
+    }
+
     /// `theta_m` for a raw swarm state: positions `x`, `y` (um), orientations
     /// `phi` (rad), `absorbed` flags, one entry per swimmer, and the target.
     /// [`Controller::act_view`] on those slices; never panics.

@@ -13,6 +13,9 @@
 //!
 //! # The rule, every call
 //!
+//! Steps 1 to 3 are [`sim::nav::Navigator::aim`], which the `ego-path`
+//! observation's frame also takes its waypoint from.
+//!
 //! 1. Breadth-first distances from the target's cell over the map's occupancy
 //!    grid ([`sim::maps::Grid`]: 64 x 64 cells, a cell blocked when an obstacle
 //!    comes within half its diagonal), 4-connected: `D(c)` cell steps to the
@@ -68,17 +71,13 @@
 
 use core::f32::consts::FRAC_PI_2;
 
-use sim::maps::{Grid, Map, CELLS, GRID};
+use sim::maps::Map;
+use sim::nav::{Navigator, CLEARANCE, LOOK_AHEAD};
 use sim::obs::SwarmView;
-use sim::obstacles::{Obstacle, Segment};
 use sim::Params;
 
 use crate::input::{check_swarm, half_open};
 use crate::{Action, Baseline, Controller, Status};
-
-/// Path cells always aimed past, if in plain sight, before the clearance rule
-/// applies (about 10 um on the built-in maps).
-const MIN_AHEAD: usize = 4;
 
 /// The planning baseline (see the [module docs](self)).
 ///
@@ -95,13 +94,13 @@ const MIN_AHEAD: usize = 4;
 pub struct Planner {
     /// The steering rule and its hydrodynamic constants.
     pub baseline: Baseline,
-    /// Room a waypoint's sight line keeps from every wall (um). Default 6, the
-    /// grid spacing of the swarm.
+    /// Room a waypoint's sight line keeps from every wall (um). Default
+    /// [`CLEARANCE`] (6, the grid spacing of the swarm).
     pub clearance: f32,
-    /// Path cells searched for the farthest waypoint in sight. Default 64.
+    /// Path cells searched for the farthest waypoint in sight. Default
+    /// [`LOOK_AHEAD`] (64).
     pub look_ahead: usize,
-    map: Map,
-    grid: Grid,
+    nav: Navigator,
 }
 
 impl Planner {
@@ -110,16 +109,15 @@ impl Planner {
     pub fn new(map: &Map, params: &Params) -> Planner {
         Planner {
             baseline: Baseline::from_params(params),
-            clearance: 6.0,
-            look_ahead: 64,
-            map: *map,
-            grid: Grid::new(map),
+            clearance: CLEARANCE,
+            look_ahead: LOOK_AHEAD,
+            nav: Navigator::new(map),
         }
     }
 
     /// The map this planner was built for.
     pub fn map(&self) -> &Map {
-        &self.map
+        self.nav.map()
     }
 
     /// `theta_m` for the swarm in `view` among the walls of `map` (`None`:
@@ -129,137 +127,26 @@ impl Planner {
         let Some(map) = map else {
             return self.baseline.act_view(view);
         };
+        let built;
+        let nav = if map == self.nav.map() {
+            &self.nav
+        } else {
+            built = Navigator::new(map);
+            &built
+        };
+        self.act_nav(view, nav)
+    }
+
+    /// `theta_m` for the swarm in `view` planned with `nav` (the map and its
+    /// grid, built once by the caller).
+    pub fn act_nav(&self, view: &SwarmView<'_>, nav: &Navigator) -> Action {
         if let Err(status) = check_swarm(view) {
             return Action::failed(status);
         }
-        let built;
-        let grid = if *map == self.map {
-            &self.grid
-        } else {
-            built = Grid::new(map);
-            &built
-        };
-        match self.aim(view, map, grid) {
-            Some((k, wx, wy)) => self.steer(view, k, wx, wy),
+        match nav.aim(view, self.clearance, self.look_ahead) {
+            Some(aim) => self.steer(view, aim.swimmer, aim.x, aim.y),
             None => self.baseline.act_view(view),
         }
-    }
-
-    /// The swimmer to steer and its waypoint, or `None` for the baseline.
-    fn aim(&self, view: &SwarmView<'_>, map: &Map, grid: &Grid) -> Option<(usize, f32, f32)> {
-        let t = view.target;
-        let mut dist = [u16::MAX; CELLS];
-        let goal = grid
-            .cell_of(t.x, t.y)
-            .and_then(|(x, y)| grid.nearest_free(x, y, 2))?;
-        grid.distances(goal, &mut dist);
-        let at = |c: (usize, usize)| dist.get(c.1 * GRID + c.0).copied().unwrap_or(u16::MAX);
-        // Step 2: the free swimmer nearest along the vessel.
-        let mut best: Option<(u16, f32, usize, (usize, usize))> = None;
-        let rows = view.x.iter().zip(view.y).zip(view.absorbed).enumerate();
-        for (i, ((&x, &y), &absorbed)) in rows {
-            if absorbed {
-                continue;
-            }
-            let Some(cell) = self.cell_for(grid, map, x, y, &at) else {
-                continue;
-            };
-            let d = at(cell);
-            let e2 = (x - t.x) * (x - t.x) + (y - t.y) * (y - t.y);
-            if best.is_none_or(|(bd, be, _, _)| d < bd || (d == bd && e2 < be)) {
-                best = Some((d, e2, i, cell));
-            }
-        }
-        let (_, _, k, mut cell) = best?;
-        let (xk, yk) = (*view.x.get(k)?, *view.y.get(k)?);
-        // Step 3: the target itself, or the farthest path cell in sight.
-        if map.line_of_sight(xk, yk, t.x, t.y) {
-            return Some((k, t.x, t.y));
-        }
-        let mut aim = grid.centre(cell.0, cell.1);
-        for walked in 0..self.look_ahead {
-            let here = at(cell);
-            if here == 0 {
-                break;
-            }
-            let (cx, cy) = cell;
-            let next = [
-                (cx.wrapping_sub(1), cy),
-                (cx + 1, cy),
-                (cx, cy.wrapping_sub(1)),
-                (cx, cy + 1),
-            ];
-            let Some(&step) = next
-                .iter()
-                .find(|&&c| c.0 < GRID && c.1 < GRID && at(c) < here)
-            else {
-                break;
-            };
-            cell = step;
-            let (px, py) = grid.centre(cell.0, cell.1);
-            // The first few cells are always taken (in plain sight): a swimmer
-            // already close to a wall must still move on along the path.
-            let near = walked < MIN_AHEAD && map.line_of_sight(xk, yk, px, py);
-            if !(near || self.clear(map, xk, yk, px, py)) {
-                break;
-            }
-            aim = (px, py);
-        }
-        Some((k, aim.0, aim.1))
-    }
-
-    /// The grid cell a swimmer at `(x, y)` plans from: its own if free, else the
-    /// free cell within 2 with the smallest distance that it sees.
-    fn cell_for(
-        &self,
-        grid: &Grid,
-        map: &Map,
-        x: f32,
-        y: f32,
-        at: &impl Fn((usize, usize)) -> u16,
-    ) -> Option<(usize, usize)> {
-        let (cx, cy) = grid.cell_of(x, y)?;
-        if grid.is_free(cx, cy) && at((cx, cy)) != u16::MAX {
-            return Some((cx, cy));
-        }
-        let mut best: Option<(u16, (usize, usize))> = None;
-        for ny in cy.saturating_sub(2)..=(cy + 2).min(GRID - 1) {
-            for nx in cx.saturating_sub(2)..=(cx + 2).min(GRID - 1) {
-                let d = at((nx, ny));
-                if d == u16::MAX || best.is_some_and(|(b, _)| d >= b) {
-                    continue;
-                }
-                let (px, py) = grid.centre(nx, ny);
-                if map.line_of_sight(x, y, px, py) {
-                    best = Some((d, (nx, ny)));
-                }
-            }
-        }
-        best.map(|(_, c)| c)
-    }
-
-    /// True when the segment `a`-`b` keeps [`Planner::clearance`] from every
-    /// obstacle.
-    fn clear(&self, map: &Map, ax: f32, ay: f32, bx: f32, by: f32) -> bool {
-        let line = Segment {
-            x0: ax,
-            y0: ay,
-            x1: bx,
-            y1: by,
-        };
-        let c = self.clearance;
-        map.line_of_sight(ax, ay, bx, by)
-            && map.obstacles.as_slice().iter().all(|o| match *o {
-                Obstacle::Circle(p) => Obstacle::Segment(line).distance(p.x, p.y) >= p.r + c,
-                Obstacle::Segment(s) => {
-                    let wall = Obstacle::Segment(s);
-                    let me = Obstacle::Segment(line);
-                    wall.distance(ax, ay) >= c
-                        && wall.distance(bx, by) >= c
-                        && me.distance(s.x0, s.y0) >= c
-                        && me.distance(s.x1, s.y1) >= c
-                }
-            })
     }
 
     /// Step 4: the field angle that heads swimmer `k` straight at `(wx, wy)`.
@@ -280,10 +167,22 @@ impl Planner {
 impl Controller for Planner {
     /// On the planner's own map.
     fn act_view(&self, view: &SwarmView<'_>) -> Action {
-        Planner::act_view_in(self, view, Some(&self.map))
+        Planner::act_nav(self, view, &self.nav)
     }
 
     fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&Map>) -> Action {
         Planner::act_view_in(self, view, map)
+    }
+
+    fn act_view_nav(
+        &self,
+        view: &SwarmView<'_>,
+        map: Option<&Map>,
+        nav: Option<&Navigator>,
+    ) -> Action {
+        match (map, nav) {
+            (Some(m), Some(nav)) if nav.map() == m => self.act_nav(view, nav),
+            _ => Planner::act_view_in(self, view, map),
+        }
     }
 }

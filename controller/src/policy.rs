@@ -43,6 +43,7 @@
 //! every unit's sum still runs in input order. The actor's
 //! log-std is not part of the policy: deployment uses the mean.
 
+use sim::nav::Navigator;
 use sim::obs::{Encoding, SwarmView};
 use sim::MAX_SWIMMERS;
 
@@ -413,7 +414,21 @@ impl<'a, W: Weight> PolicyRef<'a, W> {
         let mut obs = [0.0f32; MAX_OBS];
         let mut h1 = [0.0f32; MAX_HIDDEN];
         let mut h2 = [0.0f32; MAX_HIDDEN];
-        act_view_with::<W, FAST_MATH>(self, view, map, &mut obs, &mut h1, &mut h2)
+        act_view_with::<W, FAST_MATH>(self, view, (map, None), &mut obs, &mut h1, &mut h2)
+    }
+
+    /// [`PolicyRef::act_view_in`] with the map's grid built once by the caller
+    /// (see [`Controller::act_view_nav`]).
+    pub fn act_view_nav(
+        &self,
+        view: &SwarmView<'_>,
+        map: Option<&sim::Map>,
+        nav: Option<&Navigator>,
+    ) -> Action {
+        let mut obs = [0.0f32; MAX_OBS];
+        let mut h1 = [0.0f32; MAX_HIDDEN];
+        let mut h2 = [0.0f32; MAX_HIDDEN];
+        act_view_with::<W, FAST_MATH>(self, view, (map, nav), &mut obs, &mut h1, &mut h2)
     }
 
     /// [`PolicyRef::act_view`] with `libm::tanhf` even when the `fast-math`
@@ -423,7 +438,7 @@ impl<'a, W: Weight> PolicyRef<'a, W> {
         let mut obs = [0.0f32; MAX_OBS];
         let mut h1 = [0.0f32; MAX_HIDDEN];
         let mut h2 = [0.0f32; MAX_HIDDEN];
-        act_view_with::<W, false>(self, view, None, &mut obs, &mut h1, &mut h2)
+        act_view_with::<W, false>(self, view, (None, None), &mut obs, &mut h1, &mut h2)
     }
 
     /// `theta_m` for an already encoded, not yet normalised observation of length
@@ -464,6 +479,15 @@ impl<W: Weight> Controller for PolicyRef<'_, W> {
     fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
         PolicyRef::act_view_in(self, view, map)
     }
+
+    fn act_view_nav(
+        &self,
+        view: &SwarmView<'_>,
+        map: Option<&sim::Map>,
+        nav: Option<&Navigator>,
+    ) -> Action {
+        PolicyRef::act_view_nav(self, view, map, nav)
+    }
 }
 
 /// Checks and encodes `view` into `obs`, then runs the forward pass. The buffers
@@ -471,7 +495,7 @@ impl<W: Weight> Controller for PolicyRef<'_, W> {
 fn act_view_with<W: Weight, const FAST: bool>(
     p: &PolicyRef<'_, W>,
     view: &SwarmView<'_>,
-    map: Option<&sim::Map>,
+    (map, nav): (Option<&sim::Map>, Option<&Navigator>),
     obs: &mut [f32],
     h1: &mut [f32],
     h2: &mut [f32],
@@ -483,7 +507,24 @@ fn act_view_with<W: Weight, const FAST: bool>(
     if n != p.parts.swimmers {
         return Action::failed(Status::SwarmSizeMismatch);
     }
-    let len = match sim::obs::encode_in(p.parts.encoding, view, map, obs) {
+    // `ego-path` plans on the map's grid: the caller's when it is this map's,
+    // else one built here (same bits, slower). The other encodings need none.
+    let built;
+    let nav = match (p.parts.encoding, map) {
+        (Encoding::EgoPath, Some(m)) => match nav {
+            Some(nav) if nav.map() == m => Some(nav),
+            _ => {
+                built = Navigator::new(m);
+                Some(&built)
+            }
+        },
+        _ => None,
+    };
+    let encoded = match nav {
+        Some(nav) => sim::obs::encode_nav(p.parts.encoding, view, Some(nav), obs),
+        None => sim::obs::encode_in(p.parts.encoding, view, map, obs),
+    };
+    let len = match encoded {
         Ok(len) => len,
         Err(_) => return Action::failed(Status::InvalidPolicy),
     };
@@ -496,9 +537,10 @@ fn act_view_with<W: Weight, const FAST: bool>(
     }
     // The policy's angle in its encoding's frame, as the field angle; the identity
     // (same bits) for every encoding but `ego`.
-    Action::ok(half_open(sim::obs::field_angle(
+    Action::ok(half_open(sim::obs::field_angle_nav(
         p.parts.encoding,
         view,
+        nav,
         action.theta_m,
     )))
 }
@@ -727,6 +769,17 @@ impl<const OBS: usize, const H: usize, W: Weight> Policy<OBS, H, W> {
     /// [`Policy::act_view`] for a swarm among the walls of `map` (see
     /// [`PolicyRef::act_view_in`]).
     pub fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
+        self.act_view_nav(view, map, None)
+    }
+
+    /// [`Policy::act_view_in`] with the map's grid built once by the caller (see
+    /// [`Controller::act_view_nav`]).
+    pub fn act_view_nav(
+        &self,
+        view: &SwarmView<'_>,
+        map: Option<&sim::Map>,
+        nav: Option<&Navigator>,
+    ) -> Action {
         let n = self.swimmers;
         if n == 0 || n > MAX_SWIMMERS || H == 0 || H > MAX_HIDDEN || self.encoding.len(n) != OBS {
             return Action::failed(Status::InvalidPolicy);
@@ -738,7 +791,7 @@ impl<const OBS: usize, const H: usize, W: Weight> Policy<OBS, H, W> {
         let mut obs = [0.0f32; OBS];
         let mut h1 = [0.0f32; H];
         let mut h2 = [0.0f32; H];
-        act_view_with::<W, FAST_MATH>(&p, view, map, &mut obs, &mut h1, &mut h2)
+        act_view_with::<W, FAST_MATH>(&p, view, (map, nav), &mut obs, &mut h1, &mut h2)
     }
 }
 
@@ -749,5 +802,14 @@ impl<const OBS: usize, const H: usize, W: Weight> Controller for Policy<OBS, H, 
 
     fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
         Policy::act_view_in(self, view, map)
+    }
+
+    fn act_view_nav(
+        &self,
+        view: &SwarmView<'_>,
+        map: Option<&sim::Map>,
+        nav: Option<&Navigator>,
+    ) -> Action {
+        Policy::act_view_nav(self, view, map, nav)
     }
 }

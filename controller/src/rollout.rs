@@ -51,7 +51,8 @@ pub fn rollout(
     let mut first_failure = None;
     let mut slots = first_actions.iter_mut();
     loop {
-        let action = controller.act_view_in(&env.camera_view(), env.config().map.as_ref());
+        let map = env.config().map.as_ref();
+        let action = controller.act_view_nav(&env.camera_view(), map, env.navigator());
         if !action.is_ok() && first_failure.is_none() {
             first_failure = Some(action.status);
         }

@@ -217,7 +217,8 @@ impl Single {
             return Err(value_error("the action is NaN"));
         }
         let a = action.clamp(-PI, PI);
-        let theta_m = sim::obs::field_angle(self.env.config().encoding, &self.env.camera_view(), a);
+        // The encoding's frame, with the map for `ego-path`.
+        let theta_m = self.env.field_angle(&self.env.camera_view(), a);
         let r = self.env.step_state(theta_m).map_err(|e| match e {
             sim::SimError::EpisodeOver => PyRuntimeError::new_err(
                 "the episode is over (or never started): call reset() first",

@@ -593,6 +593,11 @@ pub struct SwarmEnv {
     /// The cells reachable from the map's start (none without a map).
     #[cfg_attr(feature = "serde", serde(default))]
     reach: Option<Reach>,
+    /// The map and its grid for the `ego-path` frame and the planner, built
+    /// once (none without a map; not serialized: a deserialized environment
+    /// builds it per observation, same bits).
+    #[cfg_attr(feature = "serde", serde(skip))]
+    nav: Option<crate::nav::Navigator>,
 }
 
 impl SwarmEnv {
@@ -618,6 +623,7 @@ impl SwarmEnv {
                 Some(m) => Some(Reach::new(m)?),
                 None => None,
             },
+            nav: config.map.as_ref().map(crate::nav::Navigator::new),
         })
     }
 
@@ -680,10 +686,9 @@ impl SwarmEnv {
         };
         // A grid state always encodes (it has swimmers and equal-length columns),
         // so nothing below fails once the world is reset.
-        let map = cfg.map.as_ref();
-        Observation::encode_in(cfg.encoding, &state.view(), map)?;
-        self.world.reset(&cfg.world, seed, &state);
-        let first = Observation::encode_in(cfg.encoding, &self.world.camera_view(&state), map)?;
+        self.encoded(&state.view())?;
+        self.world.reset(&self.config.world, seed, &state);
+        let first = self.encoded(&self.world.camera_view(&state))?;
         self.state = state;
         self.rng = rng;
         self.running = true;
@@ -743,22 +748,53 @@ impl SwarmEnv {
     /// The observation of what the camera shows ([`SwarmEnv::camera_view`]), in
     /// the configured encoding.
     pub fn observation(&self) -> Result<Observation, SimError> {
-        Ok(Observation::encode_in(
-            self.config.encoding,
-            &self.camera_view(),
-            self.config.map.as_ref(),
-        )?)
+        self.encoded(&self.camera_view())
+    }
+
+    /// The configured observation of `view` in this environment's map.
+    fn encoded(&self, view: &crate::obs::SwarmView<'_>) -> Result<Observation, SimError> {
+        let enc = self.config.encoding;
+        Ok(match &self.nav {
+            Some(nav) => Observation::encode_nav(enc, view, Some(nav))?,
+            None => Observation::encode_in(enc, view, self.config.map.as_ref())?,
+        })
+    }
+
+    /// Encodes `view` into `out` with this environment's encoding and map.
+    fn encode_into(
+        &self,
+        view: &crate::obs::SwarmView<'_>,
+        out: &mut [f32],
+    ) -> Result<usize, crate::obs::ObsError> {
+        let enc = self.config.encoding;
+        match &self.nav {
+            Some(nav) => crate::obs::encode_nav(enc, view, Some(nav), out),
+            None => crate::obs::encode_in(enc, view, self.config.map.as_ref(), out),
+        }
+    }
+
+    /// The map and its grid (built once), `None` without a map (or after
+    /// deserialization). Pass it to [`crate::obs::field_angle_nav`] to turn an
+    /// `ego-path` policy's action into `theta_m`, or to a controller.
+    pub fn navigator(&self) -> Option<&crate::nav::Navigator> {
+        self.nav.as_ref()
+    }
+
+    /// `theta_m` for the policy's action `a` (clipped to `[-pi, pi]`) in the
+    /// frame of this environment's encoding, for the swarm in `view` (what the
+    /// policy saw): [`crate::obs::field_angle_nav`] with this environment's map.
+    pub fn field_angle(&self, view: &crate::obs::SwarmView<'_>, a: f32) -> f32 {
+        let enc = self.config.encoding;
+        match &self.nav {
+            Some(nav) => crate::obs::field_angle_nav(enc, view, Some(nav), a),
+            None => crate::obs::field_angle_in(enc, view, self.config.map.as_ref(), a),
+        }
     }
 
     /// Writes the configured observation of what the camera shows
     /// ([`SwarmEnv::camera_view`]) into `out`; returns its length.
     pub fn observe(&self, out: &mut [f32]) -> Result<usize, SimError> {
-        Ok(crate::obs::encode_in(
-            self.config.encoding,
-            &self.camera_view(),
-            self.config.map.as_ref(),
-            out,
-        )?)
+        Ok(self.encode_into(&self.camera_view(), out)?)
     }
 
     /// What the camera shows: the swarm `L` steps late with tracking noise

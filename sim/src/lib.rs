@@ -23,9 +23,10 @@
 //! # Layout
 //!
 //! - [`State`]: the swimmers and the target, and one physics step ([`State::step`]).
-//! - [`obs`]: the eight observation encodings ([`obs::Encoding::ALL`]: the five
-//!   of SPEC section 2, and `relative`, `ego` and `ego-rays`) shared by training and
-//!   deployment, and the fixed-capacity [`Observation`].
+//! - [`obs`]: the ten observation encodings ([`obs::Encoding::ALL`]: the five
+//!   of SPEC section 2, and `relative`, `ego`, `ego-rays`, `ego-sorted` and
+//!   `ego-path`) shared by training and deployment, and the fixed-capacity
+//!   [`Observation`].
 //! - [`SwarmEnv`], [`EnvConfig`], [`Preset`], [`Curriculum`]: the paper's
 //!   environments with Gymnasium's API: [`SwarmEnv::reset`] returns the first
 //!   [`Observation`], [`SwarmEnv::step`] a [`Step`] (observation, reward,
@@ -36,6 +37,8 @@
 //!   a noisy, late camera), off by default.
 //! - [`obstacles`], [`maps`], [`Map`]: static obstacles with a sliding contact
 //!   rule, and the maps (vessels) of the `env-4-*` presets; off by default.
+//! - [`nav`]: where to aim among walls (the map planner's path rule), shared by
+//!   `controller::Planner` and the `ego-path` frame.
 //!
 //! # Example
 //!
@@ -60,6 +63,7 @@ pub mod angle;
 mod env;
 mod error;
 pub mod maps;
+pub mod nav;
 pub mod obs;
 pub mod obstacles;
 mod params;

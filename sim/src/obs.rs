@@ -12,6 +12,7 @@
 //! `atan2f` and one `sincosf`, and [`field_angle`] repeats that pass and the
 //! `atan2f`. No allocation, no panic.
 
+use crate::nav::Navigator;
 use crate::Target;
 
 /// Which observation vector a policy sees. Sizes are for `N` swimmers.
@@ -67,6 +68,25 @@ pub enum Encoding {
     /// bounding-box tests against `K` obstacles, the exact test for those within
     /// reach (a square root each).
     EgoRays,
+    /// [`Encoding::EgoRays`] along the vessel: the frame follows the map
+    /// planner's path ([`crate::nav`]) instead of the straight line to the
+    /// target. Its origin is the free swimmer nearest to the target along the
+    /// vessel, `k`; its bearing `b` points from `k` to the waypoint `w` the
+    /// planner would steer `k` at (the target centre when `k` sees it). For each
+    /// swimmer `u_i, w_i, absorbed_i` (the offset from `w`, turned by `-b`), then
+    /// `e = L - r_t`, the path length `L` from `w` to the target centre (grid
+    /// steps times the mean cell side; 0 when `w` is the centre) minus the
+    /// target's radius, then [`RAYS`] wall distances cast from `k` along
+    /// `b + 2 pi j / RAYS`: `3N + 1 + RAYS` values. Actions are read in this
+    /// frame: `theta_m = wrap(a + b)` ([`field_angle_nav`]), so `a = rho_k pi/2` is
+    /// the planner's own action. Without a map, or when no free swimmer has a
+    /// path (outside the map's grid), it is the `ego-rays` frame (`k` the free
+    /// swimmer nearest to the target centre, `w` that centre, `e = -r_t`). Not
+    /// in the paper (issue 12): the policy learns the steering, the path comes
+    /// from the grid. Cost over `ego-rays`: one [`crate::nav::Navigator::aim`]
+    /// (a breadth-first search over the 64 x 64 grid), twice per control step
+    /// (the observation and the field angle).
+    EgoPath,
 }
 
 /// Number of wall rays of [`Encoding::EgoRays`].
@@ -77,7 +97,7 @@ pub const RAY_RANGE: f32 = 50.0;
 
 impl Encoding {
     /// Every encoding, in the order of SPEC section 2.
-    pub const ALL: [Encoding; 9] = [
+    pub const ALL: [Encoding; 10] = [
         Encoding::Full,
         Encoding::Positions,
         Encoding::Mean,
@@ -87,6 +107,7 @@ impl Encoding {
         Encoding::Ego,
         Encoding::EgoRays,
         Encoding::EgoSorted,
+        Encoding::EgoPath,
     ];
 
     /// Length of the observation vector for `n` swimmers.
@@ -103,7 +124,7 @@ impl Encoding {
             Encoding::Mean | Encoding::MeanFree => 6,
             Encoding::FullBearing => 3 * n + 4,
             Encoding::Relative | Encoding::Ego | Encoding::EgoSorted => 3 * n + 1,
-            Encoding::EgoRays => 3 * n + 1 + RAYS,
+            Encoding::EgoRays | Encoding::EgoPath => 3 * n + 1 + RAYS,
         }
     }
 
@@ -137,6 +158,7 @@ impl Encoding {
             Encoding::Ego => "ego",
             Encoding::EgoRays => "ego-rays",
             Encoding::EgoSorted => "ego-sorted",
+            Encoding::EgoPath => "ego-path",
         }
     }
 
@@ -230,6 +252,25 @@ impl Observation {
                 got: crate::MAX_OBS,
             })?;
         encode_in(encoding, view, map, &mut values)?;
+        Ok(Observation(values))
+    }
+
+    /// The observation `encoding` of `view` among the walls of `nav`'s map
+    /// ([`encode_nav`] into fixed storage).
+    pub fn encode_nav(
+        encoding: Encoding,
+        view: &SwarmView<'_>,
+        nav: Option<&Navigator>,
+    ) -> Result<Observation, ObsError> {
+        let needed = encoding.len(view.len()?);
+        let mut values = heapless::Vec::new();
+        values
+            .resize(needed, 0.0)
+            .map_err(|_| ObsError::BufferTooSmall {
+                needed,
+                got: crate::MAX_OBS,
+            })?;
+        encode_nav(encoding, view, nav, &mut values)?;
         Ok(Observation(values))
     }
 
@@ -426,10 +467,40 @@ pub fn canonical_order(view: &SwarmView<'_>, order: &mut [u8]) {
 /// assert_eq!(field_angle(Encoding::Ego, &view, 0.25), 0.25 + up);
 /// ```
 pub fn field_angle(encoding: Encoding, view: &SwarmView<'_>, a: f32) -> f32 {
+    field_angle_nav(encoding, view, None, a)
+}
+
+/// [`field_angle`] for a swarm in `map` (`None`: open space). Only
+/// [`Encoding::EgoPath`] reads the map; it builds the map's grid here, so a
+/// caller that acts every step keeps a [`Navigator`] and calls
+/// [`field_angle_nav`].
+pub fn field_angle_in(
+    encoding: Encoding,
+    view: &SwarmView<'_>,
+    map: Option<&crate::Map>,
+    a: f32,
+) -> f32 {
+    match (encoding, map) {
+        (Encoding::EgoPath, Some(map)) => {
+            field_angle_nav(encoding, view, Some(&Navigator::new(map)), a)
+        }
+        _ => field_angle_nav(encoding, view, None, a),
+    }
+}
+
+/// [`field_angle`] for a swarm among the walls of `nav`'s map (`None`: open
+/// space).
+pub fn field_angle_nav(
+    encoding: Encoding,
+    view: &SwarmView<'_>,
+    nav: Option<&Navigator>,
+    a: f32,
+) -> f32 {
     match encoding {
         Encoding::Ego | Encoding::EgoRays | Encoding::EgoSorted => {
             crate::angle::wrap(a + frame_bearing(view))
         }
+        Encoding::EgoPath => crate::angle::wrap(a + path_frame(view, nav).bearing),
         Encoding::Full
         | Encoding::Positions
         | Encoding::Mean
@@ -456,11 +527,75 @@ pub fn field_angle(encoding: Encoding, view: &SwarmView<'_>, a: f32) -> f32 {
 /// assert_eq!(wall_rays(&view, None), [RAY_RANGE; RAYS]);
 /// ```
 pub fn wall_rays(view: &SwarmView<'_>, map: Option<&crate::Map>) -> [f32; RAYS] {
-    let mut rays = [RAY_RANGE; RAYS];
     let Some(map) = map else {
-        return rays;
+        return [RAY_RANGE; RAYS];
     };
     let (b, (fx, fy)) = frame(view);
+    rays_from(map, b, fx, fy)
+}
+
+/// The frame of [`Encoding::EgoPath`] (see there).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathFrame {
+    /// `b`: the bearing from the origin swimmer to the waypoint, in `(-pi, pi]`.
+    pub bearing: f32,
+    /// The origin swimmer's position (the mean position when every swimmer is
+    /// absorbed).
+    pub origin: (f32, f32),
+    /// The waypoint `w` (um).
+    pub waypoint: (f32, f32),
+    /// `e`: path length from the waypoint to the target centre minus the
+    /// target's radius (um).
+    pub edge: f32,
+}
+
+/// The [`Encoding::EgoPath`] frame of `view` among the walls of `nav`'s map
+/// (`None`: open space, the `ego` frame with `w` the target centre).
+///
+/// ```
+/// use sim::maps::Map;
+/// use sim::nav::Navigator;
+/// use sim::obs::{frame_bearing, path_frame, SwarmView};
+/// use sim::Target;
+/// let view = SwarmView {
+///     x: &[-10.0], y: &[0.0], phi: &[0.0], absorbed: &[false],
+///     target: Target { x: 105.0, y: 150.0, r: 5.0 },
+/// };
+/// let open = path_frame(&view, None);
+/// assert_eq!((open.bearing, open.edge), (frame_bearing(&view), -5.0));
+/// let bend = path_frame(&view, Some(&Navigator::new(&Map::BEND)));
+/// assert!(bend.bearing.abs() < 0.3); // on along the channel's first arm
+/// assert!(bend.edge > 100.0);
+/// ```
+pub fn path_frame(view: &SwarmView<'_>, nav: Option<&Navigator>) -> PathFrame {
+    let t = view.target;
+    if let Some(nav) = nav {
+        let aim = nav.aim(view, crate::nav::CLEARANCE, crate::nav::LOOK_AHEAD);
+        let at = aim.and_then(|a| Some((a, *view.x.get(a.swimmer)?, *view.y.get(a.swimmer)?)));
+        if let Some((aim, x, y)) = at {
+            let (w, h) = nav.grid().cell_size();
+            let path = f32::from(aim.steps_left) * (0.5 * (w + h));
+            return PathFrame {
+                // Wrapped like the other bearings: atan2 can return -pi.
+                bearing: crate::angle::wrap(libm::atan2f(aim.y - y, aim.x - x)),
+                origin: (x, y),
+                waypoint: (aim.x, aim.y),
+                edge: path - t.r,
+            };
+        }
+    }
+    let (bearing, origin) = frame(view);
+    PathFrame {
+        bearing,
+        origin,
+        waypoint: (t.x, t.y),
+        edge: -t.r,
+    }
+}
+
+/// [`RAYS`] wall distances in `map` from `(fx, fy)` along `b + 2 pi k / RAYS`.
+fn rays_from(map: &crate::Map, b: f32, fx: f32, fy: f32) -> [f32; RAYS] {
+    let mut rays = [RAY_RANGE; RAYS];
     let step = 2.0 * core::f32::consts::PI / RAYS as f32;
     for (k, ray) in rays.iter_mut().enumerate() {
         let (s, c) = libm::sincosf(b + step * k as f32);
@@ -524,6 +659,34 @@ pub fn encode_in(
     map: Option<&crate::Map>,
     out: &mut [f32],
 ) -> Result<usize, ObsError> {
+    match (encoding, map) {
+        (Encoding::EgoPath, Some(m)) => {
+            encode_with(encoding, view, map, Some(&Navigator::new(m)), out)
+        }
+        _ => encode_with(encoding, view, map, None, out),
+    }
+}
+
+/// [`encode_in`] for a swarm among the walls of `nav`'s map (`None`: open
+/// space), the map's grid built once by the caller: what an environment or a
+/// controller that acts every step calls for [`Encoding::EgoPath`].
+pub fn encode_nav(
+    encoding: Encoding,
+    view: &SwarmView<'_>,
+    nav: Option<&Navigator>,
+    out: &mut [f32],
+) -> Result<usize, ObsError> {
+    encode_with(encoding, view, nav.map(Navigator::map), nav, out)
+}
+
+/// The encoder: `nav`, when given, is `map`'s (only `ego-path` reads it).
+fn encode_with(
+    encoding: Encoding,
+    view: &SwarmView<'_>,
+    map: Option<&crate::Map>,
+    nav: Option<&Navigator>,
+    out: &mut [f32],
+) -> Result<usize, ObsError> {
     let n = view.len()?;
     let needed = encoding.len(n);
     let got = out.len();
@@ -571,6 +734,21 @@ pub fn encode_in(
                 [0.0; RAYS]
             };
             put(&mut ego.chain([view.target.r]).chain(rays))
+        }
+        Encoding::EgoPath => {
+            let f = path_frame(view, nav);
+            let (wx, wy) = f.waypoint;
+            let (s, c) = libm::sincosf(f.bearing);
+            let rows = view.x.iter().zip(view.y).zip(view.absorbed);
+            let ego = rows.flat_map(|((&x, &y), &a)| {
+                let (dx, dy) = (x - wx, y - wy);
+                [c * dx + s * dy, c * dy - s * dx, if a { 1.0 } else { 0.0 }]
+            });
+            let rays = match map {
+                Some(m) => rays_from(m, f.bearing, f.origin.0, f.origin.1),
+                None => [RAY_RANGE; RAYS],
+            };
+            put(&mut ego.chain([f.edge]).chain(rays))
         }
         Encoding::EgoSorted => {
             let (tx, ty) = (view.target.x, view.target.y);
@@ -649,7 +827,12 @@ mod tests {
             crate::angle::wrap(3.0 + FRAC_PI_2)
         );
         // Every other encoding passes the action through, bit for bit.
-        let ego_frame = [Encoding::Ego, Encoding::EgoRays, Encoding::EgoSorted];
+        let ego_frame = [
+            Encoding::Ego,
+            Encoding::EgoRays,
+            Encoding::EgoSorted,
+            Encoding::EgoPath,
+        ];
         for e in Encoding::ALL.into_iter().filter(|e| !ego_frame.contains(e)) {
             assert_eq!(field_angle(e, &v, -PI).to_bits(), (-PI).to_bits());
         }

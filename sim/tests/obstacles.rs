@@ -647,3 +647,107 @@ fn the_json_flow() {
         m
     );
 }
+
+#[test]
+fn ego_path_follows_the_vessel_round_the_bend() {
+    use sim::nav::Navigator;
+    use sim::obs::{encode_nav, path_frame};
+    // In the bend's horizontal leg, the target up the vertical one: out of sight.
+    let t = Target {
+        x: 105.0,
+        y: 150.0,
+        r: 5.0,
+    };
+    let s = State::new(&[0.0], &[10.0], &[0.0], t).unwrap();
+    let nav = Navigator::new(&Map::BEND);
+    let f = path_frame(&s.view(), Some(&nav));
+    let (wx, wy) = f.waypoint;
+    assert!(!Map::BEND.line_of_sight(0.0, 10.0, t.x, t.y));
+    assert!(Map::BEND.line_of_sight(0.0, 10.0, wx, wy), "{f:?}");
+    // Ahead along the leg (+x), not straight at the target (up and right).
+    let straight = libm::atan2f(t.y - 10.0, t.x);
+    assert!(wx > 20.0 && f.bearing.abs() < straight - 0.2, "{f:?}");
+    // The path from the waypoint, in grid steps times the mean cell side, is at
+    // least the straight line scaled by mean over largest side (cells of 2.5 x
+    // 3.05 um here), less one cell.
+    let (w, h) = ((130.0 + 30.0) / 64.0, (170.0 + 25.0) / 64.0);
+    let straight = libm::hypotf(t.x - wx, t.y - wy) * (0.5 * (w + h) / h) - h;
+    assert!(f.edge + t.r >= straight, "{f:?}");
+    let mut out = [0.0f32; 4 + RAYS];
+    assert_eq!(
+        encode_nav(Encoding::EgoPath, &s.view(), Some(&nav), &mut out),
+        Ok(4 + RAYS)
+    );
+    // The swimmer sees the waypoint along +x, |p - w| away; nothing blocks ray 0
+    // before it (up to the rays' range); rays 2 and 6 (the frame's normals) end
+    // on the channel's walls.
+    let d = libm::hypotf(wx, wy - 10.0);
+    assert!((out[0] + d).abs() < 1e-3 && out[1].abs() < 1e-3, "{out:?}");
+    assert_eq!((out[2], out[3]), (0.0, f.edge));
+    assert!(out[4] >= d.min(RAY_RANGE) - 1e-3, "{out:?}");
+    assert!(out[4 + 2] <= 50.0 && out[4 + 6] <= 50.0);
+    // encode_in builds the same grid: the same bits.
+    let mut slow = [0.0f32; 4 + RAYS];
+    encode_in(Encoding::EgoPath, &s.view(), Some(&Map::BEND), &mut slow).unwrap();
+    assert_eq!(out.map(f32::to_bits), slow.map(f32::to_bits));
+}
+
+#[test]
+fn ego_path_is_ego_rays_when_the_target_is_in_sight_or_there_is_no_map() {
+    // Target straight down the bend's horizontal leg (the ego_rays_see_the_walls
+    // case): the waypoint is the target, the frame is ego-rays', the one
+    // difference is -r in place of r.
+    let t = Target {
+        x: 60.0,
+        y: 10.0,
+        r: 5.0,
+    };
+    let s = State::new(&[0.0, -10.0], &[10.0, 14.0], &[0.0, 1.0], t).unwrap();
+    let check = |map: Option<&Map>| {
+        let mut path = [0.0f32; 7 + RAYS];
+        let mut rays = [0.0f32; 7 + RAYS];
+        encode_in(Encoding::EgoPath, &s.view(), map, &mut path).unwrap();
+        encode_in(Encoding::EgoRays, &s.view(), map, &mut rays).unwrap();
+        assert_eq!(path[..6], rays[..6]);
+        assert_eq!((path[6], rays[6]), (-5.0, 5.0));
+        assert_eq!(path[7..], rays[7..]);
+        for a in [-3.0, -0.5, 0.0, 1.25, 3.1] {
+            let want = sim::obs::field_angle_in(Encoding::EgoRays, &s.view(), map, a);
+            let got = sim::obs::field_angle_in(Encoding::EgoPath, &s.view(), map, a);
+            assert_eq!(got.to_bits(), want.to_bits());
+        }
+    };
+    check(Some(&Map::BEND));
+    check(None);
+}
+
+#[test]
+fn an_ego_path_env_observes_and_turns_as_the_slow_path() {
+    // The environment keeps the map's grid; encode_in and field_angle_in build
+    // one per call. Same bits along a maze episode.
+    let mut cfg = EnvConfig::preset(Preset::Env4Maze, 9);
+    cfg.encoding = Encoding::EgoPath;
+    let map = cfg.map.unwrap();
+    let mut env = SwarmEnv::new(cfg).unwrap();
+    assert!(env.navigator().is_some_and(|n| *n.map() == map));
+    env.reset(Some(3)).unwrap();
+    let mut fast = vec![0.0f32; cfg.obs_len()];
+    let mut slow = vec![0.0f32; cfg.obs_len()];
+    let mut out_of_sight = 0;
+    for k in 0..300 {
+        env.observe(&mut fast).unwrap();
+        let view = env.camera_view();
+        encode_in(Encoding::EgoPath, &view, Some(&map), &mut slow).unwrap();
+        assert_eq!(fast, slow, "step {k}");
+        out_of_sight += usize::from(fast[3 * 9] > 0.0);
+        let a = 0.3 * libm::sinf(k as f32 * 0.1);
+        let theta = env.field_angle(&view, a);
+        let want = sim::obs::field_angle_in(Encoding::EgoPath, &view, Some(&map), a);
+        assert_eq!(theta.to_bits(), want.to_bits());
+        if env.step_state(theta).unwrap().truncated {
+            break;
+        }
+    }
+    // The maze hides the target behind its baffles: the frame did follow a path.
+    assert!(out_of_sight > 100, "{out_of_sight}");
+}

@@ -217,6 +217,7 @@ pub fn parse_exported(src: &str) -> Result<ParsedPolicy, String> {
         "Ego" => Encoding::Ego,
         "EgoRays" => Encoding::EgoRays,
         "EgoSorted" => Encoding::EgoSorted,
+        "EgoPath" => Encoding::EgoPath,
         other => return Err(format!("unknown encoding `{other}`")),
     };
     let unquote = |s: &str| s.trim().trim_matches('"').to_string();

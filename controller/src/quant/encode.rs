@@ -130,11 +130,13 @@ pub fn encode(encoding: Encoding, view: &FixedView<'_>, out: &mut [i32]) -> Opti
             });
             put(&mut ego.chain([t.r]));
         }
-        // No integer ray caster or sort (yet): `ego-rays` and `ego-sorted` run on
-        // the float controller.
-        Encoding::Mean | Encoding::MeanFree | Encoding::EgoRays | Encoding::EgoSorted => {
-            return None
-        }
+        // No integer ray caster, sort or path search (yet): `ego-rays`,
+        // `ego-sorted` and `ego-path` run on the float controller.
+        Encoding::Mean
+        | Encoding::MeanFree
+        | Encoding::EgoRays
+        | Encoding::EgoSorted
+        | Encoding::EgoPath => return None,
     }
     Some((needed, turn))
 }

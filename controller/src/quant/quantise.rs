@@ -79,9 +79,11 @@ impl Quantum {
                     Quantum::Position
                 }
             }
-            Encoding::Mean | Encoding::MeanFree | Encoding::EgoRays | Encoding::EgoSorted => {
-                return None
-            }
+            Encoding::Mean
+            | Encoding::MeanFree
+            | Encoding::EgoRays
+            | Encoding::EgoSorted
+            | Encoding::EgoPath => return None,
         })
     }
 }
@@ -570,6 +572,7 @@ fn encoding_path(e: Encoding) -> &'static str {
         Encoding::Ego => "Ego",
         Encoding::EgoRays => "EgoRays",
         Encoding::EgoSorted => "EgoSorted",
+        Encoding::EgoPath => "EgoPath",
     }
 }
 

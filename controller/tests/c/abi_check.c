@@ -82,7 +82,7 @@ int main(void) {
     st = swarmnav_baseline(&many, &theta);
     answer("too_many", st, theta);
     swarmnav_policy bad = p;
-    bad.encoding = 9;
+    bad.encoding = 99;
     theta = 123.0f;
     st = swarmnav_policy_act(&bad, &one, &theta);
     answer("bad_encoding", st, theta);

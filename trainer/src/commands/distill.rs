@@ -262,12 +262,14 @@ pub fn distill_seed(seed: u64, round: u32, k: u32) -> u64 {
 pub fn policy_frame_action(
     encoding: Encoding,
     view: &sim::obs::SwarmView<'_>,
+    nav: Option<&sim::nav::Navigator>,
     theta_m: f32,
 ) -> f32 {
     match encoding {
         Encoding::Ego | Encoding::EgoRays | Encoding::EgoSorted => {
             sim::angle::wrap(theta_m - sim::obs::frame_bearing(view))
         }
+        Encoding::EgoPath => sim::angle::wrap(theta_m - sim::obs::path_frame(view, nav).bearing),
         Encoding::Full
         | Encoding::Positions
         | Encoding::Mean
@@ -345,10 +347,16 @@ fn label_episode(
         let t = Instant::now();
         let theta_m = teacher.act(e.state(), &view)?;
         planner_seconds += t.elapsed().as_secs_f64();
-        data.push(&raw, policy_frame_action(env.encoding, &view, theta_m));
+        data.push(
+            &raw,
+            policy_frame_action(env.encoding, &view, e.navigator(), theta_m),
+        );
         let applied = match policy {
             None => theta_m,
-            Some(p) => p.act_view_in(&view, env.map.as_ref()).theta_m,
+            Some(p) => {
+                p.act_view_nav(&view, env.map.as_ref(), e.navigator())
+                    .theta_m
+            }
         };
         let r = e.step_state(applied)?;
         if r.terminated || r.truncated {
@@ -837,7 +845,7 @@ mod tests {
         };
         for theta in [-3.0f32, -1.0, 0.0, 0.5, 2.5, 3.1] {
             for enc in [Encoding::Ego, Encoding::FullBearing] {
-                let a = policy_frame_action(enc, &view, theta);
+                let a = policy_frame_action(enc, &view, None, theta);
                 assert!(a.abs() <= core::f32::consts::PI);
                 let back = field_angle(enc, &view, a);
                 assert!(
@@ -849,6 +857,6 @@ mod tests {
         // Ego: the angle from swimmer 0 to the target is the frame's bearing, so
         // steering straight along it is action 0.
         let b = libm::atan2f(10.0, -8.0);
-        assert!(policy_frame_action(Encoding::Ego, &view, b).abs() < 1e-6);
+        assert!(policy_frame_action(Encoding::Ego, &view, None, b).abs() < 1e-6);
     }
 }

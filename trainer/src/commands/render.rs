@@ -95,9 +95,10 @@ pub fn record_in(
     traj.positions.push(p);
     traj.absorbed.push(a);
     loop {
-        // As `controller::rollout` (the evaluation): an `ego-rays` policy and the
-        // planner see the map's walls.
-        let action = controller.act_view_in(&env.camera_view(), env.config().map.as_ref());
+        // As `controller::rollout` (the evaluation): an `ego-rays` or `ego-path`
+        // policy and the planner see the map's walls.
+        let map = env.config().map.as_ref();
+        let action = controller.act_view_nav(&env.camera_view(), map, env.navigator());
         let r = env.step(action.theta_m)?;
         traj.theta_m.push(action.theta_m);
         let (p, a) = frame(&env);

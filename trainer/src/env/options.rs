@@ -186,6 +186,10 @@ pub enum EncodingName {
     /// ego with the swimmers' rows sorted: free ones nearest to the target first, then
     /// the absorbed (ours).
     EgoSorted,
+    /// ego-rays in the frame of the map planner's path: the origin swimmer is the one
+    /// nearest to the target along the vessel, the frame points at its next waypoint
+    /// (obstacle maps; ours).
+    EgoPath,
 }
 
 impl From<EncodingName> for Encoding {
@@ -200,6 +204,7 @@ impl From<EncodingName> for Encoding {
             EncodingName::Ego => Encoding::Ego,
             EncodingName::EgoRays => Encoding::EgoRays,
             EncodingName::EgoSorted => Encoding::EgoSorted,
+            EncodingName::EgoPath => Encoding::EgoPath,
         }
     }
 }

@@ -467,7 +467,7 @@ impl EnvMut<'_> {
                 let view = tracking.view(&self.env.camera_view(), buf);
                 sim::obs::field_angle(encoding, &view, a)
             }
-            None => sim::obs::field_angle(encoding, &self.env.camera_view(), a),
+            None => self.env.field_angle(&self.env.camera_view(), a),
         };
         let r = self.env.step_state(theta_m)?;
         if let Some((spec, tracking, _)) = &mut self.tracking {

@@ -1,0 +1,230 @@
+//! Where to aim among walls: the path rule of the map planner (issue 12), kept
+//! here so that the planner (`controller::Planner`) and the `ego-path`
+//! observation ([`crate::obs::Encoding::EgoPath`]) take their waypoint from one
+//! function, bit for bit.
+//!
+//! # The rule
+//!
+//! 1. Breadth-first distances from the target's cell over the map's occupancy
+//!    grid ([`Grid`]), 4-connected: `D(c)` cell steps to the target, the same
+//!    navigation function for every swimmer.
+//! 2. Each free swimmer's path distance is `D` of its cell; a swimmer against a
+//!    wall sits in a blocked cell, and takes the best free cell within 2 cells
+//!    that it sees without crossing a wall. The swimmer `k` with the smallest
+//!    distance (then the smallest straight distance to the target centre, then
+//!    the lowest index) is the one to steer: "the nearest free swimmer",
+//!    measured along the vessel.
+//! 3. The waypoint: the target centre if `k` sees it; otherwise walk `k`'s path
+//!    down `D` (neighbours in the order left, right, down, up) for at most
+//!    `look_ahead` cells and take the last cell centre `k` still sees with
+//!    `clearance` to spare from every wall (the first [`MIN_AHEAD`] cells in
+//!    plain sight are always taken).
+//!
+//! # Cost
+//!
+//! [`Navigator::new`] builds the grid once (one distance test per cell and
+//! obstacle). Every [`Navigator::aim`] runs one breadth-first search over at
+//! most 4096 cells, `N` cell look-ups and up to `look_ahead` sight-line tests
+//! against every obstacle. Stack about 17 KiB (the distances and the search
+//! queue, `u16` per cell). No allocation, no panic.
+
+use crate::maps::{Grid, Map, CELLS, GRID};
+use crate::obs::SwarmView;
+use crate::obstacles::{Obstacle, Segment};
+
+/// Path cells always aimed past, if in plain sight, before the clearance rule
+/// applies (about 10 um on the built-in maps).
+pub const MIN_AHEAD: usize = 4;
+
+/// The planner's default room a waypoint's sight line keeps from every wall (um):
+/// the grid spacing of the swarm.
+pub const CLEARANCE: f32 = 6.0;
+
+/// The planner's default number of path cells searched for the farthest waypoint
+/// in sight.
+pub const LOOK_AHEAD: usize = 64;
+
+/// A map and its occupancy grid, built once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Navigator {
+    map: Map,
+    grid: Grid,
+}
+
+/// What [`Navigator::aim`] found: the swimmer to steer and where to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aim {
+    /// Index of the free swimmer nearest to the target along the vessel.
+    pub swimmer: usize,
+    /// The waypoint (um): the target centre when the swimmer sees it.
+    pub x: f32,
+    /// See [`Aim::x`].
+    pub y: f32,
+    /// Grid steps from the waypoint's cell to the target's (0 when the waypoint
+    /// is the target centre).
+    pub steps_left: u16,
+}
+
+impl Navigator {
+    /// The navigator of `map` (whose geometry must be valid).
+    pub fn new(map: &Map) -> Navigator {
+        Navigator {
+            map: *map,
+            grid: Grid::new(map),
+        }
+    }
+
+    /// The map.
+    pub fn map(&self) -> &Map {
+        &self.map
+    }
+
+    /// The occupancy grid.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// The swimmer to steer and its waypoint for the swarm in `view` (module
+    /// docs), or `None` when no free swimmer has a path to the target (the swarm
+    /// or the target outside the map's grid, or every swimmer absorbed).
+    ///
+    /// ```
+    /// use sim::maps::Map;
+    /// use sim::nav::{Navigator, CLEARANCE, LOOK_AHEAD};
+    /// use sim::obs::SwarmView;
+    /// use sim::Target;
+    /// // The bend: a swimmer in the horizontal arm, the target up the vertical one.
+    /// let view = SwarmView {
+    ///     x: &[-10.0], y: &[0.0], phi: &[0.0], absorbed: &[false],
+    ///     target: Target { x: 105.0, y: 150.0, r: 5.0 },
+    /// };
+    /// let aim = Navigator::new(&Map::BEND).aim(&view, CLEARANCE, LOOK_AHEAD).unwrap();
+    /// assert_eq!(aim.swimmer, 0);
+    /// assert!(aim.steps_left > 0 && aim.x > -10.0); // on along the channel first
+    /// ```
+    pub fn aim(&self, view: &SwarmView<'_>, clearance: f32, look_ahead: usize) -> Option<Aim> {
+        let (map, grid) = (&self.map, &self.grid);
+        let t = view.target;
+        let mut dist = [u16::MAX; CELLS];
+        let goal = grid
+            .cell_of(t.x, t.y)
+            .and_then(|(x, y)| grid.nearest_free(x, y, 2))?;
+        grid.distances(goal, &mut dist);
+        let at = |c: (usize, usize)| dist.get(c.1 * GRID + c.0).copied().unwrap_or(u16::MAX);
+        // Step 2: the free swimmer nearest along the vessel.
+        let mut best: Option<(u16, f32, usize, (usize, usize))> = None;
+        let rows = view.x.iter().zip(view.y).zip(view.absorbed).enumerate();
+        for (i, ((&x, &y), &absorbed)) in rows {
+            if absorbed {
+                continue;
+            }
+            let Some(cell) = cell_for(grid, map, x, y, &at) else {
+                continue;
+            };
+            let d = at(cell);
+            let e2 = (x - t.x) * (x - t.x) + (y - t.y) * (y - t.y);
+            if best.is_none_or(|(bd, be, _, _)| d < bd || (d == bd && e2 < be)) {
+                best = Some((d, e2, i, cell));
+            }
+        }
+        let (_, _, k, mut cell) = best?;
+        let (xk, yk) = (*view.x.get(k)?, *view.y.get(k)?);
+        // Step 3: the target itself, or the farthest path cell in sight.
+        if map.line_of_sight(xk, yk, t.x, t.y) {
+            return Some(Aim {
+                swimmer: k,
+                x: t.x,
+                y: t.y,
+                steps_left: 0,
+            });
+        }
+        let mut aim = grid.centre(cell.0, cell.1);
+        let mut steps_left = at(cell);
+        for walked in 0..look_ahead {
+            let here = at(cell);
+            if here == 0 {
+                break;
+            }
+            let (cx, cy) = cell;
+            let next = [
+                (cx.wrapping_sub(1), cy),
+                (cx + 1, cy),
+                (cx, cy.wrapping_sub(1)),
+                (cx, cy + 1),
+            ];
+            let Some(&step) = next
+                .iter()
+                .find(|&&c| c.0 < GRID && c.1 < GRID && at(c) < here)
+            else {
+                break;
+            };
+            cell = step;
+            let (px, py) = grid.centre(cell.0, cell.1);
+            // The first few cells are always taken (in plain sight): a swimmer
+            // already close to a wall must still move on along the path.
+            let near = walked < MIN_AHEAD && map.line_of_sight(xk, yk, px, py);
+            if !(near || clear(map, clearance, xk, yk, px, py)) {
+                break;
+            }
+            aim = (px, py);
+            steps_left = at(cell);
+        }
+        Some(Aim {
+            swimmer: k,
+            x: aim.0,
+            y: aim.1,
+            steps_left,
+        })
+    }
+}
+
+/// The grid cell a swimmer at `(x, y)` plans from: its own if free, else the
+/// free cell within 2 with the smallest distance that it sees.
+fn cell_for(
+    grid: &Grid,
+    map: &Map,
+    x: f32,
+    y: f32,
+    at: &impl Fn((usize, usize)) -> u16,
+) -> Option<(usize, usize)> {
+    let (cx, cy) = grid.cell_of(x, y)?;
+    if grid.is_free(cx, cy) && at((cx, cy)) != u16::MAX {
+        return Some((cx, cy));
+    }
+    let mut best: Option<(u16, (usize, usize))> = None;
+    for ny in cy.saturating_sub(2)..=(cy + 2).min(GRID - 1) {
+        for nx in cx.saturating_sub(2)..=(cx + 2).min(GRID - 1) {
+            let d = at((nx, ny));
+            if d == u16::MAX || best.is_some_and(|(b, _)| d >= b) {
+                continue;
+            }
+            let (px, py) = grid.centre(nx, ny);
+            if map.line_of_sight(x, y, px, py) {
+                best = Some((d, (nx, ny)));
+            }
+        }
+    }
+    best.map(|(_, c)| c)
+}
+
+/// True when the segment `a`-`b` keeps `c` um from every obstacle.
+fn clear(map: &Map, c: f32, ax: f32, ay: f32, bx: f32, by: f32) -> bool {
+    let line = Segment {
+        x0: ax,
+        y0: ay,
+        x1: bx,
+        y1: by,
+    };
+    map.line_of_sight(ax, ay, bx, by)
+        && map.obstacles.as_slice().iter().all(|o| match *o {
+            Obstacle::Circle(p) => Obstacle::Segment(line).distance(p.x, p.y) >= p.r + c,
+            Obstacle::Segment(s) => {
+                let wall = Obstacle::Segment(s);
+                let me = Obstacle::Segment(line);
+                wall.distance(ax, ay) >= c
+                    && wall.distance(bx, by) >= c
+                    && me.distance(s.x0, s.y0) >= c
+                    && me.distance(s.x1, s.y1) >= c
+            }
+        })
+}
