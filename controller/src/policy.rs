@@ -508,15 +508,12 @@ fn act_view_with<W: Weight, const FAST: bool>(
         return Action::failed(Status::SwarmSizeMismatch);
     }
     // `ego-path` plans on the map's grid: the caller's when it is this map's,
-    // else one built here (same bits, slower). The other encodings need none.
-    let built;
+    // else one built for this call (same bits, slower). The other encodings need
+    // none.
     let nav = match (p.parts.encoding, map) {
         (Encoding::EgoPath, Some(m)) => match nav {
             Some(nav) if nav.map() == m => Some(nav),
-            _ => {
-                built = Navigator::new(m);
-                Some(&built)
-            }
+            _ => return act_view_built::<W, FAST>(p, view, m, obs, h1, h2),
         },
         _ => None,
     };
@@ -543,6 +540,22 @@ fn act_view_with<W: Weight, const FAST: bool>(
         nav,
         action.theta_m,
     )))
+}
+
+/// [`act_view_with`] for an `ego-path` policy in `map` with a grid built here.
+/// Its own frame, so that the navigator (a map and its grid) is not on the stack
+/// of every other call.
+#[inline(never)]
+fn act_view_built<W: Weight, const FAST: bool>(
+    p: &PolicyRef<'_, W>,
+    view: &SwarmView<'_>,
+    map: &sim::Map,
+    obs: &mut [f32],
+    h1: &mut [f32],
+    h2: &mut [f32],
+) -> Action {
+    let nav = Navigator::new(map);
+    act_view_with::<W, FAST>(p, view, (Some(map), Some(&nav)), obs, h1, h2)
 }
 
 /// Steps 1 to 5 of the module docs on the raw observation `obs` (overwritten by

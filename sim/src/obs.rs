@@ -481,11 +481,16 @@ pub fn field_angle_in(
     a: f32,
 ) -> f32 {
     match (encoding, map) {
-        (Encoding::EgoPath, Some(map)) => {
-            field_angle_nav(encoding, view, Some(&Navigator::new(map)), a)
-        }
+        (Encoding::EgoPath, Some(map)) => field_angle_built(encoding, view, map, a),
         _ => field_angle_nav(encoding, view, None, a),
     }
+}
+
+/// [`field_angle_in`] with `map`'s grid built for this call, in its own frame
+/// (as [`encode_built`]).
+#[inline(never)]
+fn field_angle_built(encoding: Encoding, view: &SwarmView<'_>, map: &crate::Map, a: f32) -> f32 {
+    field_angle_nav(encoding, view, Some(&Navigator::new(map)), a)
 }
 
 /// [`field_angle`] for a swarm among the walls of `nav`'s map (`None`: open
@@ -660,11 +665,21 @@ pub fn encode_in(
     out: &mut [f32],
 ) -> Result<usize, ObsError> {
     match (encoding, map) {
-        (Encoding::EgoPath, Some(m)) => {
-            encode_with(encoding, view, map, Some(&Navigator::new(m)), out)
-        }
+        (Encoding::EgoPath, Some(m)) => encode_built(encoding, view, m, out),
         _ => encode_with(encoding, view, map, None, out),
     }
+}
+
+/// [`encode_in`] with `map`'s grid built for this call. Its own frame, so that
+/// the navigator (a map and its grid) is not on the stack of every encoding.
+#[inline(never)]
+fn encode_built(
+    encoding: Encoding,
+    view: &SwarmView<'_>,
+    map: &crate::Map,
+    out: &mut [f32],
+) -> Result<usize, ObsError> {
+    encode_with(encoding, view, Some(map), Some(&Navigator::new(map)), out)
 }
 
 /// [`encode_in`] for a swarm among the walls of `nav`'s map (`None`: open
@@ -677,6 +692,33 @@ pub fn encode_nav(
     out: &mut [f32],
 ) -> Result<usize, ObsError> {
     encode_with(encoding, view, nav.map(Navigator::map), nav, out)
+}
+
+/// The `ego-path` part of [`encode_with`] into `out` (exactly its length), in
+/// its own frame: the path search's buffers are not on the stack of the other
+/// encodings.
+#[inline(never)]
+fn encode_path(
+    view: &SwarmView<'_>,
+    map: Option<&crate::Map>,
+    nav: Option<&Navigator>,
+    out: &mut [f32],
+) {
+    let f = path_frame(view, nav);
+    let (wx, wy) = f.waypoint;
+    let (s, c) = libm::sincosf(f.bearing);
+    let rows = view.x.iter().zip(view.y).zip(view.absorbed);
+    let ego = rows.flat_map(|((&x, &y), &a)| {
+        let (dx, dy) = (x - wx, y - wy);
+        [c * dx + s * dy, c * dy - s * dx, if a { 1.0 } else { 0.0 }]
+    });
+    let rays = match map {
+        Some(m) => rays_from(m, f.bearing, f.origin.0, f.origin.1),
+        None => [RAY_RANGE; RAYS],
+    };
+    for (slot, v) in out.iter_mut().zip(ego.chain([f.edge]).chain(rays)) {
+        *slot = v;
+    }
 }
 
 /// The encoder: `nav`, when given, is `map`'s (only `ego-path` reads it).
@@ -735,21 +777,7 @@ fn encode_with(
             };
             put(&mut ego.chain([view.target.r]).chain(rays))
         }
-        Encoding::EgoPath => {
-            let f = path_frame(view, nav);
-            let (wx, wy) = f.waypoint;
-            let (s, c) = libm::sincosf(f.bearing);
-            let rows = view.x.iter().zip(view.y).zip(view.absorbed);
-            let ego = rows.flat_map(|((&x, &y), &a)| {
-                let (dx, dy) = (x - wx, y - wy);
-                [c * dx + s * dy, c * dy - s * dx, if a { 1.0 } else { 0.0 }]
-            });
-            let rays = match map {
-                Some(m) => rays_from(m, f.bearing, f.origin.0, f.origin.1),
-                None => [RAY_RANGE; RAYS],
-            };
-            put(&mut ego.chain([f.edge]).chain(rays))
-        }
+        Encoding::EgoPath => encode_path(view, map, nav, out),
         Encoding::EgoSorted => {
             let (tx, ty) = (view.target.x, view.target.y);
             let (s, c) = libm::sincosf(frame_bearing(view));
