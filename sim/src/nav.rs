@@ -102,6 +102,9 @@ impl Navigator {
     /// assert_eq!(aim.swimmer, 0);
     /// assert!(aim.steps_left > 0 && aim.x > -10.0); // on along the channel first
     /// ```
+    // Not inlined: its 16 KiB of search buffers stay off the stack of callers
+    // that have no map.
+    #[inline(never)]
     pub fn aim(&self, view: &SwarmView<'_>, clearance: f32, look_ahead: usize) -> Option<Aim> {
         let (map, grid) = (&self.map, &self.grid);
         let t = view.target;
