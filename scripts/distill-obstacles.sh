@@ -9,9 +9,13 @@
 #   - the same fork runs fine-tuned by RPO for 3M steps (fork25-tuned/): each distilled
 #     again from fork25-distill's labels (the same actor, with the fine-tuning's --steps),
 #     then `trainer train --resume` with a critic warm-up of 10 iterations; and for 6M
-#     steps (fork25-tuned-6m/).
-# (The maze is not here: README "Distilling the map planner" says why and gives the
-# commands of the two runs tried.)
+#     steps (fork25-tuned-6m/);
+#   - the maze with 16 swimmers and the fork with 25 in the `ego-path` observation (the
+#     frame follows the planner's path: sim::obs::Encoding::EgoPath), 4 rounds
+#     (maze-path/, fork25-path/), and both fine-tuned by RPO for 3M steps from them
+#     (maze-path-tuned/, fork25-path-tuned/).
+# (The maze in ego-rays and in the world frame is not here: README "Distilling the map
+# planner" says why and gives the commands of the two runs tried.)
 # Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
 # table.md (scripts/obstacles-table.py, with the RL sweeps of reproduce-obstacles.sh), and
 # a figure-9 render of the 16-swimmer posts policy of seed 1 (fig9_posts_distilled.png).
@@ -29,35 +33,38 @@ if [ -z "$trainer" ]; then
 fi
 jobs="${JOBS:-1}"
 out=results/obstacles
-settings() { # DIR ROUNDS RL_STEPS(empty: none) PRESET SWIMMERS: DIR/settings.json
-    local rl=""
+settings() { # DIR ROUNDS RL_STEPS(empty: none) PRESET SWIMMERS [ENCODING]: DIR/settings.json
+    local rl="" enc=""
     [ -n "$3" ] && rl="$(printf '\n  "rl_steps": %s,' "$3")"
+    [ -n "${6:-}" ] && enc="$(printf '\n  "encoding": "%s",' "$6")"
     mkdir -p "$1/runs"
-    printf '{\n  "distill_rounds": %s,%s\n  "preset": "%s",\n  "swimmers": "%s",\n  "seeds": 3\n}\n' \
-        "$2" "$rl" "$4" "$5" >"$1/settings.json.tmp"
+    printf '{\n  "distill_rounds": %s,%s%s\n  "preset": "%s",\n  "swimmers": "%s",\n  "seeds": 3\n}\n' \
+        "$2" "$rl" "$enc" "$4" "$5" >"$1/settings.json.tmp"
     mv "$1/settings.json.tmp" "$1/settings.json"
 }
-sweep() { # SWEEP ROUNDS PRESET SWIMMERS...
-    local name="$1" rounds="$2" preset="$3"
-    shift 3
-    local dir="$out/$name"
-    settings "$dir" "$rounds" "" "$preset" "$*"
+sweep() { # SWEEP ROUNDS ENCODING(-: the preset's) PRESET SWIMMERS...
+    local name="$1" rounds="$2" encoding="$3" preset="$4"
+    shift 4
+    local dir="$out/$name" enc=()
+    [ "$encoding" != - ] && enc=(--encoding "$encoding")
+    settings "$dir" "$rounds" "" "$preset" "$*" "${enc[1]:-}"
     for n in "$@"; do
         for seed in 1 2 3; do
             local run="$dir/runs/$preset-n$n-rpo-s$seed"
             [ -f "$run/eval.json" ] && continue
             echo "distill-obstacles: $run ($rounds rounds)" >&2
             "$trainer" distill --preset "$preset" --swimmers "$n" --algo rpo --seed "$seed" \
-                --rounds "$rounds" --distill-jobs "$jobs" --out "$run" --force
+                --rounds "$rounds" --distill-jobs "$jobs" --out "$run" --force "${enc[@]}"
             "$trainer" eval --run "$run" >/dev/null
         done
     done
     python3 scripts/distilled-runs.py "$dir"
 }
-tuned() { # SWEEP FROM_SWEEP ROUNDS STEPS PRESET SWIMMERS
-    local name="$1" from="$2" rounds="$3" steps="$4" preset="$5" n="$6"
-    local dir="$out/$name"
-    settings "$dir" "$rounds" "$steps" "$preset" "$n"
+tuned() { # SWEEP FROM_SWEEP ROUNDS STEPS ENCODING(-: the preset's) PRESET SWIMMERS
+    local name="$1" from="$2" rounds="$3" steps="$4" encoding="$5" preset="$6" n="$7"
+    local dir="$out/$name" enc=()
+    [ "$encoding" != - ] && enc=(--encoding "$encoding")
+    settings "$dir" "$rounds" "$steps" "$preset" "$n" "${enc[1]:-}"
     for seed in 1 2 3; do
         local run="$dir/runs/$preset-n$n-rpo-s$seed"
         [ -f "$run/eval.json" ] && continue
@@ -65,7 +72,7 @@ tuned() { # SWEEP FROM_SWEEP ROUNDS STEPS PRESET SWIMMERS
         if [ ! -f "$run/policy.rs" ]; then
             "$trainer" distill --preset "$preset" --swimmers "$n" --algo rpo --seed "$seed" \
                 --rounds "$rounds" --steps "$steps" --distill-jobs "$jobs" --force --out "$run" \
-                --labels-from "$out/$from/runs/$preset-n$n-rpo-s$seed"
+                --labels-from "$out/$from/runs/$preset-n$n-rpo-s$seed" "${enc[@]}"
             "$trainer" train --resume "$run" --critic-warmup 10 --no-progress
         fi
         "$trainer" eval --run "$run" >/dev/null
@@ -74,10 +81,14 @@ tuned() { # SWEEP FROM_SWEEP ROUNDS STEPS PRESET SWIMMERS
 }
 selected=" $* "
 want() { [ "$selected" = "  " ] || [[ "$selected" == *" $1 "* ]]; }
-want posts-distill && sweep posts-distill 10 env-4-posts 16 25
-want fork25-distill && sweep fork25-distill 10 env-4-fork 25
-want fork25-tuned && tuned fork25-tuned fork25-distill 10 3000000 env-4-fork 25
-want fork25-tuned-6m && tuned fork25-tuned-6m fork25-distill 10 6000000 env-4-fork 25
+want posts-distill && sweep posts-distill 10 - env-4-posts 16 25
+want fork25-distill && sweep fork25-distill 10 - env-4-fork 25
+want maze-path && sweep maze-path 4 ego-path env-4-maze 16
+want fork25-path && sweep fork25-path 4 ego-path env-4-fork 25
+want fork25-tuned && tuned fork25-tuned fork25-distill 10 3000000 - env-4-fork 25
+want fork25-tuned-6m && tuned fork25-tuned-6m fork25-distill 10 6000000 - env-4-fork 25
+want maze-path-tuned && tuned maze-path-tuned maze-path 4 3000000 ego-path env-4-maze 16
+want fork25-path-tuned && tuned fork25-path-tuned fork25-path 4 3000000 ego-path env-4-fork 25
 python3 scripts/obstacles-table.py "$out"
 # A figure-9 render of seed 1 of the distilled 16-swimmer posts policy, walls drawn.
 run="$out/posts-distill/runs/env-4-posts-n16-rpo-s1"

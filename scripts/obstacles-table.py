@@ -40,7 +40,8 @@ def training(sweep_dir: Path) -> str:
         return "-"
     tuned = settings.get("rl_steps")
     then = f", then {tuned / 1e6:.1f}M RL" if tuned else ""
-    return f"distilled, {rounds} rounds{then}"
+    encoding = f", {settings['encoding']}" if settings.get("encoding") else ""
+    return f"distilled, {rounds} rounds{encoding}{then}"
 
 
 def main(out: Path) -> None:
