@@ -689,6 +689,10 @@ impl SwarmEnv {
         self.encoded(&state.view())?;
         self.world.reset(&self.config.world, seed, &state);
         let first = self.encoded(&self.world.camera_view(&state))?;
+        // The distances to this episode's target, kept for every step's aim.
+        if let Some(nav) = &mut self.nav {
+            nav.set_target(&state.target);
+        }
         self.state = state;
         self.rng = rng;
         self.running = true;

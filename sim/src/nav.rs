@@ -44,11 +44,20 @@ pub const CLEARANCE: f32 = 6.0;
 /// in sight.
 pub const LOOK_AHEAD: usize = 64;
 
-/// A map and its occupancy grid, built once.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A map and its occupancy grid, built once, and perhaps the distances to one
+/// target ([`Navigator::set_target`]).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Navigator {
     map: Map,
     grid: Grid,
+    field: Option<Field>,
+}
+
+/// The breadth-first distances to one goal cell (8 KiB).
+#[derive(Debug, Clone, PartialEq)]
+struct Field {
+    goal: (usize, usize),
+    dist: [u16; CELLS],
 }
 
 /// What [`Navigator::aim`] found: the swimmer to steer and where to.
@@ -71,7 +80,27 @@ impl Navigator {
         Navigator {
             map: *map,
             grid: Grid::new(map),
+            field: None,
         }
+    }
+
+    /// Keeps the distances to `target`'s cell, so that every [`Navigator::aim`]
+    /// at that target skips its breadth-first search (an environment calls this
+    /// once per episode). The same aims, bit for bit: a view whose target lies
+    /// in another cell is searched as before.
+    pub fn set_target(&mut self, target: &crate::Target) {
+        self.field = self.goal(target).map(|goal| {
+            let mut dist = [u16::MAX; CELLS];
+            self.grid.distances(goal, &mut dist);
+            Field { goal, dist }
+        });
+    }
+
+    /// The free cell the search starts from for `target`.
+    fn goal(&self, t: &crate::Target) -> Option<(usize, usize)> {
+        let grid = &self.grid;
+        grid.cell_of(t.x, t.y)
+            .and_then(|(x, y)| grid.nearest_free(x, y, 2))
     }
 
     /// The map.
@@ -106,13 +135,28 @@ impl Navigator {
     // that have no map.
     #[inline(never)]
     pub fn aim(&self, view: &SwarmView<'_>, clearance: f32, look_ahead: usize) -> Option<Aim> {
+        let t = view.target;
+        let goal = self.goal(&t)?;
+        match &self.field {
+            Some(f) if f.goal == goal => self.aim_with(view, &f.dist, clearance, look_ahead),
+            _ => {
+                let mut dist = [u16::MAX; CELLS];
+                self.grid.distances(goal, &mut dist);
+                self.aim_with(view, &dist, clearance, look_ahead)
+            }
+        }
+    }
+
+    /// [`Navigator::aim`] with the distances `dist` to the target's cell.
+    fn aim_with(
+        &self,
+        view: &SwarmView<'_>,
+        dist: &[u16; CELLS],
+        clearance: f32,
+        look_ahead: usize,
+    ) -> Option<Aim> {
         let (map, grid) = (&self.map, &self.grid);
         let t = view.target;
-        let mut dist = [u16::MAX; CELLS];
-        let goal = grid
-            .cell_of(t.x, t.y)
-            .and_then(|(x, y)| grid.nearest_free(x, y, 2))?;
-        grid.distances(goal, &mut dist);
         let at = |c: (usize, usize)| dist.get(c.1 * GRID + c.0).copied().unwrap_or(u16::MAX);
         // Step 2: the free swimmer nearest along the vessel.
         let mut best: Option<(u16, f32, usize, (usize, usize))> = None;
