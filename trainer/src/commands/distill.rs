@@ -135,10 +135,12 @@ pub struct DistillOptions {
     /// network has to learn that): `ego`, `ego-rays` and `relative` observations only.
     #[arg(long, default_value_t = 0)]
     pub augment: u32,
-    /// Take every round's labels from the labels.bin of this earlier distillation (same
-    /// environment, seed and rounds) instead of labelling: the fits run again, so with
-    /// the same fit settings the run is the one that distillation wrote, bit for bit
-    /// (env-2-omc's final environment is env-2's), and with others a refit on its labels.
+    /// Take the rounds' labels from the labels.bin of this earlier distillation (same
+    /// environment and seed) instead of labelling: the fits run again, so with the same
+    /// fit settings the run is the one that distillation wrote, bit for bit (env-2-omc's
+    /// final environment is env-2's), and with others a refit on its labels. Rounds
+    /// past the ones it holds are labelled as usual: with the same fit settings, a
+    /// longer run than it, bit for bit.
     #[arg(long = "labels-from", value_name = "DIR")]
     pub labels_from: Option<PathBuf>,
     /// Threads labelling episodes.
@@ -454,8 +456,11 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         let owned = owned_policy(&trainer)?;
         let policy = owned.as_ref().map_err(not_a_controller_policy)?;
         let steer = (round > 0).then_some(&policy);
-        let stored = match &source {
-            Some(src) => src.rounds[round as usize].clone(),
+        let from_file = source
+            .as_ref()
+            .and_then(|src| src.rounds.get(round as usize));
+        let stored = match from_file {
+            Some(r) => r.clone(),
             None => {
                 let episodes: Vec<Result<Labelled>> = pool.install(|| {
                     (0..opts.round_episodes)
@@ -501,7 +506,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
             opts.rounds,
             opts.round_episodes,
             100.0 * all_in,
-            if source.is_some() { ", from --labels-from" } else { "" },
+            if from_file.is_some() { ", from --labels-from" } else { "" },
             dataset.len(),
         );
         rms = dataset_statistics(&dataset);
@@ -602,12 +607,6 @@ fn load_labels(
     }
     if f.augment != opts.augment || f.round_episodes != opts.round_episodes {
         return differs("--augment or --round-episodes");
-    }
-    if f.rounds.len() <= opts.rounds as usize {
-        return differs(&format!(
-            "number of rounds ({})",
-            f.rounds.len().saturating_sub(1)
-        ));
     }
     if f.rounds
         .iter()
@@ -788,11 +787,11 @@ mod tests {
         let mut spec = test_spec(PresetName::Env0, 4, crate::algo::config::Algo::Ppo);
         spec.options.env.encoding = Some(EncodingName::Ego);
         let root = std::env::temp_dir().join(format!("distill-test-{}", std::process::id()));
-        let run = |jobs: usize, name: &str, from: Option<PathBuf>| {
+        let run = |jobs: usize, name: &str, from: Option<PathBuf>, rounds: u32| {
             let opts = DistillOptions {
                 out: root.join(name),
                 force: true,
-                rounds: 1,
+                rounds,
                 round_episodes: 2,
                 fit_epochs: 2,
                 fit_minibatch: 32,
@@ -810,15 +809,22 @@ mod tests {
                 report.rounds,
             )
         };
-        let one = run(1, "one", None);
-        let two = run(2, "two", None);
+        let one = run(1, "one", None, 1);
+        let two = run(2, "two", None, 1);
         assert_eq!(one.0, two.0);
         assert_eq!(one.1, two.1);
         assert_eq!(one.2[1].labels, two.2[1].labels);
         // Labels and their one permuted copy each.
         assert_eq!(one.2[1].dataset, 2 * (one.2[0].labels + one.2[1].labels));
-        let again = run(1, "again", Some(root.join("one")));
+        let again = run(1, "again", Some(root.join("one")), 1);
         assert_eq!(one.0, again.0);
+        // A longer run from those labels labels its extra round as a fresh one does.
+        let longer = run(1, "longer", Some(root.join("one")), 2);
+        let fresh = run(2, "fresh", None, 2);
+        assert_eq!(longer.0, fresh.0);
+        assert_eq!(longer.1, fresh.1);
+        assert_eq!(longer.2[2].labels, fresh.2[2].labels);
+        assert_ne!(longer.0, one.0);
         let _ = std::fs::remove_dir_all(&root);
     }
 
