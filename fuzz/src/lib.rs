@@ -265,6 +265,30 @@ fn check_obs_values(enc: Encoding, view: &SwarmView<'_>, obs: &[f32]) {
             }
             assert!(same(&obs[3 * n..3 * n + 1], &t[2..]));
         }
+        Encoding::EgoSorted => {
+            // The rows of `ego` in another order: as many absorbed flags, the free
+            // ones first, then the target's radius.
+            let flags: Vec<f32> = (0..n).map(|i| obs[3 * i + 2]).collect();
+            let absorbed = view.absorbed.iter().filter(|&&a| a).count();
+            assert!(flags.iter().all(|&f| f == 0.0 || f == 1.0));
+            assert_eq!(flags.iter().filter(|&&f| f == 1.0).count(), absorbed);
+            assert!(flags.windows(2).all(|w| w[0] <= w[1]), "free rows first: {flags:?}");
+            assert!(same(&obs[3 * n..3 * n + 1], &t[2..]));
+        }
+        Encoding::EgoPath => {
+            // No map through `encode`: the ego-rays frame, the waypoint the target
+            // centre, then minus the radius and every ray at its range.
+            for i in 0..n {
+                let (dx, dy) = (view.x[i] - view.target.x, view.y[i] - view.target.y);
+                let (u, w) = (obs[3 * i], obs[3 * i + 1]);
+                let (r2, q2) = (dx * dx + dy * dy, u * u + w * w);
+                assert!(!r2.is_finite() || !q2.is_finite() || (r2 - q2).abs() <= 1e-5 * r2.max(1e-30) + 1e-30);
+                assert_eq!(obs[3 * i + 2], if view.absorbed[i] { 1.0 } else { 0.0 });
+            }
+            assert!(same(&obs[3 * n..3 * n + 1], &[-t[2]]));
+            let rays = &obs[3 * n + 1..];
+            assert!(rays.len() == sim::obs::RAYS && rays.iter().all(|&r| r == sim::obs::RAY_RANGE));
+        }
         Encoding::Mean | Encoding::MeanFree => {
             assert!(
                 !obs[2].is_finite() || in_angle_range(obs[2]),
