@@ -12,13 +12,14 @@
 #     steps (fork25-tuned-6m/);
 #   - the maze with 16 swimmers and the fork with 25 in the `ego-path` observation (the
 #     frame follows the planner's path: sim::obs::Encoding::EgoPath), 4 rounds
-#     (maze-path/, fork25-path/), and both fine-tuned by RPO for 3M steps from them
-#     (maze-path-tuned/, fork25-path-tuned/).
+#     (maze-path/, fork25-path/), and the maze runs with 8 rounds (maze-path8/: maze-path's
+#     labels, then 4 more rounds).
 # (The maze in ego-rays and in the world frame is not here: README "Distilling the map
 # planner" says why and gives the commands of the two runs tried.)
 # Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
 # table.md (scripts/obstacles-table.py, with the RL sweeps of reproduce-obstacles.sh), and
-# a figure-9 render of the 16-swimmer posts policy of seed 1 (fig9_posts_distilled.png).
+# figure-9 renders of the 16-swimmer posts policy of seed 1 (fig9_posts_distilled.png) and
+# of the 8-round ego-path maze policy of seed 1 (fig9_maze_path.png).
 #
 #   scripts/distill-obstacles.sh [SWEEP...]     (default: all of them)
 #
@@ -79,6 +80,23 @@ tuned() { # SWEEP FROM_SWEEP ROUNDS STEPS ENCODING(-: the preset's) PRESET SWIMM
     done
     python3 scripts/distilled-runs.py "$dir"
 }
+longer() { # SWEEP FROM_SWEEP ROUNDS ENCODING PRESET SWIMMERS: FROM_SWEEP's runs with more
+    # rounds (their rounds' labels taken, the rest labelled: the run a fresh distillation
+    # with ROUNDS would write, bit for bit, for less compute)
+    local name="$1" from="$2" rounds="$3" encoding="$4" preset="$5" n="$6"
+    local dir="$out/$name"
+    settings "$dir" "$rounds" "" "$preset" "$n" "$encoding"
+    for seed in 1 2 3; do
+        local run="$dir/runs/$preset-n$n-rpo-s$seed"
+        [ -f "$run/eval.json" ] && continue
+        echo "distill-obstacles: $run ($rounds rounds)" >&2
+        "$trainer" distill --preset "$preset" --swimmers "$n" --algo rpo --seed "$seed" \
+            --encoding "$encoding" --rounds "$rounds" --distill-jobs "$jobs" --force --out "$run" \
+            --labels-from "$out/$from/runs/$preset-n$n-rpo-s$seed"
+        "$trainer" eval --run "$run" >/dev/null
+    done
+    python3 scripts/distilled-runs.py "$dir"
+}
 selected=" $* "
 want() { [ "$selected" = "  " ] || [[ "$selected" == *" $1 "* ]]; }
 want posts-distill && sweep posts-distill 10 - env-4-posts 16 25
@@ -87,10 +105,12 @@ want maze-path && sweep maze-path 4 ego-path env-4-maze 16
 want fork25-path && sweep fork25-path 4 ego-path env-4-fork 25
 want fork25-tuned && tuned fork25-tuned fork25-distill 10 3000000 - env-4-fork 25
 want fork25-tuned-6m && tuned fork25-tuned-6m fork25-distill 10 6000000 - env-4-fork 25
-want maze-path-tuned && tuned maze-path-tuned maze-path 4 3000000 ego-path env-4-maze 16
-want fork25-path-tuned && tuned fork25-path-tuned fork25-path 4 3000000 ego-path env-4-fork 25
+want maze-path8 && longer maze-path8 maze-path 8 ego-path env-4-maze 16
 python3 scripts/obstacles-table.py "$out"
 # A figure-9 render of seed 1 of the distilled 16-swimmer posts policy, walls drawn.
 run="$out/posts-distill/runs/env-4-posts-n16-rpo-s1"
 [ -f "$run/checkpoint.bin" ] && "$trainer" render --run "$run" --out "$out/fig9_posts_distilled.png"
+# And of the 8-round ego-path maze policy of seed 1.
+run="$out/maze-path8/runs/env-4-maze-n16-rpo-s1"
+[ -f "$run/checkpoint.bin" ] && "$trainer" render --run "$run" --out "$out/fig9_maze_path.png"
 echo "distill-obstacles: done; see $out/table.md"
