@@ -267,6 +267,12 @@ pub mod env_2_anysize_n4_25_ppo_s1;
 #[rustfmt::skip]
 #[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub mod env_2_n16_ppo_ego_sorted_distilled_s1;
+/// `env-4-maze`, 16 swimmers, seed 1, `--encoding ego-path`: the map planner distilled (`trainer
+/// distill --rounds 8`: behaviour cloning and 8 DAgger rounds; no RL step, so no training return),
+/// eval mean absorbed 15.62 over 100 episodes, 97% of them all-in.
+#[rustfmt::skip]
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+pub mod env_4_maze_n16_rpo_ego_path_distilled_s1;
 // END EXPORTED MODULES
 
 /// Every exported policy, in the order they were registered.
@@ -283,6 +289,7 @@ pub static ALL: &[ExportedPolicy] = &[
     exported!(env_3_n16_rpo_ego_s1),
     exported!(env_4_fork_n16_rpo_ego_rays_s1),
     exported!(env_2_n16_ppo_ego_sorted_distilled_s1),
+    exported!(env_4_maze_n16_rpo_ego_path_distilled_s1),
     // END EXPORTED ENTRIES
 ];
 
