@@ -213,6 +213,18 @@ pub fn check_encodings(view: &SwarmView<'_>, n: Option<usize>, extra_len: usize)
     }
 }
 
+/// The rows of an `ego`-frame observation: each swimmer's offset from the target
+/// centre turned (a rotation keeps its length), then its absorbed flag.
+fn check_turned_rows(view: &SwarmView<'_>, obs: &[f32]) {
+    for i in 0..view.x.len() {
+        let (dx, dy) = (view.x[i] - view.target.x, view.y[i] - view.target.y);
+        let (u, w) = (obs[3 * i], obs[3 * i + 1]);
+        let (r2, q2) = (dx * dx + dy * dy, u * u + w * w);
+        assert!(!r2.is_finite() || !q2.is_finite() || (r2 - q2).abs() <= 1e-5 * r2.max(1e-30) + 1e-30);
+        assert_eq!(obs[3 * i + 2], if view.absorbed[i] { 1.0 } else { 0.0 });
+    }
+}
+
 /// The contents of an encoded observation: positions and target are copied bit
 /// for bit, orientations wrapped, and every angle (orientations, circular mean,
 /// bearing) lies in `(-pi, pi]` whenever it is finite.
@@ -255,14 +267,7 @@ fn check_obs_values(enc: Encoding, view: &SwarmView<'_>, obs: &[f32]) {
                     rays.len() == sim::obs::RAYS && rays.iter().all(|&r| r == sim::obs::RAY_RANGE)
                 );
             }
-            // A rotation keeps each swimmer's distance to the target centre.
-            for i in 0..n {
-                let (dx, dy) = (view.x[i] - view.target.x, view.y[i] - view.target.y);
-                let (u, w) = (obs[3 * i], obs[3 * i + 1]);
-                let (r2, q2) = (dx * dx + dy * dy, u * u + w * w);
-                assert!(!r2.is_finite() || !q2.is_finite() || (r2 - q2).abs() <= 1e-5 * r2.max(1e-30) + 1e-30);
-                assert_eq!(obs[3 * i + 2], if view.absorbed[i] { 1.0 } else { 0.0 });
-            }
+            check_turned_rows(view, obs);
             assert!(same(&obs[3 * n..3 * n + 1], &t[2..]));
         }
         Encoding::EgoSorted => {
@@ -278,13 +283,7 @@ fn check_obs_values(enc: Encoding, view: &SwarmView<'_>, obs: &[f32]) {
         Encoding::EgoPath => {
             // No map through `encode`: the ego-rays frame, the waypoint the target
             // centre, then minus the radius and every ray at its range.
-            for i in 0..n {
-                let (dx, dy) = (view.x[i] - view.target.x, view.y[i] - view.target.y);
-                let (u, w) = (obs[3 * i], obs[3 * i + 1]);
-                let (r2, q2) = (dx * dx + dy * dy, u * u + w * w);
-                assert!(!r2.is_finite() || !q2.is_finite() || (r2 - q2).abs() <= 1e-5 * r2.max(1e-30) + 1e-30);
-                assert_eq!(obs[3 * i + 2], if view.absorbed[i] { 1.0 } else { 0.0 });
-            }
+            check_turned_rows(view, obs);
             assert!(same(&obs[3 * n..3 * n + 1], &[-t[2]]));
             let rays = &obs[3 * n + 1..];
             assert!(rays.len() == sim::obs::RAYS && rays.iter().all(|&r| r == sim::obs::RAY_RANGE));

@@ -243,16 +243,9 @@ impl Observation {
         view: &SwarmView<'_>,
         map: Option<&crate::Map>,
     ) -> Result<Observation, ObsError> {
-        let needed = encoding.len(view.len()?);
-        let mut values = heapless::Vec::new();
-        values
-            .resize(needed, 0.0)
-            .map_err(|_| ObsError::BufferTooSmall {
-                needed,
-                got: crate::MAX_OBS,
-            })?;
-        encode_in(encoding, view, map, &mut values)?;
-        Ok(Observation(values))
+        Observation::filled(encoding.len(view.len()?), |out| {
+            encode_in(encoding, view, map, out)
+        })
     }
 
     /// The observation `encoding` of `view` among the walls of `nav`'s map
@@ -262,7 +255,16 @@ impl Observation {
         view: &SwarmView<'_>,
         nav: Option<&Navigator>,
     ) -> Result<Observation, ObsError> {
-        let needed = encoding.len(view.len()?);
+        Observation::filled(encoding.len(view.len()?), |out| {
+            encode_nav(encoding, view, nav, out)
+        })
+    }
+
+    /// `needed` values written by `write` into fixed storage.
+    fn filled(
+        needed: usize,
+        write: impl FnOnce(&mut [f32]) -> Result<usize, ObsError>,
+    ) -> Result<Observation, ObsError> {
         let mut values = heapless::Vec::new();
         values
             .resize(needed, 0.0)
@@ -270,7 +272,7 @@ impl Observation {
                 needed,
                 got: crate::MAX_OBS,
             })?;
-        encode_nav(encoding, view, nav, &mut values)?;
+        write(&mut values)?;
         Ok(Observation(values))
     }
 
