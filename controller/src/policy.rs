@@ -411,10 +411,7 @@ impl<'a, W: Weight> PolicyRef<'a, W> {
     /// `ego-rays` encoding sees ([`sim::obs::encode_in`]); `None` is
     /// [`PolicyRef::act_view`] itself.
     pub fn act_view_in(&self, view: &SwarmView<'_>, map: Option<&sim::Map>) -> Action {
-        let mut obs = [0.0f32; MAX_OBS];
-        let mut h1 = [0.0f32; MAX_HIDDEN];
-        let mut h2 = [0.0f32; MAX_HIDDEN];
-        act_view_with::<W, FAST_MATH>(self, view, (map, None), &mut obs, &mut h1, &mut h2)
+        self.act_view_nav(view, map, None)
     }
 
     /// [`PolicyRef::act_view_in`] with the map's grid built once by the caller
@@ -533,7 +530,7 @@ fn act_view_with<W: Weight, const FAST: bool>(
         return action;
     }
     // The policy's angle in its encoding's frame, as the field angle; the identity
-    // (same bits) for every encoding but `ego`.
+    // (same bits) for every encoding but the `ego` frames.
     Action::ok(half_open(sim::obs::field_angle_nav(
         p.parts.encoding,
         view,
