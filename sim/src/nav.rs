@@ -24,9 +24,10 @@
 //!
 //! [`Navigator::new`] builds the grid once (one distance test per cell and
 //! obstacle). Every [`Navigator::aim`] runs one breadth-first search over at
-//! most 4096 cells, `N` cell look-ups and up to `look_ahead` sight-line tests
-//! against every obstacle. Stack about 17 KiB (the distances and the search
-//! queue, `u16` per cell). No allocation, no panic.
+//! most 4096 cells (none when [`Navigator::set_target`] kept the distances to
+//! the view's target), `N` cell look-ups and up to `look_ahead` sight-line
+//! tests against every obstacle. Stack about 17 KiB (the distances and the
+//! search queue, `u16` per cell). No allocation, no panic.
 
 use crate::maps::{Grid, Map, CELLS, GRID};
 use crate::obs::SwarmView;

@@ -84,8 +84,9 @@ pub enum Encoding {
     /// swimmer nearest to the target centre, `w` that centre, `e = -r_t`). Not
     /// in the paper (issue 12): the policy learns the steering, the path comes
     /// from the grid. Cost over `ego-rays`: one [`crate::nav::Navigator::aim`]
-    /// (a breadth-first search over the 64 x 64 grid), twice per control step
-    /// (the observation and the field angle).
+    /// (a breadth-first search over the 64 x 64 grid unless the navigator kept
+    /// the target's distances, then the sight-line tests), twice per control
+    /// step (the observation and the field angle).
     EgoPath,
 }
 
