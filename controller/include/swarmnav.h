@@ -43,7 +43,7 @@ extern "C" {
 /* theta_m written with every status other than SWARMNAV_OK. */
 #define SWARMNAV_SAFE_THETA_M 0.0f
 #define SWARMNAV_MAX_SWIMMERS 64
-#define SWARMNAV_MAX_HIDDEN 64
+#define SWARMNAV_MAX_HIDDEN 128
 
 /* Observation encodings (Rust: sim::obs::Encoding::ALL order). */
 #define SWARMNAV_ENCODING_FULL 0         /* 3N+3 */

@@ -88,7 +88,7 @@
 //!   swimmers: 42.1 KiB (f32), 24.2 KiB (bf16).
 //! - RAM: no static state. Stack: `OBS + 2H` floats of buffers in
 //!   [`Policy::act_view`]; measured peak 1.2 KiB for 25 swimmers on the M4F
-//!   ([`PolicyRef::act_view`] uses `MAX_OBS + 2 MAX_HIDDEN` floats, 1.3 KiB).
+//!   ([`PolicyRef::act_view`] uses `MAX_OBS + 2 MAX_HIDDEN` floats, 1.8 KiB).
 //! - Time: about 68 000 instructions per call for 25 swimmers on the M4F
 //!   (qemu instruction count; roughly 0.4-0.5 ms at 168 MHz), under 3 us on
 //!   the host (criterion bench `forward`).

@@ -56,8 +56,9 @@ pub const OBS_EPS: f32 = 1e-8;
 /// The normalised observation is clipped to `[-OBS_CLIP, OBS_CLIP]`.
 pub const OBS_CLIP: f32 = 10.0;
 
-/// Largest hidden layer width a [`PolicyRef`] accepts (the paper uses 64).
-pub const MAX_HIDDEN: usize = 64;
+/// Largest hidden layer width a [`PolicyRef`] accepts (the paper uses 64; `trainer
+/// distill --hidden` makes up to 128).
+pub const MAX_HIDDEN: usize = 128;
 
 /// Largest observation of any encoding for [`MAX_SWIMMERS`] swimmers
 /// (`full-bearing`): [`sim::MAX_OBS`].
@@ -186,7 +187,7 @@ pub struct PolicyParts<'a, W: Weight = f32> {
 /// through [`Policy`], the firmware.
 ///
 /// Stack per [`PolicyRef::act_view`] (and [`Controller::act`]): two `[f32; MAX_HIDDEN]` and one
-/// `[f32; MAX_OBS]` buffer (1.3 KiB) plus the encoder's frame.
+/// `[f32; MAX_OBS]` buffer (1.8 KiB) plus the encoder's frame.
 ///
 /// ```
 /// use controller::{Controller, PolicyParts, PolicyRef, Status};

@@ -88,16 +88,20 @@ fn mean_f64(p: &controller::OwnedPolicy, obs: &[f64]) -> f64 {
 fn matches_an_independent_f64_reference() {
     let mut worst = 0.0f64;
     let mut clipped = 0;
-    for (k, (e, n)) in [
-        (Encoding::FullBearing, 16),
-        (Encoding::FullBearing, 25),
-        (Encoding::Full, 4),
-        (Encoding::Positions, 9),
+    for (k, (e, n, h)) in [
+        (Encoding::FullBearing, 16, 64),
+        (Encoding::FullBearing, 25, 64),
+        (Encoding::Full, 4, 64),
+        (Encoding::Positions, 9, 64),
+        // The widest networks the trainer makes (`trainer distill --hidden`).
+        (Encoding::FullBearing, 16, 128),
+        (Encoding::Full, 9, controller::MAX_HIDDEN),
+        (Encoding::Positions, 4, 96),
     ]
     .into_iter()
     .enumerate()
     {
-        let tp = test_policy(e, n, 64, k as u64);
+        let tp = test_policy(e, n, h, k as u64);
         let p = PolicyRef::new(tp.parts()).unwrap();
         let mut rng = Lcg(99 + k as u64);
         for _ in 0..300 {
@@ -375,6 +379,11 @@ fn construction_rejects_bad_arrays() {
     assert!(matches!(
         PolicyRef::new(PolicyParts { hidden: 0, ..ok }),
         Err(PolicyError::BadHidden { hidden: 0 })
+    ));
+    let too_wide = test_policy(Encoding::Full, 4, controller::MAX_HIDDEN + 1, 1);
+    assert!(matches!(
+        PolicyRef::new(too_wide.parts()),
+        Err(PolicyError::BadHidden { hidden: 129 })
     ));
     assert!(matches!(
         PolicyRef::new(PolicyParts { swimmers: 65, ..ok }),

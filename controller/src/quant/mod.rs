@@ -57,7 +57,12 @@
 use sim::obs::{Encoding, SwarmView};
 use sim::MAX_SWIMMERS;
 
-use crate::{Action, Controller, Status, MAX_HIDDEN, MAX_OBS};
+use crate::{Action, Controller, Status, MAX_OBS};
+
+/// Largest hidden layer width a [`QuantPolicy`] accepts: 64, the width of every
+/// network quantised so far (a float [`crate::PolicyRef`] takes up to
+/// [`crate::MAX_HIDDEN`]).
+pub const MAX_HIDDEN: usize = 64;
 
 pub mod encode;
 pub mod fixed;

@@ -137,20 +137,68 @@ multiversion! {
     /// cost at these small sizes. Every element is a fused multiply-add chain over `r` in
     /// ascending order.
     fn gemm64(a: &[f32], k: usize, b: &[f32], rs: usize, cs: usize, m: usize, c: &mut [f32]) {
-        gemm_rows::<MATVEC_ROWS>(a, k, b, rs, cs, m, c);
+        gemm_rows::<MATVEC_ROWS, GEMM_BLOCK>(a, k, b, rs, cs, m, c);
     }
 }
 
 multiversion! {
     /// [`gemm64`] for an `a` (and `c`) of 32 rows: the any-size network's layers.
     fn gemm32(a: &[f32], k: usize, b: &[f32], rs: usize, cs: usize, m: usize, c: &mut [f32]) {
-        gemm_rows::<32>(a, k, b, rs, cs, m, c);
+        gemm_rows::<32, GEMM_BLOCK>(a, k, b, rs, cs, m, c);
     }
 }
 
-/// The product of [`gemm64`] for `a` and `c` of `R` rows.
+multiversion! {
+    /// [`gemm64`] for an `a` (and `c`) of 96 rows, three columns of `c` in registers.
+    fn gemm96(a: &[f32], k: usize, b: &[f32], rs: usize, cs: usize, m: usize, c: &mut [f32]) {
+        gemm_rows::<96, 3>(a, k, b, rs, cs, m, c);
+    }
+}
+
+multiversion! {
+    /// [`gemm64`] for an `a` (and `c`) of 128 rows, two columns of `c` in registers.
+    fn gemm128(a: &[f32], k: usize, b: &[f32], rs: usize, cs: usize, m: usize, c: &mut [f32]) {
+        gemm_rows::<128, 2>(a, k, b, rs, cs, m, c);
+    }
+}
+
+/// [`gemm64`] for an `a` (and `c`) of `rows` rows: the kernel built for that row count
+/// (32, 64, 96 or 128, the widths an `nn::Mlp` may have), else a plain loop with the
+/// same fused multiply-add chains in the same order, so every row count gives the bits
+/// of the others' formula.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_rows_of(
+    rows: usize,
+    a: &[f32],
+    k: usize,
+    b: &[f32],
+    rs: usize,
+    cs: usize,
+    m: usize,
+    c: &mut [f32],
+) {
+    match rows {
+        32 => gemm32(a, k, b, rs, cs, m, c),
+        64 => gemm64(a, k, b, rs, cs, m, c),
+        96 => gemm96(a, k, b, rs, cs, m, c),
+        128 => gemm128(a, k, b, rs, cs, m, c),
+        _ => {
+            for j in 0..m {
+                for i in 0..rows {
+                    let mut acc = 0.0f32;
+                    for r in 0..k {
+                        acc = a[r * rows + i].mul_add(b[r * rs + j * cs], acc);
+                    }
+                    c[j * rows + i] = acc;
+                }
+            }
+        }
+    }
+}
+
+/// The product of [`gemm64`] for `a` and `c` of `R` rows, `C` columns of `c` at a time.
 #[inline(always)]
-fn gemm_rows<const R: usize>(
+fn gemm_rows<const R: usize, const C: usize>(
     a: &[f32],
     k: usize,
     b: &[f32],
@@ -162,9 +210,9 @@ fn gemm_rows<const R: usize>(
     let a = &a[..R * k];
     let c = &mut c[..R * m];
     let mut j = 0;
-    while j + GEMM_BLOCK <= m {
-        gemm64_block::<R, GEMM_BLOCK>(a, k, b, rs, cs, j, c);
-        j += GEMM_BLOCK;
+    while j + C <= m {
+        gemm64_block::<R, C>(a, k, b, rs, cs, j, c);
+        j += C;
     }
     while j < m {
         gemm64_block::<R, 1>(a, k, b, rs, cs, j, c);
@@ -451,6 +499,39 @@ mod tests {
         let mut c2 = vec![0.0; 64 * m];
         gemm64(&a, k, &b, 1, k, m, &mut c2);
         assert_eq!(c, c2);
+    }
+
+    /// Every row count's kernel (and the plain loop for others) gives the bits of one
+    /// fused multiply-add chain per element in ascending order, with non-integer values
+    /// whose sums round, for column counts that leave every block size a remainder.
+    #[test]
+    fn gemm_of_every_width_is_the_same_fused_chain() {
+        let k = 9;
+        for rows in [32usize, 64, 96, 128, 40] {
+            for m in [1usize, 2, 3, 7, 11] {
+                let a: Vec<f32> = (0..rows * k)
+                    .map(|i| ((i * 37) % 101) as f32 / 7.0 - 7.0)
+                    .collect();
+                let b: Vec<f32> = (0..k * m)
+                    .map(|i| ((i * 13) % 29) as f32 / 3.0 - 4.5)
+                    .collect();
+                let mut c = vec![f32::NAN; rows * m];
+                gemm_rows_of(rows, &a, k, &b, 1, k, m, &mut c);
+                for j in 0..m {
+                    for i in 0..rows {
+                        let mut want = 0.0f32;
+                        for r in 0..k {
+                            want = a[r * rows + i].mul_add(b[j * k + r], want);
+                        }
+                        assert_eq!(
+                            c[j * rows + i].to_bits(),
+                            want.to_bits(),
+                            "rows {rows}, m {m}, c[{i},{j}]"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -184,7 +184,9 @@ impl Workspace {
             *self = net.workspace(n);
         }
         match self {
-            Workspace::Mlp(w) => SharedWorkspace::Mlp(w.share(n)),
+            Workspace::Mlp(w) => {
+                SharedWorkspace::Mlp(w.share(n, net.as_mlp().map_or(nn::HIDDEN, Mlp::hidden)))
+            }
             Workspace::AnySize(w) => {
                 SharedWorkspace::AnySize(SharedSlice::new(std::slice::from_mut(w)))
             }

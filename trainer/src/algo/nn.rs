@@ -1,5 +1,6 @@
 //! The actor and critic networks: multilayer perceptrons with two hidden layers of 64 tanh
-//! units, as cleanRL's `Agent`, with hand-written batched forward and backward passes.
+//! units, as cleanRL's `Agent` (or of another width of [`WIDTHS`], `trainer distill
+//! --hidden`), with hand-written batched forward and backward passes.
 //!
 //! All parameters of one network live in a single flat `Vec<f32>` (so that Adam, the
 //! gradient norm and the non-finite checks are plain loops over a slice) in this order:
@@ -23,15 +24,63 @@ use std::ops::Range;
 use super::kernels;
 use super::pool::{part, SharedSlice};
 
-/// Units in each of the two hidden layers (cleanRL's 64).
+/// Units in each of the two hidden layers by default (cleanRL's 64).
 pub const HIDDEN: usize = kernels::MATVEC_ROWS;
 
-/// A `input -> 64 -> 64 -> output` tanh MLP with a linear output layer.
+/// The hidden widths a network may have: those the matrix kernels are built for
+/// ([`kernels::gemm_rows_of`]).
+pub const WIDTHS: [usize; 4] = [32, 64, 96, 128];
+
+/// The widest of [`WIDTHS`].
+pub const MAX_WIDTH: usize = 128;
+
+/// A `input -> hidden -> hidden -> output` tanh MLP with a linear output layer (`hidden`
+/// 64 unless built with another width of [`WIDTHS`]).
+///
+/// Stored as its sizes and flat parameters only: the width is the one the parameter
+/// count implies, so a checkpoint of a 64-wide network reads as before.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(from = "MlpRepr", into = "MlpRepr")]
 pub struct Mlp {
+    input: usize,
+    hidden: usize,
+    output: usize,
+    params: Vec<f32>,
+}
+
+/// What an [`Mlp`] is stored as.
+#[derive(Clone, Serialize, Deserialize)]
+struct MlpRepr {
     input: usize,
     output: usize,
     params: Vec<f32>,
+}
+
+impl From<Mlp> for MlpRepr {
+    fn from(m: Mlp) -> Self {
+        MlpRepr {
+            input: m.input,
+            output: m.output,
+            params: m.params,
+        }
+    }
+}
+
+impl From<MlpRepr> for Mlp {
+    /// The width of [`WIDTHS`] the parameter count fits; a count that fits none decodes
+    /// as 64 wide and fails [`Mlp::is_consistent`].
+    fn from(r: MlpRepr) -> Self {
+        let hidden = WIDTHS
+            .into_iter()
+            .find(|&h| Mlp::checked_param_count(r.input, h, r.output) == Some(r.params.len()))
+            .unwrap_or(HIDDEN);
+        Mlp {
+            input: r.input,
+            hidden,
+            output: r.output,
+            params: r.params,
+        }
+    }
 }
 
 /// Offsets of one layer's weight and bias in the flat parameter vector.
@@ -44,28 +93,38 @@ struct LayerSlot {
 }
 
 impl Mlp {
-    /// True when the parameter vector has the length `input -> 64 -> 64 -> output`
-    /// needs (a decoded checkpoint may claim any sizes).
+    /// True when the width is one of [`WIDTHS`] and the parameter vector has the length
+    /// `input -> hidden -> hidden -> output` needs (a decoded checkpoint may claim any
+    /// sizes).
     pub fn is_consistent(&self) -> bool {
-        let h = HIDDEN;
         self.input >= 1
             && self.output >= 1
-            && self
-                .input
-                .checked_mul(h)
-                .and_then(|a| a.checked_add(h + h * h + h))
-                .and_then(|a| {
-                    a.checked_add(self.output.checked_mul(h)?)?
-                        .checked_add(self.output)
-                })
+            && WIDTHS.contains(&self.hidden)
+            && Self::checked_param_count(self.input, self.hidden, self.output)
                 == Some(self.params.len())
     }
 
-    /// A network with every parameter 0.
+    /// [`Mlp::param_count_with_hidden`], `None` on overflow.
+    fn checked_param_count(input: usize, h: usize, output: usize) -> Option<usize> {
+        input
+            .checked_mul(h)?
+            .checked_add(h.checked_mul(h)?)?
+            .checked_add(2 * h)?
+            .checked_add(output.checked_mul(h)?)?
+            .checked_add(output)
+    }
+
+    /// A 64-wide network with every parameter 0.
     pub fn zeros(input: usize, output: usize) -> Self {
-        let len = Self::param_count(input, output);
+        Self::zeros_with_hidden(input, HIDDEN, output)
+    }
+
+    /// A network of `hidden` units per layer (one of [`WIDTHS`]) with every parameter 0.
+    pub fn zeros_with_hidden(input: usize, hidden: usize, output: usize) -> Self {
+        let len = Self::param_count_with_hidden(input, hidden, output);
         Mlp {
             input,
+            hidden,
             output,
             params: vec![0.0; len],
         }
@@ -79,7 +138,18 @@ impl Mlp {
         out_gain: f64,
         rng: &mut R,
     ) -> Self {
-        let mut net = Self::zeros(input, output);
+        Self::orthogonal_with_hidden(input, HIDDEN, output, out_gain, rng)
+    }
+
+    /// [`Mlp::orthogonal`] with `hidden` units per layer (one of [`WIDTHS`]).
+    pub fn orthogonal_with_hidden<R: Rng + ?Sized>(
+        input: usize,
+        hidden: usize,
+        output: usize,
+        out_gain: f64,
+        rng: &mut R,
+    ) -> Self {
+        let mut net = Self::zeros_with_hidden(input, hidden, output);
         let gains = [std::f64::consts::SQRT_2, std::f64::consts::SQRT_2, out_gain];
         for (layer, gain) in gains.into_iter().enumerate() {
             let s = net.slot(layer);
@@ -94,24 +164,33 @@ impl Mlp {
         net
     }
 
-    /// Number of parameters of a network with these input and output sizes.
+    /// Number of parameters of a 64-wide network with these input and output sizes.
     pub const fn param_count(input: usize, output: usize) -> usize {
-        HIDDEN * input + HIDDEN + HIDDEN * HIDDEN + HIDDEN + output * HIDDEN + output
+        Self::param_count_with_hidden(input, HIDDEN, output)
+    }
+
+    /// Number of parameters of a network of `h` units per hidden layer.
+    pub const fn param_count_with_hidden(input: usize, h: usize, output: usize) -> usize {
+        h * input + h + h * h + h + output * h + output
     }
 
     /// Floating-point operations of [`Mlp::forward`] per sample, counting each
     /// multiply-add of the three matrix products as 2 (the bias adds and tanh, about 15%
     /// more, are not counted).
-    pub const fn forward_flops(input: usize, output: usize) -> u64 {
-        2 * (HIDDEN * input + HIDDEN * HIDDEN + output * HIDDEN) as u64
+    pub const fn forward_flops(input: usize, h: usize, output: usize) -> u64 {
+        2 * (h * input + h * h + output * h) as u64
     }
 
     /// Floating-point operations of [`Mlp::backward`] per sample, counted as
     /// [`Mlp::forward_flops`]: the three weight gradients and the two input gradients the
     /// pass needs (`dH2 = W3^T dOut`, `dH1 = W2^T dZ2`; not the observation's).
-    pub const fn backward_flops(input: usize, output: usize) -> u64 {
-        2 * (HIDDEN * input + HIDDEN * HIDDEN + output * HIDDEN) as u64
-            + 2 * (HIDDEN * HIDDEN + output * HIDDEN) as u64
+    pub const fn backward_flops(input: usize, h: usize, output: usize) -> u64 {
+        2 * (h * input + h * h + output * h) as u64 + 2 * (h * h + output * h) as u64
+    }
+
+    /// Units in each hidden layer.
+    pub fn hidden(&self) -> usize {
+        self.hidden
     }
 
     /// Input size (the observation length).
@@ -135,7 +214,7 @@ impl Mlp {
     }
 
     fn slot(&self, layer: usize) -> LayerSlot {
-        slot(self.input, self.output, layer)
+        slot(self.input, self.hidden, self.output, layer)
     }
 
     /// Weight of layer `layer` (0, 1 or 2) as an `out x in` matrix view.
@@ -160,20 +239,16 @@ impl Mlp {
 
     /// Forward pass of one sample, `out.len() == output`; `ws` provides the hidden buffers.
     pub fn forward_one(&self, x: &[f32], ws: &mut Workspace, out: &mut [f32]) {
-        ws.reserve(1);
+        let h = self.hidden;
+        ws.reserve(1, h);
         let p = &self.params;
         let [s0, s1, s2] = [self.slot(0), self.slot(1), self.slot(2)];
-        let h1 = &mut ws.h1[..HIDDEN];
-        kernels::matvec_bias(
-            &p[s0.w..s0.b],
-            &x[..self.input],
-            &p[s0.b..s0.b + HIDDEN],
-            h1,
-        );
-        kernels::bias_tanh_inplace(h1, &ZERO_BIAS);
-        let h2 = &mut ws.h2[..HIDDEN];
-        kernels::matvec_bias(&p[s1.w..s1.b], h1, &p[s1.b..s1.b + HIDDEN], h2);
-        kernels::bias_tanh_inplace(h2, &ZERO_BIAS);
+        let h1 = &mut ws.h1[..h];
+        kernels::matvec_bias(&p[s0.w..s0.b], &x[..self.input], &p[s0.b..s0.b + h], h1);
+        kernels::bias_tanh_inplace(h1, &ZERO_BIAS[..h]);
+        let h2 = &mut ws.h2[..h];
+        kernels::matvec_bias(&p[s1.w..s1.b], h1, &p[s1.b..s1.b + h], h2);
+        kernels::bias_tanh_inplace(h2, &ZERO_BIAS[..h]);
         kernels::matvec_bias(
             &p[s2.w..s2.b],
             h2,
@@ -186,7 +261,7 @@ impl Mlp {
     /// `ws.output(n)` holds the `output x n` result and `ws` the hidden activations that
     /// [`Mlp::backward`] needs.
     pub fn forward(&self, x: &[f32], n: usize, ws: &mut Workspace) {
-        let shared = ws.share(n);
+        let shared = ws.share(n, self.hidden);
         self.forward_phase(x, n, &shared, 0, 1);
     }
 
@@ -201,7 +276,7 @@ impl Mlp {
         d_out: &[f32],
         grad: &mut [f32],
     ) {
-        let shared = ws.share(n);
+        let shared = ws.share(n, self.hidden);
         let grad = SharedSlice::new(grad);
         self.transpose_phase(&shared, 0, 1);
         self.backward_samples_phase(n, &shared, d_out, 0, 1);
@@ -220,13 +295,14 @@ impl Mlp {
         nt: usize,
     ) {
         let p = &self.params;
+        let hd = self.hidden;
         let [s0, s1, s2] = [self.slot(0), self.slot(1), self.slot(2)];
         let cols = part(n, nt, t);
         let m = cols.len();
         // SAFETY (every `range_mut` of this phase): thread t writes only the columns of
         // its samples and its rows of the transpose, disjoint from every other part.
-        let h1 = unsafe { ws.h1.range_mut(cols.start * HIDDEN..cols.end * HIDDEN) };
-        let h2 = unsafe { ws.h2.range_mut(cols.start * HIDDEN..cols.end * HIDDEN) };
+        let h1 = unsafe { ws.h1.range_mut(cols.start * hd..cols.end * hd) };
+        let h2 = unsafe { ws.h2.range_mut(cols.start * hd..cols.end * hd) };
         let out = unsafe {
             ws.out
                 .range_mut(cols.start * self.output..cols.end * self.output)
@@ -235,17 +311,18 @@ impl Mlp {
             return;
         }
         let x = &x[cols.start * self.input..cols.end * self.input];
-        kernels::gemm64(&p[s0.w..s0.b], self.input, x, 1, self.input, m, h1);
-        kernels::bias_tanh_inplace(h1, &p[s0.b..s0.b + HIDDEN]);
-        kernels::gemm64(&p[s1.w..s1.b], HIDDEN, h1, 1, HIDDEN, m, h2);
-        kernels::bias_tanh_inplace(h2, &p[s1.b..s1.b + HIDDEN]);
+        kernels::gemm_rows_of(hd, &p[s0.w..s0.b], self.input, x, 1, self.input, m, h1);
+        kernels::bias_tanh_inplace(h1, &p[s0.b..s0.b + hd]);
+        kernels::gemm_rows_of(hd, &p[s1.w..s1.b], hd, h1, 1, hd, m, h2);
+        kernels::bias_tanh_inplace(h2, &p[s1.b..s1.b + hd]);
         // Output layer: one dot product per output and sample (the output is 1 wide for
         // both networks, too narrow for gemm).
         let w3 = &p[s2.w..s2.b];
         let b3 = &p[s2.b..s2.b + self.output];
-        let mut row = [0.0f32; HIDDEN];
+        let mut row = [0.0f32; MAX_WIDTH];
+        let row = &mut row[..hd];
         for j in 0..m {
-            let h2 = &h2[j * HIDDEN..(j + 1) * HIDDEN];
+            let h2 = &h2[j * hd..(j + 1) * hd];
             for o in 0..self.output {
                 let row = if self.output == 1 {
                     w3
@@ -254,7 +331,7 @@ impl Mlp {
                     for (k, r) in row.iter_mut().enumerate() {
                         *r = w3[k * self.output + o];
                     }
-                    &row[..]
+                    &*row
                 };
                 out[j * self.output + o] = b3[o] + kernels::dot(row, h2);
             }
@@ -262,16 +339,17 @@ impl Mlp {
     }
 
     /// Part `t` of `nt` of the transpose of `W2` that [`Mlp::backward_samples_phase`]
-    /// needs: its rows `part(64, nt, t)`. A pass before every backward one (the weights
-    /// change between minibatches); the forward passes that no backward follows (the
-    /// rollout's) do not pay for it.
+    /// needs: its rows `part(hidden, nt, t)`. A pass before every backward one (the
+    /// weights change between minibatches); the forward passes that no backward follows
+    /// (the rollout's) do not pay for it.
     pub(crate) fn transpose_phase(&self, ws: &SharedWorkspace<'_>, t: usize, nt: usize) {
         let s1 = self.slot(1);
-        let rows = part(HIDDEN, nt, t);
+        let hd = self.hidden;
+        let rows = part(hd, nt, t);
         // SAFETY: thread t writes only its rows of the transpose, disjoint from every
         // other part's.
-        let w2t = unsafe { ws.w2t.range_mut(rows.start * HIDDEN..rows.end * HIDDEN) };
-        transpose_rows_into(&self.params[s1.w..s1.b], HIDDEN, HIDDEN, rows, w2t);
+        let w2t = unsafe { ws.w2t.range_mut(rows.start * hd..rows.end * hd) };
+        transpose_rows_into(&self.params[s1.w..s1.b], hd, hd, rows, w2t);
     }
 
     /// Part `t` of `nt` of the backward pass through the samples (after every part of
@@ -286,13 +364,14 @@ impl Mlp {
         nt: usize,
     ) {
         let p = &self.params;
+        let hd = self.hidden;
         let s2 = self.slot(2);
         let cols = part(n, nt, t);
         let m = cols.len();
         if m == 0 {
             return;
         }
-        let span = cols.start * HIDDEN..cols.end * HIDDEN;
+        let span = cols.start * hd..cols.end * hd;
         // SAFETY: this part's own columns (written by this thread only, in this phase or
         // the forward one) and the transpose, which no thread writes in this phase.
         let h1 = unsafe { ws.h1.range(span.clone()) };
@@ -304,14 +383,14 @@ impl Mlp {
         // dH2 = W3^T dOut.
         let w3 = &p[s2.w..s2.b];
         for j in 0..m {
-            let d2 = &mut d2[j * HIDDEN..(j + 1) * HIDDEN];
+            let d2 = &mut d2[j * hd..(j + 1) * hd];
             d2.fill(0.0);
             for o in 0..self.output {
                 let g = d_out[j * self.output + o];
                 if self.output == 1 {
                     kernels::axpy(g, w3, d2);
                 } else {
-                    for k in 0..HIDDEN {
+                    for k in 0..hd {
                         d2[k] += g * w3[k * self.output + o];
                     }
                 }
@@ -319,14 +398,14 @@ impl Mlp {
         }
         kernels::tanh_backward_inplace(d2, h2);
         // dH1 = W2^T dZ2.
-        kernels::gemm64(w2t, HIDDEN, d2, 1, HIDDEN, m, d1);
+        kernels::gemm_rows_of(hd, w2t, hd, d2, 1, hd, m, d1);
         kernels::tanh_backward_inplace(d1, h1);
     }
 
     /// Work units of [`Mlp::weight_grad_phase`]: a column of `W1`, a column of `W2`, `b1`,
-    /// `b2`, and the output layer; each costs about `64 n` operations.
+    /// `b2`, and the output layer; each costs about `hidden n` operations.
     fn grad_units(&self) -> usize {
-        self.input + HIDDEN + 3
+        self.input + self.hidden + 3
     }
 
     /// Part `t` of `nt` of the parameter gradient (after every part of
@@ -346,7 +425,8 @@ impl Mlp {
     ) {
         let [s0, s1, s2] = [self.slot(0), self.slot(1), self.slot(2)];
         let units = part(self.grad_units(), nt, t);
-        let h = HIDDEN * n;
+        let hd = self.hidden;
+        let h = hd * n;
         let x = &x[..self.input * n];
         let d_out = &d_out[..self.output * n];
         // SAFETY: written by earlier phases, read-only in this one.
@@ -364,24 +444,24 @@ impl Mlp {
         // gW1 = dZ1 X^T, columns `c`.
         let c = within(0, self.input);
         if !c.is_empty() {
-            let g = unsafe { grad.range_mut(s0.w + c.start * HIDDEN..s0.w + c.end * HIDDEN) };
-            kernels::gemm64(d1, n, &x[c.start..], self.input, 1, c.len(), g);
+            let g = unsafe { grad.range_mut(s0.w + c.start * hd..s0.w + c.end * hd) };
+            kernels::gemm_rows_of(hd, d1, n, &x[c.start..], self.input, 1, c.len(), g);
         }
         // gW2 = dZ2 H1^T, columns `c`.
-        let c = within(self.input, self.input + HIDDEN);
+        let c = within(self.input, self.input + hd);
         if !c.is_empty() {
             let (a, b) = (c.start - self.input, c.end - self.input);
-            let g = unsafe { grad.range_mut(s1.w + a * HIDDEN..s1.w + b * HIDDEN) };
-            kernels::gemm64(d2, n, &h1[a..], HIDDEN, 1, b - a, g);
+            let g = unsafe { grad.range_mut(s1.w + a * hd..s1.w + b * hd) };
+            kernels::gemm_rows_of(hd, d2, n, &h1[a..], hd, 1, b - a, g);
         }
-        let base = self.input + HIDDEN;
+        let base = self.input + hd;
         if units.contains(&base) {
-            let gb1 = unsafe { grad.range_mut(s0.b..s0.b + HIDDEN) };
+            let gb1 = unsafe { grad.range_mut(s0.b..s0.b + hd) };
             gb1.fill(0.0);
             kernels::add_column_sums(d1, gb1);
         }
         if units.contains(&(base + 1)) {
-            let gb2 = unsafe { grad.range_mut(s1.b..s1.b + HIDDEN) };
+            let gb2 = unsafe { grad.range_mut(s1.b..s1.b + hd) };
             gb2.fill(0.0);
             kernels::add_column_sums(d2, gb2);
         }
@@ -392,13 +472,13 @@ impl Mlp {
             let (gw3, gb3) = g3.split_at_mut(s2.b - s2.w);
             kernels::add_column_sums(d_out, gb3);
             for j in 0..n {
-                let h2 = &h2[j * HIDDEN..(j + 1) * HIDDEN];
+                let h2 = &h2[j * hd..(j + 1) * hd];
                 for o in 0..self.output {
                     let g = d_out[j * self.output + o];
                     if self.output == 1 {
                         kernels::axpy(g, h2, gw3);
                     } else {
-                        for k in 0..HIDDEN {
+                        for k in 0..hd {
                             gw3[k * self.output + o] += g * h2[k];
                         }
                     }
@@ -419,13 +499,13 @@ fn transpose_rows_into(m: &[f32], n_rows: usize, cols: usize, rows: Range<usize>
 }
 
 /// Zero bias for the per-sample path, which adds the bias in the matrix-vector product.
-static ZERO_BIAS: [f32; HIDDEN] = [0.0; HIDDEN];
+static ZERO_BIAS: [f32; MAX_WIDTH] = [0.0; MAX_WIDTH];
 
-fn slot(input: usize, output: usize, layer: usize) -> LayerSlot {
-    let (rows, cols) = slot_shape(input, output, layer);
+fn slot(input: usize, hidden: usize, output: usize, layer: usize) -> LayerSlot {
+    let (rows, cols) = slot_shape(input, hidden, output, layer);
     let mut w = 0;
     for l in 0..layer {
-        let prev = slot_shape(input, output, l);
+        let prev = slot_shape(input, hidden, output, l);
         w += prev.0 * prev.1 + prev.0;
     }
     LayerSlot {
@@ -438,13 +518,13 @@ fn slot(input: usize, output: usize, layer: usize) -> LayerSlot {
 
 /// `(rows, cols)` of layer 0 (input to hidden), 1 (hidden to hidden) or 2 and above
 /// (hidden to output).
-fn slot_shape(input: usize, output: usize, layer: usize) -> (usize, usize) {
+fn slot_shape(input: usize, hidden: usize, output: usize, layer: usize) -> (usize, usize) {
     if layer == 0 {
-        (HIDDEN, input)
+        (hidden, input)
     } else if layer == 1 {
-        (HIDDEN, HIDDEN)
+        (hidden, hidden)
     } else {
-        (output, HIDDEN)
+        (output, hidden)
     }
 }
 
@@ -453,6 +533,7 @@ fn slot_shape(input: usize, output: usize, layer: usize) -> (usize, usize) {
 #[derive(Clone, Debug, Default)]
 pub struct Workspace {
     cap: usize,
+    hidden: usize,
     output: usize,
     h1: Vec<f32>,
     h2: Vec<f32>,
@@ -474,36 +555,42 @@ pub(crate) struct SharedWorkspace<'a> {
 }
 
 impl Workspace {
-    /// A workspace for batches of up to `cap` samples of a network with `output` outputs.
+    /// A workspace for batches of up to `cap` samples of a network with `output` outputs
+    /// (sized for 64 hidden units; a pass of a network of another width resizes it).
     pub fn new(cap: usize, output: usize) -> Self {
         let mut ws = Workspace {
             output,
             ..Default::default()
         };
-        ws.reserve(cap.max(1));
+        ws.reserve(cap.max(1), HIDDEN);
         ws
     }
 
-    fn reserve(&mut self, n: usize) {
+    fn reserve(&mut self, n: usize, hidden: usize) {
+        if hidden != self.hidden {
+            self.hidden = hidden;
+            self.cap = 0;
+        }
         if n > self.cap {
             self.cap = n;
-            self.h1.resize(HIDDEN * n, 0.0);
-            self.h2.resize(HIDDEN * n, 0.0);
-            self.d1.resize(HIDDEN * n, 0.0);
-            self.d2.resize(HIDDEN * n, 0.0);
+            self.h1.resize(hidden * n, 0.0);
+            self.h2.resize(hidden * n, 0.0);
+            self.d1.resize(hidden * n, 0.0);
+            self.d2.resize(hidden * n, 0.0);
             self.out.resize(self.output.max(1) * n, 0.0);
         }
-        self.w2t.resize(HIDDEN * HIDDEN, 0.0);
+        self.w2t.resize(hidden * hidden, 0.0);
     }
 
-    /// The buffers of a batch of `n` samples, shared for the phases of one pass.
-    pub(crate) fn share(&mut self, n: usize) -> SharedWorkspace<'_> {
-        self.reserve(n);
+    /// The buffers of a batch of `n` samples of a network of `hidden` units per layer,
+    /// shared for the phases of one pass.
+    pub(crate) fn share(&mut self, n: usize, hidden: usize) -> SharedWorkspace<'_> {
+        self.reserve(n, hidden);
         SharedWorkspace {
-            h1: SharedSlice::new(&mut self.h1[..HIDDEN * n]),
-            h2: SharedSlice::new(&mut self.h2[..HIDDEN * n]),
-            d1: SharedSlice::new(&mut self.d1[..HIDDEN * n]),
-            d2: SharedSlice::new(&mut self.d2[..HIDDEN * n]),
+            h1: SharedSlice::new(&mut self.h1[..hidden * n]),
+            h2: SharedSlice::new(&mut self.h2[..hidden * n]),
+            d1: SharedSlice::new(&mut self.d1[..hidden * n]),
+            d2: SharedSlice::new(&mut self.d2[..hidden * n]),
             out: SharedSlice::new(&mut self.out[..self.output * n]),
             w2t: SharedSlice::new(&mut self.w2t[..]),
         }
@@ -624,10 +711,15 @@ mod tests {
 
     #[allow(clippy::needless_range_loop)]
     fn check_gradient(n: usize, output: usize) {
+        check_gradient_of_width(n, HIDDEN, output);
+    }
+
+    #[allow(clippy::needless_range_loop)]
+    fn check_gradient_of_width(n: usize, hidden: usize, output: usize) {
         let mut r = rng(7);
         let input = 5;
         // Larger gains than the defaults so that every layer carries signal.
-        let mut net = Mlp::orthogonal(input, output, 1.0, &mut r);
+        let mut net = Mlp::orthogonal_with_hidden(input, hidden, output, 1.0, &mut r);
         for p in net.params_mut() {
             *p += 0.05 * standard_normal(&mut r) as f32;
         }
@@ -671,6 +763,82 @@ mod tests {
     }
 
     #[test]
+    fn backward_matches_finite_differences_at_every_width() {
+        for h in WIDTHS {
+            check_gradient_of_width(7, h, 1);
+        }
+        check_gradient_of_width(6, 96, 2);
+    }
+
+    /// A network is stored as its sizes and parameters only: a 64-wide one as before the
+    /// width could vary (the bytes of `(input, output, params)`), a wider one with its
+    /// width found again from the parameter count, and a count that fits no width as
+    /// an inconsistent network, not a decode error.
+    #[test]
+    fn stored_form_keeps_old_checkpoints_and_finds_the_width() {
+        #[derive(Serialize)]
+        struct Old<'a> {
+            input: usize,
+            output: usize,
+            params: &'a [f32],
+        }
+        let mut r = rng(5);
+        let net = Mlp::orthogonal(6, 1, 0.01, &mut r);
+        let old = Old {
+            input: 6,
+            output: 1,
+            params: net.params(),
+        };
+        let bytes = postcard::to_stdvec(&net).unwrap();
+        assert_eq!(bytes, postcard::to_stdvec(&old).unwrap());
+        let back: Mlp = postcard::from_bytes(&bytes).unwrap();
+        assert_eq!((back.hidden(), &back), (64, &net));
+        for h in WIDTHS {
+            let wide = Mlp::orthogonal_with_hidden(6, h, 1, 0.01, &mut r);
+            assert_eq!(wide.params().len(), Mlp::param_count_with_hidden(6, h, 1));
+            let back: Mlp = postcard::from_bytes(&postcard::to_stdvec(&wide).unwrap()).unwrap();
+            assert!(back.is_consistent());
+            assert_eq!((back.hidden(), &back), (h, &wide));
+        }
+        let short = Old {
+            input: 6,
+            output: 1,
+            params: &net.params()[1..],
+        };
+        let bad: Mlp = postcard::from_bytes(&postcard::to_stdvec(&short).unwrap()).unwrap();
+        assert!(!bad.is_consistent());
+    }
+
+    /// A 64-wide network built through the width-taking constructor is the default one,
+    /// bit for bit (the same generator draws).
+    #[test]
+    fn default_width_is_the_orthogonal_default() {
+        let a = Mlp::orthogonal(11, 1, 1.0, &mut rng(3));
+        let b = Mlp::orthogonal_with_hidden(11, HIDDEN, 1, 1.0, &mut rng(3));
+        assert_eq!(a, b);
+    }
+
+    /// The batched pass of a wide network, on a workspace last used by a 64-wide one,
+    /// equals its per-sample pass.
+    #[test]
+    fn a_workspace_follows_the_width() {
+        let mut r = rng(12);
+        let narrow = Mlp::orthogonal(7, 1, 1.0, &mut r);
+        let wide = Mlp::orthogonal_with_hidden(7, 128, 1, 1.0, &mut r);
+        let n = 9;
+        let x = random_batch(&mut r, 7 * n);
+        let mut ws = Workspace::new(n, 1);
+        narrow.forward(&x, n, &mut ws);
+        wide.forward(&x, n, &mut ws);
+        let mut one = Workspace::new(1, 1);
+        for j in 0..n {
+            let mut out = [0.0];
+            wide.forward_one(&x[j * 7..(j + 1) * 7], &mut one, &mut out);
+            assert!((out[0] - ws.output(n)[j]).abs() < 1e-5);
+        }
+    }
+
+    #[test]
     fn batched_forward_matches_per_sample_forward() {
         let mut r = rng(11);
         let net = Mlp::orthogonal(7, 1, 1.0, &mut r);
@@ -690,9 +858,9 @@ mod tests {
     fn forward_one_matches_hand_computation() {
         // All weights 0 except a few: out = w3 . tanh(W2 tanh(W1 x + b1) + b2) + b3.
         let mut net = Mlp::zeros(2, 1);
-        let s0 = slot(2, 1, 0);
-        let s1 = slot(2, 1, 1);
-        let s2 = slot(2, 1, 2);
+        let s0 = slot(2, HIDDEN, 1, 0);
+        let s1 = slot(2, HIDDEN, 1, 1);
+        let s2 = slot(2, HIDDEN, 1, 2);
         let p = net.params_mut();
         p[s0.w] = 0.5; // W1[0,0]
         p[s0.w + HIDDEN] = -1.0; // W1[0,1]

@@ -84,6 +84,25 @@ impl Trainer {
     /// A fresh run: networks initialised from the seed, environments reset with
     /// `seed + i`.
     pub fn new(config: TrainConfig) -> Result<Self, TrainError> {
+        Self::with_hidden(config, crate::algo::nn::HIDDEN)
+    }
+
+    /// [`Trainer::new`] with MLP networks of `hidden` units per layer (one of
+    /// [`crate::algo::nn::WIDTHS`]; [`Trainer::new`] is 64, cleanRL's). The width is not
+    /// part of the configuration: it is the networks' own, kept in the checkpoint.
+    pub fn with_hidden(config: TrainConfig, hidden: usize) -> Result<Self, TrainError> {
+        if !crate::algo::nn::WIDTHS.contains(&hidden) {
+            return Err(TrainError::Config {
+                field: "hidden",
+                why: format!("must be one of {:?}, got {hidden}", crate::algo::nn::WIDTHS),
+            });
+        }
+        if hidden != crate::algo::nn::HIDDEN && config.anysize.is_some() {
+            return Err(TrainError::Config {
+                field: "hidden",
+                why: "applies to the MLP only, not to --net anysize".into(),
+            });
+        }
         let ppo = config.algo.ppo();
         ppo.validate()?;
         if let Some(a) = config.algo.rpo_alpha() {
@@ -106,8 +125,12 @@ impl Trainer {
         // cleanRL builds the critic before the actor.
         let (critic, actor) = match &config.anysize {
             None => (
-                Net::Mlp(Mlp::orthogonal(obs_len, 1, 1.0, &mut rng)),
-                Net::Mlp(Mlp::orthogonal(obs_len, 1, 0.01, &mut rng)),
+                Net::Mlp(Mlp::orthogonal_with_hidden(
+                    obs_len, hidden, 1, 1.0, &mut rng,
+                )),
+                Net::Mlp(Mlp::orthogonal_with_hidden(
+                    obs_len, hidden, 1, 0.01, &mut rng,
+                )),
             ),
             Some(spec) => (
                 Net::AnySize(AnySizeNet::orthogonal(spec.max_swimmers, 1.0, &mut rng)),
@@ -216,14 +239,13 @@ impl Trainer {
     /// backward passes of both networks over every sample (no early stop).
     pub fn flops_per_env_step(&self) -> f64 {
         let ppo = self.config.algo.ppo();
-        let (obs, a, c) = (
-            self.state.envs.obs_len(),
-            self.state.actor.output_len(),
-            self.state.critic.output_len(),
-        );
-        let fwd = (Mlp::forward_flops(obs, a) + Mlp::forward_flops(obs, c)) as f64;
-        let bwd = (Mlp::backward_flops(obs, a) + Mlp::backward_flops(obs, c)) as f64;
-        let bootstrap = Mlp::forward_flops(obs, c) as f64 / ppo.num_steps.max(1) as f64;
+        let obs = self.state.envs.obs_len();
+        let width = |n: &Net| n.as_mlp().map_or(crate::algo::nn::HIDDEN, Mlp::hidden);
+        let (a, ha) = (self.state.actor.output_len(), width(&self.state.actor));
+        let (c, hc) = (self.state.critic.output_len(), width(&self.state.critic));
+        let fwd = (Mlp::forward_flops(obs, ha, a) + Mlp::forward_flops(obs, hc, c)) as f64;
+        let bwd = (Mlp::backward_flops(obs, ha, a) + Mlp::backward_flops(obs, hc, c)) as f64;
+        let bootstrap = Mlp::forward_flops(obs, hc, c) as f64 / ppo.num_steps.max(1) as f64;
         fwd + bootstrap + ppo.update_epochs as f64 * (fwd + bwd)
     }
 
@@ -335,6 +357,16 @@ impl Trainer {
                     "the actor takes {} inputs to {} outputs; the run needs {n} to 1",
                     actor.input_len(),
                     actor.output_len()
+                ),
+            );
+        }
+        let width = self.state.actor.as_mlp().map_or(0, Mlp::hidden);
+        if actor.hidden() != width {
+            return bad(
+                "warm_start",
+                format!(
+                    "the actor has {} hidden units per layer; the run's networks have {width}",
+                    actor.hidden()
                 ),
             );
         }
@@ -757,6 +789,35 @@ pub(super) mod tests {
             .warm_start(actor.clone(), &RunningMeanStd::new(3), 0.0)
             .is_err());
         assert!(fresh.warm_start(actor, &rms, f32::NAN).is_err());
+    }
+
+    /// A run of another width trains (its update covers the wider networks), starts from
+    /// a warm actor of its own width only, and a width the kernels lack is refused.
+    #[test]
+    fn a_wider_run_trains_and_keeps_its_width() {
+        let mut t = Trainer::with_hidden(small_config(2, 64, 4), 96).unwrap();
+        let width = |n: &Net| n.as_mlp().map(Mlp::hidden);
+        assert_eq!(
+            (width(t.actor()), width(&t.state.critic)),
+            (Some(96), Some(96))
+        );
+        let narrow = Trainer::new(small_config(2, 64, 4)).unwrap();
+        let same = Trainer::with_hidden(small_config(2, 64, 4), 64).unwrap();
+        assert_eq!(
+            serde_json::to_string(&same).unwrap(),
+            serde_json::to_string(&narrow).unwrap()
+        );
+        let rms = t.obs_normalizer().clone();
+        let err = t
+            .warm_start(narrow.actor().as_mlp().unwrap().clone(), &rms, -1.0)
+            .unwrap_err();
+        assert!(err.to_string().contains("96"), "{err}");
+        let before = t.actor().as_mlp().unwrap().clone();
+        t.iterate().unwrap();
+        let after = t.actor().as_mlp().unwrap();
+        assert!(after.is_consistent() && after.hidden() == 96 && *after != before);
+        let err = Trainer::with_hidden(small_config(2, 64, 4), 100).unwrap_err();
+        assert!(err.to_string().contains("100"), "{err}");
     }
 
     #[test]
