@@ -28,7 +28,7 @@ use super::pool::{part, SharedSlice};
 pub const HIDDEN: usize = kernels::MATVEC_ROWS;
 
 /// The hidden widths a network may have: those the matrix kernels are built for
-/// ([`kernels::gemm_rows_of`]).
+/// (the crate's `kernels::gemm_rows_of`).
 pub const WIDTHS: [usize; 4] = [32, 64, 96, 128];
 
 /// The widest of [`WIDTHS`].
