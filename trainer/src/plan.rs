@@ -32,6 +32,10 @@
 //! 4. the first step of the cheapest candidate is applied (the baseline's on ties), and
 //!    the search starts again at the next step.
 //!
+//! [`Planner::candidates_under`] runs the same search with another base policy in the
+//! baseline's place (`trainer distill --rollout-base policy`: the policy being
+//! distilled).
+//!
 //! This is the rollout algorithm of approximate dynamic programming with the baseline
 //! as base policy: with the horizon reaching the episode's end a candidate's cost is
 //! exactly what it would take, and the baseline's own continuation is always among the
@@ -59,7 +63,7 @@
 use core::f32::consts::FRAC_PI_2;
 
 use clap::Args;
-use controller::Baseline;
+use controller::{Baseline, Controller};
 use serde::{Deserialize, Serialize};
 use sim::{Params, SimError, State};
 
@@ -190,6 +194,31 @@ pub fn lower_bound(state: &State, params: &Params) -> u32 {
     (far / step).ceil() as u32
 }
 
+/// One field angle the planner tried, and what it costs (module docs, step 3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Candidate {
+    /// The angle (rad).
+    pub angle: f32,
+    /// Its cost: steps until every swimmer is in, or the estimate at the horizon.
+    pub cost: f64,
+}
+
+/// The candidate [`Planner::plan`] applies: the cheapest, the first of the cheapest on
+/// ties (the baseline's angle comes first); a zero angle of infinite cost for none.
+pub fn choose(candidates: &[Candidate]) -> Candidate {
+    let mut best = Candidate {
+        angle: candidates.first().map_or(0.0, |c| c.angle),
+        cost: f64::INFINITY,
+    };
+    for c in candidates {
+        // Strictly cheaper only: the first wins ties.
+        if c.cost < best.cost {
+            best = *c;
+        }
+    }
+    best
+}
+
 /// The planner (see the [module docs](self)).
 #[derive(Debug, Clone, Copy)]
 pub struct Planner {
@@ -218,7 +247,29 @@ impl Planner {
     /// The field angle to apply in `state` (rad, in `(-pi, pi]`), and the simulator
     /// steps the search took.
     pub fn plan(&self, state: &State) -> Result<(f32, u64), SimError> {
-        let a_b = self.baseline.act_view(&state.view()).theta_m;
+        let (candidates, sim_steps) = self.candidates(state)?;
+        Ok((choose(&candidates).angle, sim_steps))
+    }
+
+    /// Every candidate of the search in `state` with its cost, the baseline's angle
+    /// first (what [`Planner::plan`] chooses from), and the simulator steps taken.
+    pub fn candidates(&self, state: &State) -> Result<(Vec<Candidate>, u64), SimError> {
+        self.candidates_under(state, &self.baseline)
+    }
+
+    /// [`Planner::candidates`] with another base policy in the baseline's place: its
+    /// angle is the first candidate and the centre of the fan, and it steers every
+    /// candidate's copy after the hold. With a learned policy as `base`, the cheapest
+    /// candidate is what is best if that policy steers on (the rollout algorithm's
+    /// improvement of it: its own continuation is the first candidate, so the choice
+    /// is never worse than it, by the search's own count). `base` sees the true state
+    /// (these presets' camera is ideal).
+    pub fn candidates_under(
+        &self,
+        state: &State,
+        base: &dyn Controller,
+    ) -> Result<(Vec<Candidate>, u64), SimError> {
+        let a_b = base.act_view(&state.view()).theta_m;
         // (angle, steps held). First the baseline itself (held one step, then the
         // baseline again: its own continuation), so that ties keep its choice.
         let hold = self.config.hold;
@@ -235,22 +286,19 @@ impl Planner {
             ));
         }
         candidates.extend(self.straight_in(state).into_iter().map(|a| (a, hold)));
-        let mut best = (f64::INFINITY, a_b);
         let mut sim_steps = 0u64;
-        for &(a, hold) in &candidates {
-            let (mut cost, steps) = self.cost(state, a, hold, false)?;
+        let mut costed = Vec::with_capacity(candidates.len());
+        for &(angle, hold) in &candidates {
+            let (mut cost, steps) = self.cost(state, angle, hold, false, base)?;
             sim_steps += steps;
             if self.config.farthest_base {
-                let (c, steps) = self.cost(state, a, hold, true)?;
+                let (c, steps) = self.cost(state, angle, hold, true, base)?;
                 sim_steps += steps;
                 cost = cost.min(c);
             }
-            // Strictly cheaper only: the baseline's angle, first, wins ties.
-            if cost < best.0 {
-                best = (cost, a);
-            }
+            costed.push(Candidate { angle, cost });
         }
-        Ok((best.1, sim_steps))
+        Ok((costed, sim_steps))
     }
 
     /// The farthest-first rule: the angle that sends the free swimmer farthest from
@@ -307,13 +355,16 @@ impl Planner {
             .collect()
     }
 
-    /// Cost of applying `a` in `state` (see the module docs) and the steps simulated.
+    /// Cost of applying `a` in `state` (see the module docs), `base` steering after
+    /// the hold (the farthest-first rule instead when `farthest`), and the steps
+    /// simulated.
     fn cost(
         &self,
         state: &State,
         a: f32,
         hold: u32,
         farthest: bool,
+        base: &dyn Controller,
     ) -> Result<(f64, u64), SimError> {
         let mut s = state.clone();
         let start = s.steps;
@@ -325,7 +376,7 @@ impl Planner {
             } else if farthest {
                 self.farthest_first(&s)
             } else {
-                self.baseline.act_view(&s.view()).theta_m
+                base.act_view(&s.view()).theta_m
             };
             let r = s.step(&self.params, theta)?;
             taken += 1;
@@ -433,6 +484,65 @@ mod tests {
             base.steps
         );
         assert!(max_steps > 0);
+    }
+
+    /// A controller that always asks for one angle.
+    struct Fixed(f32);
+
+    impl Controller for Fixed {
+        fn act_view(&self, _: &sim::obs::SwarmView<'_>) -> controller::Action {
+            controller::Action {
+                theta_m: self.0,
+                status: controller::Status::Ok,
+            }
+        }
+    }
+
+    /// Under the baseline the search is `candidates`' (and `plan` its cheapest, the
+    /// first of equals); under another base policy its angle comes first and its
+    /// first candidate costs exactly what that policy's own rollout takes to finish.
+    #[test]
+    fn the_search_under_a_base_policy_starts_from_its_continuation() {
+        let env = EnvConfig::preset(Preset::Env2, 9);
+        let planner = Planner::new(PlannerConfig::DEFAULT, env.params).unwrap();
+        let mut e = SwarmEnv::new(env).unwrap();
+        e.reset(Some(11)).unwrap();
+        let state = e.state().clone();
+        let (c, n) = planner.candidates(&state).unwrap();
+        let baseline = Baseline::from_params(&env.params);
+        assert_eq!(
+            (c.clone(), n),
+            planner.candidates_under(&state, &baseline).unwrap()
+        );
+        let (a, m) = planner.plan(&state).unwrap();
+        assert_eq!((a.to_bits(), m), (choose(&c).angle.to_bits(), n));
+        assert!(c.iter().all(|x| x.cost >= choose(&c).cost));
+        // Steering straight at the target from the swarm's side of it: a base that
+        // finishes, slowly.
+        let t = state.target;
+        let (mx, my) = sim::obs::mean_position(state.x(), state.y());
+        let toward = libm::atan2f(t.y - my, t.x - mx);
+        let fixed = Fixed(toward);
+        let (cu, _) = planner.candidates_under(&state, &fixed).unwrap();
+        assert_eq!(cu[0].angle, toward);
+        let mut s = state.clone();
+        let mut steps = 0u32;
+        loop {
+            let r = s.step(&env.params, toward).unwrap();
+            steps += 1;
+            if r.terminated || r.truncated {
+                break;
+            }
+        }
+        if s.absorbed_count() == s.len() {
+            assert_eq!(cu[0].cost, steps as f64);
+        } else {
+            assert!(
+                cu[0].cost > steps as f64,
+                "unfinished copies cost more than their steps"
+            );
+        }
+        assert_ne!(cu, c);
     }
 
     #[test]

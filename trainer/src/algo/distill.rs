@@ -11,6 +11,15 @@
 //! force. The gradient then flows through [`Mlp::backward`] and one [`Adam`] over the
 //! actor's parameters.
 //!
+//! # Tied labels
+//!
+//! A teacher may find several actions equally good (the planning reference's candidates
+//! often finish in the same number of steps). A sample can carry those as
+//! alternatives ([`Dataset::push_with`]): its loss is then that of the acceptable angle
+//! nearest the actor's mean, so the fit is free to settle on any of them instead of
+//! being pulled to the one the teacher happened to list first. Without alternatives
+//! every figure and gradient is the plain loss's, bit for bit.
+//!
 //! # Inputs
 //!
 //! The observations are normalised as the policy sees them at run time (the frozen
@@ -28,7 +37,8 @@ use super::optim::Adam;
 use crate::env::normalize::RunningMeanStd;
 
 /// Labelled observations: column `j` of `obs` (raw, `obs_len` values) was labelled with
-/// `actions[j]`.
+/// `actions[j]`, and also accepts the angles `alternatives[j]` (module docs, "Tied
+/// labels"; empty for most datasets).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Dataset {
     /// Length of one observation.
@@ -37,6 +47,9 @@ pub struct Dataset {
     pub obs: Vec<f32>,
     /// One label per observation (rad).
     pub actions: Vec<f32>,
+    /// Either empty (no sample has alternatives) or one list per observation: other
+    /// angles (rad) as good as its label.
+    pub alternatives: Vec<Vec<f32>>,
 }
 
 impl Dataset {
@@ -64,15 +77,57 @@ impl Dataset {
     /// If the observation lengths differ.
     pub fn extend(&mut self, other: &Dataset) {
         assert_eq!(self.obs_len, other.obs_len, "datasets of different inputs");
+        if !other.alternatives.is_empty() || !self.alternatives.is_empty() {
+            self.alternatives.resize(self.actions.len(), Vec::new());
+            self.alternatives.extend(other.alternatives.iter().cloned());
+            self.alternatives
+                .resize(self.actions.len() + other.actions.len(), Vec::new());
+        }
         self.obs.extend_from_slice(&other.obs);
         self.actions.extend_from_slice(&other.actions);
     }
 
     /// Appends one sample.
     pub fn push(&mut self, obs: &[f32], action: f32) {
+        self.push_with(obs, action, &[]);
+    }
+
+    /// Appends one sample whose label is `action` or, as well, any of `alternatives`.
+    pub fn push_with(&mut self, obs: &[f32], action: f32, alternatives: &[f32]) {
+        if !alternatives.is_empty() || !self.alternatives.is_empty() {
+            self.alternatives.resize(self.actions.len(), Vec::new());
+            self.alternatives.push(alternatives.to_vec());
+        }
         self.obs.extend_from_slice(&obs[..self.obs_len]);
         self.actions.push(action);
     }
+
+    /// Sample `j`'s alternatives (empty when it has none).
+    pub fn alternatives_of(&self, j: usize) -> &[f32] {
+        self.alternatives.get(j).map_or(&[], Vec::as_slice)
+    }
+}
+
+/// The acceptable label nearest `mu` on the circle: `label`, or the first of
+/// `alternatives` strictly nearer (largest `cos(mu - a)`).
+///
+/// ```
+/// use trainer::algo::distill::nearest_label;
+/// assert_eq!(nearest_label(0.1, 1.0, &[]), 1.0);
+/// assert_eq!(nearest_label(0.1, 1.0, &[-0.2, 3.0]), -0.2);
+/// // Across the jump at pi: 3.0 is nearer to -3.0 than 2.0 is.
+/// assert_eq!(nearest_label(-3.0, 2.0, &[3.0]), 3.0);
+/// ```
+pub fn nearest_label(mu: f32, label: f32, alternatives: &[f32]) -> f32 {
+    let closeness = |a: f32| libm::cos((mu as f64) - (a as f64));
+    let mut best = (closeness(label), label);
+    for &a in alternatives {
+        let c = closeness(a);
+        if c > best.0 {
+            best = (c, a);
+        }
+    }
+    best.1
 }
 
 /// The regression's settings.
@@ -165,12 +220,15 @@ fn normalised(ds: &Dataset, rms: &RunningMeanStd) -> Vec<f32> {
 }
 
 /// The actor's figures over the whole dataset (see [`FitStats`]).
+///
+/// A sample with alternatives is measured against its acceptable label nearest the mean.
 pub fn evaluate_fit(actor: &Mlp, rms: &RunningMeanStd, ds: &Dataset) -> FitStats {
-    evaluate_normalised(actor, &normalised(ds, rms), &ds.actions)
+    evaluate_normalised(actor, &normalised(ds, rms), ds)
 }
 
-fn evaluate_normalised(actor: &Mlp, x: &[f32], actions: &[f32]) -> FitStats {
+fn evaluate_normalised(actor: &Mlp, x: &[f32], ds: &Dataset) -> FitStats {
     let len = actor.input_len();
+    let actions = &ds.actions;
     let n = actions.len();
     let chunk = 4096;
     let mut ws = Workspace::new(chunk, 1);
@@ -180,7 +238,8 @@ fn evaluate_normalised(actor: &Mlp, x: &[f32], actions: &[f32]) -> FitStats {
         let end = (start + chunk).min(n);
         let m = end - start;
         actor.forward(&x[start * len..end * len], m, &mut ws);
-        for (mu, a) in ws.output(m).iter().zip(&actions[start..end]) {
+        for (k, (mu, a)) in ws.output(m).iter().zip(&actions[start..end]).enumerate() {
+            let a = &nearest_label(*mu, *a, ds.alternatives_of(start + k));
             // The error of the angle the controller applies: the mean clipped to
             // [-pi, pi] (a mean of pi + 0.2 for a label of -pi + 0.2 is 0.4 rad off).
             let applied = mu.clamp(-core::f32::consts::PI, core::f32::consts::PI);
@@ -247,6 +306,12 @@ pub fn fit(
                 ab[k] = ds.actions[j];
             }
             actor.forward(&xb, m, &mut ws);
+            if !ds.alternatives.is_empty() {
+                // Each sample's target: its acceptable label nearest the current mean.
+                for (k, &j) in chunk.iter().enumerate() {
+                    ab[k] = nearest_label(ws.output(m)[k], ab[k], ds.alternatives_of(j));
+                }
+            }
             sum += wrapped_angle_loss(ws.output(m), &ab[..m], &mut d_mu[..m]);
             batches += 1;
             actor.backward(&xb, m, &mut ws, &d_mu[..m], &mut grad);
@@ -254,7 +319,7 @@ pub fn fit(
         }
         progress(epoch, sum / batches.max(1) as f64);
     }
-    evaluate_normalised(actor, &x, &ds.actions)
+    evaluate_normalised(actor, &x, ds)
 }
 
 #[cfg(test)]
@@ -412,5 +477,58 @@ mod tests {
         let (_, again, net2, _) = run();
         assert_eq!(after, again);
         assert_eq!(net, net2);
+    }
+
+    /// Two labels a radian either side of zero for the same inputs: the plain fit
+    /// settles between them, at zero, a radian from both; given each other as
+    /// alternatives, the fit settles on one of them (and the figures measure against
+    /// the nearer). A dataset whose alternatives are all empty fits as one without.
+    #[test]
+    fn tied_labels_let_the_fit_choose_one() {
+        let mut r = Pcg64::seed_from_u64(8);
+        let (mut plain, mut tied, mut empty) = (Dataset::new(2), Dataset::new(2), Dataset::new(2));
+        for j in 0..600 {
+            let obs = [
+                standard_normal(&mut r) as f32,
+                standard_normal(&mut r) as f32,
+            ];
+            let a = if j % 2 == 0 { 1.0 } else { -1.0 };
+            plain.push(&obs, a);
+            tied.push_with(&obs, a, &[-a]);
+            empty.push_with(&obs, a, &[]);
+        }
+        assert!(tied.alternatives.len() == 600 && empty.alternatives.is_empty());
+        let run = |ds: &Dataset| {
+            let mut rng = Pcg64::seed_from_u64(4);
+            let mut net = Mlp::orthogonal(2, 1, 0.01, &mut rng);
+            let mut adam = Adam::new(net.params().len(), 1e-5);
+            let cfg = FitConfig {
+                epochs: 30,
+                minibatch: 50,
+                learning_rate: 3e-3,
+            };
+            let stats = fit(
+                &mut net,
+                &mut adam,
+                &dataset_statistics(ds),
+                ds,
+                &cfg,
+                &mut rng,
+                |_, _| {},
+            );
+            (stats, net)
+        };
+        let (p, net_p) = run(&plain);
+        assert!((p.mean_abs_error - 1.0).abs() < 0.1, "{p:?}");
+        assert!((p.loss - (1.0 - 1f64.cos())).abs() < 0.05, "{p:?}");
+        let (t, _) = run(&tied);
+        assert!(t.mean_abs_error < 0.1 && t.loss < 0.01, "{t:?}");
+        let (e, net_e) = run(&empty);
+        assert_eq!((e, net_e), (p, net_p));
+        // Appending keeps one list per sample, empty for the samples that had none.
+        let mut joined = empty.clone();
+        joined.extend(&tied);
+        assert_eq!(joined.alternatives.len(), 1200);
+        assert!(joined.alternatives_of(3).is_empty() && joined.alternatives_of(603) == [1.0]);
     }
 }

@@ -28,6 +28,22 @@
 //! fine-tuning a `trainer train --resume DIR` continues with (`--critic-warmup K`
 //! there: the first K iterations train the critic only).
 //!
+//! # Variants (each off by default)
+//!
+//! - `--hidden H`: the run's actor and critic have `H` units per hidden layer (32, 64,
+//!   96 or 128; [`crate::algo::trainer::Trainer::with_hidden`]). The width lives in
+//!   the networks, so `train --resume` keeps it; `config.json` does not say it,
+//!   `distill.json` does.
+//! - `--tie-tolerance STEPS`: a state's label also accepts the planning reference's
+//!   other candidates within `STEPS` of the best cost (the fit's "Tied labels",
+//!   [`crate::algo::distill`]).
+//! - `--rollout-base policy`: from round 1 the planning reference rolls its
+//!   candidates out under the policy fitted so far instead of the baseline
+//!   ([`crate::plan::Planner::candidates_under`]): each label is the best first step
+//!   if that policy steers on, so the rounds are approximate policy iteration rather
+//!   than the imitation of a fixed teacher. A label then costs a rollout of the
+//!   policy per candidate (tens of ms with 16 swimmers).
+//!
 //! # Episodes
 //!
 //! Training episodes of round `r` are reset with `5_000_000_000 + seed * 1_000_000 +
@@ -146,6 +162,45 @@ pub struct DistillOptions {
     /// Threads labelling episodes.
     #[arg(long = "distill-jobs", default_value_t = 2)]
     pub jobs: usize,
+    /// Units in each hidden layer of the run's actor and critic: 32, 64 (cleanRL's, the
+    /// default), 96 or 128. The controller runs up to 128; the weights of a 16-swimmer
+    /// `ego-sorted` actor take 30 KiB of flash at 64, 55 KiB at 96 and 90 KiB at 128
+    /// (half with bf16 weight matrices).
+    #[arg(long, default_value_t = crate::algo::nn::HIDDEN, value_parser = parse_width)]
+    pub hidden: usize,
+    /// Also accept as a state's label every other candidate of the planning reference
+    /// whose cost is within this many steps of the best one (0: exact ties only); the
+    /// fit pulls the actor toward the acceptable angle nearest its mean (module docs of
+    /// `algo::distill`). Off by default: one label per state. Open space only; the
+    /// alternatives are not kept in labels.bin, so not with --labels-from or --augment.
+    #[arg(long = "tie-tolerance", value_name = "STEPS", value_parser = crate::env::options::finite_f64)]
+    pub tie_tolerance: Option<f64>,
+    /// What steers the planning reference's copies after each candidate's hold: the
+    /// classical baseline (the reference as `trainer speed` runs it), or, from round 1,
+    /// the policy fitted so far, so that each label is the best first step if that
+    /// policy steers on (approximate policy iteration by rollouts). Open space only;
+    /// not with --labels-from.
+    #[arg(long = "rollout-base", value_enum, default_value_t = RolloutBase::Baseline)]
+    pub rollout_base: RolloutBase,
+}
+
+/// `--rollout-base`: the base policy of the planning reference's rollouts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RolloutBase {
+    /// The classical baseline (`controller::Baseline`).
+    Baseline,
+    /// The policy fitted so far (the baseline in round 0, before any fit).
+    Policy,
+}
+
+/// `--hidden`: one of [`crate::algo::nn::WIDTHS`].
+fn parse_width(s: &str) -> std::result::Result<usize, String> {
+    let widths = crate::algo::nn::WIDTHS;
+    match s.parse::<usize>() {
+        Ok(h) if widths.contains(&h) => Ok(h),
+        _ => Err(format!("must be one of {widths:?}, got {s:?}")),
+    }
 }
 
 /// Who labels the visited states: the search planner in open space, the map planner
@@ -178,16 +233,46 @@ impl Teacher {
     }
 
     /// The teacher's field angle: the search planner's in the true `state`, the map
-    /// planner's in the camera's `view` of it.
-    fn act(&self, state: &sim::State, view: &sim::obs::SwarmView<'_>) -> Result<f32> {
+    /// planner's in the camera's `view` of it; and, with a `tie_tolerance`, the search
+    /// planner's other candidates within it of the best cost (distinct angles, in
+    /// the search's order; none from the map planner).
+    ///
+    /// `base`, when given, steers the search planner's rollouts instead of the
+    /// baseline ([`Planner::candidates_under`]).
+    fn act(
+        &self,
+        state: &sim::State,
+        view: &sim::obs::SwarmView<'_>,
+        tie_tolerance: Option<f64>,
+        base: Option<&PolicyRef<'_>>,
+    ) -> Result<(f32, Vec<f32>)> {
         match self {
-            Teacher::Search(p) => Ok(p.plan(state)?.0),
+            Teacher::Search(p) => {
+                // `plan` is `choose` of `candidates`, bit for bit.
+                let (candidates, _) = match base {
+                    Some(b) => p.candidates_under(state, b)?,
+                    None => p.candidates(state)?,
+                };
+                let best = crate::plan::choose(&candidates);
+                let mut tied: Vec<f32> = Vec::new();
+                if let Some(tol) = tie_tolerance {
+                    for c in &candidates {
+                        if c.cost <= best.cost + tol
+                            && c.angle != best.angle
+                            && !tied.contains(&c.angle)
+                        {
+                            tied.push(c.angle);
+                        }
+                    }
+                }
+                Ok((best.angle, tied))
+            }
             Teacher::Map(p) => {
                 let a = p.act_view_in(view, Some(p.map()));
                 if !a.is_ok() {
                     bail!("the map planner refused the state: {:?}", a.status);
                 }
-                Ok(a.theta_m)
+                Ok((a.theta_m, Vec::new()))
             }
         }
     }
@@ -239,6 +324,15 @@ pub struct DistillReport {
     pub planner: Option<PlannerConfig>,
     /// The fit's settings.
     pub fit: FitConfig,
+    /// Units per hidden layer of the actor and critic (`--hidden`; not written when 64).
+    #[serde(skip_serializing_if = "is_default_width")]
+    pub hidden: usize,
+    /// `--tie-tolerance` (steps), when given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tie_tolerance: Option<f64>,
+    /// `--rollout-base` (not written for the baseline).
+    #[serde(skip_serializing_if = "is_baseline")]
+    pub rollout_base: RolloutBase,
     /// Log-std the run starts with.
     pub init_log_std: f32,
     /// The distillation whose labels were taken (`--labels-from`).
@@ -249,6 +343,16 @@ pub struct DistillReport {
     pub rounds: Vec<RoundReport>,
     /// Wall time (s).
     pub seconds: f64,
+}
+
+/// `--rollout-base baseline`, the default.
+fn is_baseline(b: &RolloutBase) -> bool {
+    *b == RolloutBase::Baseline
+}
+
+/// `--hidden` is cleanRL's 64.
+fn is_default_width(h: &usize) -> bool {
+    *h == crate::algo::nn::HIDDEN
 }
 
 /// Reset seed of episode `k` of round `round` for run seed `seed` (see the module docs).
@@ -325,6 +429,33 @@ fn augmented(
     Ok(out)
 }
 
+/// How the states of an episode are labelled: `--augment`, `--tie-tolerance` and
+/// `--rollout-base`.
+#[derive(Debug, Clone, Copy)]
+struct LabelRule {
+    augment: u32,
+    tie_tolerance: Option<f64>,
+    rollout_base: RolloutBase,
+}
+
+impl LabelRule {
+    /// One label per state from the baseline's rollouts, no copies.
+    #[cfg(test)]
+    const PLAIN: LabelRule = LabelRule {
+        augment: 0,
+        tie_tolerance: None,
+        rollout_base: RolloutBase::Baseline,
+    };
+
+    fn of(opts: &DistillOptions) -> LabelRule {
+        LabelRule {
+            augment: opts.augment,
+            tie_tolerance: opts.tie_tolerance,
+            rollout_base: opts.rollout_base,
+        }
+    }
+}
+
 /// One training episode steered by `policy` (the teacher when `None`), every state
 /// labelled by the teacher.
 fn label_episode(
@@ -333,8 +464,17 @@ fn label_episode(
     teacher: &Teacher,
     policy: Option<&PolicyRef<'_>>,
     seed: u64,
-    augment: u32,
+    rule: LabelRule,
 ) -> Result<Labelled> {
+    let LabelRule {
+        augment,
+        tie_tolerance,
+        rollout_base,
+    } = rule;
+    let base = match rollout_base {
+        RolloutBase::Baseline => None,
+        RolloutBase::Policy => policy,
+    };
     let mut e = SwarmEnv::new(env)?;
     if let Some(w) = half_width {
         e.set_target_half_width(w)?;
@@ -347,12 +487,11 @@ fn label_episode(
         e.observe(&mut raw)?;
         let view = e.camera_view();
         let t = Instant::now();
-        let theta_m = teacher.act(e.state(), &view)?;
+        let (theta_m, tied) = teacher.act(e.state(), &view, tie_tolerance, base)?;
         planner_seconds += t.elapsed().as_secs_f64();
-        data.push(
-            &raw,
-            policy_frame_action(env.encoding, &view, e.navigator(), theta_m),
-        );
+        let in_frame = |a| policy_frame_action(env.encoding, &view, e.navigator(), a);
+        let tied: Vec<f32> = tied.into_iter().map(in_frame).collect();
+        data.push_with(&raw, in_frame(theta_m), &tied);
         let applied = match policy {
             None => theta_m,
             Some(p) => {
@@ -401,6 +540,17 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
     if opts.fit_minibatch == 0 {
         bail!("--fit-minibatch must be at least 1");
     }
+    if let Some(tol) = opts.tie_tolerance {
+        if tol.is_nan() || tol < 0.0 {
+            bail!("--tie-tolerance must be at least 0 steps, got {tol}");
+        }
+        if opts.labels_from.is_some() {
+            bail!("--tie-tolerance cannot take --labels-from: labels.bin keeps one label per state, not its ties");
+        }
+        if opts.augment > 0 {
+            bail!("--tie-tolerance and --augment cannot be combined");
+        }
+    }
     // Finite by the parser; NaN from a caller is refused too.
     if opts.fit_lr.is_nan() || opts.fit_lr <= 0.0 {
         bail!("--fit-lr must be positive, got {}", opts.fit_lr);
@@ -415,7 +565,21 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         );
     }
     let teacher = Teacher::for_env(&env)?;
-    let mut trainer = Trainer::new(config.train.clone()).context("cannot start the trainer")?;
+    if opts.tie_tolerance.is_some() && matches!(teacher, Teacher::Map(_)) {
+        bail!(
+            "--tie-tolerance needs the planning reference's candidates: open space only, not a map"
+        );
+    }
+    if opts.rollout_base == RolloutBase::Policy {
+        if matches!(teacher, Teacher::Map(_)) {
+            bail!("--rollout-base policy needs the planning reference's rollouts: open space only, not a map");
+        }
+        if opts.labels_from.is_some() {
+            bail!("--rollout-base policy cannot take --labels-from: its labels depend on the policy of each round");
+        }
+    }
+    let mut trainer = Trainer::with_hidden(config.train.clone(), opts.hidden)
+        .context("cannot start the trainer")?;
     let Some(actor) = trainer.actor().as_mlp() else {
         bail!("trainer distill fits an MLP actor; --net anysize is not supported");
     };
@@ -459,6 +623,8 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         let from_file = source
             .as_ref()
             .and_then(|src| src.rounds.get(round as usize));
+        // The round's alternatives (--tie-tolerance), which labels.bin does not keep.
+        let mut tied = Vec::new();
         let stored = match from_file {
             Some(r) => r.clone(),
             None => {
@@ -467,7 +633,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
                         .into_par_iter()
                         .map(|k| {
                             let s = distill_seed(seed, round, k);
-                            label_episode(env, half_width, &teacher, steer, s, opts.augment)
+                            label_episode(env, half_width, &teacher, steer, s, LabelRule::of(opts))
                                 .with_context(|| format!("round {round}, episode {k} (seed {s})"))
                         })
                         .collect()
@@ -480,6 +646,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
                 }
                 let labels: usize = episodes.iter().map(|e| e.steps as usize).sum();
                 let planner_seconds: f64 = episodes.iter().map(|e| e.planner_seconds).sum();
+                tied = data.alternatives;
                 StoredRound {
                     obs: data.obs,
                     actions: data.actions,
@@ -494,6 +661,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
             obs_len: env.obs_len(),
             obs: stored.obs.clone(),
             actions: stored.actions.clone(),
+            alternatives: tied,
         });
         let (mean_steps, all_in, labels) = (stored.mean_steps, stored.all_in, stored.labels);
         let ms_per_label = stored.ms_per_label;
@@ -554,6 +722,9 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         teacher: teacher.name().into(),
         planner: matches!(teacher, Teacher::Search(_)).then_some(PlannerConfig::DEFAULT),
         fit: fit_cfg,
+        hidden: opts.hidden,
+        tie_tolerance: opts.tie_tolerance,
+        rollout_base: opts.rollout_base,
         init_log_std: opts.init_log_std,
         labels_from: opts.labels_from.clone(),
         seed_scheme:
@@ -718,7 +889,7 @@ mod tests {
         let teacher = Teacher::for_env(&env).unwrap();
         assert!(matches!(teacher, Teacher::Map(_)));
         let seed = distill_seed(1, 0, 0);
-        let got = label_episode(env, half_width, &teacher, None, seed, 0).unwrap();
+        let got = label_episode(env, half_width, &teacher, None, seed, LabelRule::PLAIN).unwrap();
         let planner = controller::Planner::new(&map, &env.params);
         let mut e = SwarmEnv::new(env).unwrap();
         let r = controller::rollout(&planner, &mut e, seed, &mut []).unwrap();
@@ -758,6 +929,9 @@ mod tests {
             augment: 0,
             labels_from: None,
             jobs: 1,
+            hidden: crate::algo::nn::HIDDEN,
+            tie_tolerance: None,
+            rollout_base: RolloutBase::Baseline,
         };
         let (dir, report) = distill(
             &test_spec(PresetName::Env4Bend, 4, crate::algo::config::Algo::Rpo),
@@ -800,6 +974,9 @@ mod tests {
                 augment: 1,
                 labels_from: from,
                 jobs,
+                hidden: crate::algo::nn::HIDDEN,
+                tie_tolerance: None,
+                rollout_base: RolloutBase::Baseline,
             };
             let (dir, report) = distill(&spec, &opts).unwrap();
             let ck = Checkpoint::load(&dir).unwrap();
@@ -825,6 +1002,171 @@ mod tests {
         assert_eq!(longer.1, fresh.1);
         assert_eq!(longer.2[2].labels, fresh.2[2].labels);
         assert_ne!(longer.0, one.0);
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// With `--tie-tolerance 0` the planning reference labels as without it (same
+    /// episode, same labels), and every state whose candidates tie carries the other
+    /// tied angles, in the policy's frame; the best candidate's cost is theirs. With a
+    /// tolerance of a few steps, more alternatives.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn tied_candidates_become_alternatives_of_the_same_labels() {
+        use crate::env::options::{EncodingName, PresetName};
+        let mut spec = test_spec(PresetName::Env2, 9, crate::algo::config::Algo::Ppo);
+        spec.options.env.encoding = Some(EncodingName::EgoSorted);
+        let config = RunConfig::new(&spec).unwrap();
+        let (env, half_width) = eval_env(&config).unwrap();
+        let teacher = Teacher::for_env(&env).unwrap();
+        let Teacher::Search(planner) = &teacher else {
+            panic!("open space has the search planner");
+        };
+        let seed = distill_seed(1, 0, 3);
+        let plain = label_episode(env, half_width, &teacher, None, seed, LabelRule::PLAIN).unwrap();
+        let tied = label_episode(
+            env,
+            half_width,
+            &teacher,
+            None,
+            seed,
+            LabelRule {
+                tie_tolerance: Some(0.0),
+                ..LabelRule::PLAIN
+            },
+        )
+        .unwrap();
+        let wide = label_episode(
+            env,
+            half_width,
+            &teacher,
+            None,
+            seed,
+            LabelRule {
+                tie_tolerance: Some(3.0),
+                ..LabelRule::PLAIN
+            },
+        )
+        .unwrap();
+        assert_eq!(tied.steps, plain.steps);
+        assert_eq!(tied.data.actions, plain.data.actions);
+        assert_eq!(tied.data.obs, plain.data.obs);
+        assert_eq!(tied.data.alternatives.len(), tied.data.len());
+        let count = |l: &Labelled| l.data.alternatives.iter().map(Vec::len).sum::<usize>();
+        assert!(
+            count(&tied) > 0,
+            "no state of the episode had tied candidates"
+        );
+        assert!(count(&wide) > count(&tied));
+        // Replay: each state's alternatives are its other candidates of the best cost.
+        let mut e = SwarmEnv::new(env).unwrap();
+        e.reset(Some(seed)).unwrap();
+        for (j, &label) in tied.data.actions.iter().enumerate() {
+            let (cands, _) = planner.candidates(e.state()).unwrap();
+            let best = crate::plan::choose(&cands);
+            let view = e.camera_view();
+            let frame = |a| policy_frame_action(env.encoding, &view, e.navigator(), a);
+            assert_eq!(label, frame(best.angle));
+            for &alt in tied.data.alternatives_of(j) {
+                assert_ne!(alt, label);
+                assert!(cands
+                    .iter()
+                    .any(|c| c.cost == best.cost && frame(c.angle) == alt));
+            }
+            e.step_state(best.angle).unwrap();
+        }
+    }
+
+    /// `--tie-tolerance` and `--rollout-base policy` are refused where they cannot
+    /// apply; `--hidden` gives the run's networks that width; `distill.json` records
+    /// all three.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn wide_and_tied_distillations_and_their_refusals() {
+        use crate::env::options::{EncodingName, PresetName};
+        let root = std::env::temp_dir().join(format!("distill-wide-{}", std::process::id()));
+        let mut spec = test_spec(PresetName::Env0, 4, crate::algo::config::Algo::Ppo);
+        spec.options.env.encoding = Some(EncodingName::EgoSorted);
+        let opts = DistillOptions {
+            out: root.join("wide"),
+            force: true,
+            rounds: 1,
+            round_episodes: 1,
+            fit_epochs: 1,
+            fit_minibatch: 64,
+            fit_lr: 1e-3,
+            init_log_std: -1.5,
+            augment: 0,
+            labels_from: None,
+            jobs: 1,
+            hidden: 128,
+            tie_tolerance: Some(0.0),
+            rollout_base: RolloutBase::Policy,
+        };
+        let (dir, report) = distill(&spec, &opts).unwrap();
+        let ck = Checkpoint::load(&dir).unwrap();
+        assert_eq!(ck.trainer.actor().as_mlp().map(|m| m.hidden()), Some(128));
+        let json = std::fs::read_to_string(dir.join(DISTILL_FILE)).unwrap();
+        for field in [
+            "\"hidden\": 128",
+            "\"tie_tolerance\": 0.0",
+            "\"rollout_base\": \"policy\"",
+        ] {
+            assert!(json.contains(field), "{field} not in {json}");
+        }
+        assert_eq!(report.hidden, 128);
+        let refused = |o: DistillOptions, spec: &RunSpec, what: &str| {
+            let err = distill(spec, &o).unwrap_err().to_string();
+            assert!(err.contains(what), "{err}");
+        };
+        let from = DistillOptions {
+            labels_from: Some(dir.clone()),
+            out: root.join("from"),
+            ..opts.clone()
+        };
+        refused(from, &spec, "--labels-from");
+        let augment = DistillOptions {
+            augment: 1,
+            out: root.join("augment"),
+            ..opts.clone()
+        };
+        refused(augment, &spec, "--augment");
+        let negative = DistillOptions {
+            tie_tolerance: Some(-1.0),
+            out: root.join("negative"),
+            ..opts.clone()
+        };
+        refused(negative, &spec, "at least 0");
+        let map = DistillOptions {
+            out: root.join("map"),
+            ..opts.clone()
+        };
+        let bend = test_spec(PresetName::Env4Bend, 4, crate::algo::config::Algo::Rpo);
+        refused(map, &bend, "open space");
+        let plain = DistillOptions {
+            tie_tolerance: None,
+            ..opts.clone()
+        };
+        let map = DistillOptions {
+            out: root.join("map-policy"),
+            ..plain.clone()
+        };
+        refused(map, &bend, "--rollout-base policy needs");
+        let from = DistillOptions {
+            labels_from: Some(dir.clone()),
+            out: root.join("from-policy"),
+            ..plain
+        };
+        refused(
+            from,
+            &spec,
+            "--rollout-base policy cannot take --labels-from",
+        );
         let _ = std::fs::remove_dir_all(&root);
     }
 

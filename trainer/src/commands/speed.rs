@@ -860,6 +860,9 @@ mod tests {
             augment: 0,
             labels_from: None,
             jobs: 1,
+            hidden: crate::algo::nn::HIDDEN,
+            tie_tolerance: None,
+            rollout_base: crate::commands::distill::RolloutBase::Baseline,
         };
         distill(&spec, &opts).unwrap();
         let (ck, family) = distilled_run(&root, &c4).unwrap();
