@@ -194,6 +194,30 @@ pub enum RolloutBase {
     Policy,
 }
 
+#[cfg(test)]
+impl DistillOptions {
+    /// The smallest distillation into `out` (one DAgger round of one episode, one
+    /// epoch, one thread), every variant off: the tests' starting point.
+    pub(crate) fn small(out: PathBuf) -> DistillOptions {
+        DistillOptions {
+            out,
+            force: true,
+            rounds: 1,
+            round_episodes: 1,
+            fit_epochs: 1,
+            fit_minibatch: 64,
+            fit_lr: 1e-3,
+            init_log_std: -1.5,
+            augment: 0,
+            labels_from: None,
+            jobs: 1,
+            hidden: crate::algo::nn::HIDDEN,
+            tie_tolerance: None,
+            rollout_base: RolloutBase::Baseline,
+        }
+    }
+}
+
 /// `--hidden`: one of [`crate::algo::nn::WIDTHS`].
 fn parse_width(s: &str) -> std::result::Result<usize, String> {
     let widths = crate::algo::nn::WIDTHS;
@@ -917,22 +941,7 @@ mod tests {
     fn a_map_run_distils_end_to_end() {
         use crate::env::options::PresetName;
         let root = std::env::temp_dir().join(format!("distill-map-test-{}", std::process::id()));
-        let opts = DistillOptions {
-            out: root.join("bend"),
-            force: true,
-            rounds: 1,
-            round_episodes: 1,
-            fit_epochs: 1,
-            fit_minibatch: 64,
-            fit_lr: 1e-3,
-            init_log_std: -1.5,
-            augment: 0,
-            labels_from: None,
-            jobs: 1,
-            hidden: crate::algo::nn::HIDDEN,
-            tie_tolerance: None,
-            rollout_base: RolloutBase::Baseline,
-        };
+        let opts = DistillOptions::small(root.join("bend"));
         let (dir, report) = distill(
             &test_spec(PresetName::Env4Bend, 4, crate::algo::config::Algo::Rpo),
             &opts,
@@ -963,20 +972,14 @@ mod tests {
         let root = std::env::temp_dir().join(format!("distill-test-{}", std::process::id()));
         let run = |jobs: usize, name: &str, from: Option<PathBuf>, rounds: u32| {
             let opts = DistillOptions {
-                out: root.join(name),
-                force: true,
                 rounds,
                 round_episodes: 2,
                 fit_epochs: 2,
                 fit_minibatch: 32,
-                fit_lr: 1e-3,
-                init_log_std: -1.5,
                 augment: 1,
                 labels_from: from,
                 jobs,
-                hidden: crate::algo::nn::HIDDEN,
-                tie_tolerance: None,
-                rollout_base: RolloutBase::Baseline,
+                ..DistillOptions::small(root.join(name))
             };
             let (dir, report) = distill(&spec, &opts).unwrap();
             let ck = Checkpoint::load(&dir).unwrap();
@@ -1093,20 +1096,10 @@ mod tests {
         let mut spec = test_spec(PresetName::Env0, 4, crate::algo::config::Algo::Ppo);
         spec.options.env.encoding = Some(EncodingName::EgoSorted);
         let opts = DistillOptions {
-            out: root.join("wide"),
-            force: true,
-            rounds: 1,
-            round_episodes: 1,
-            fit_epochs: 1,
-            fit_minibatch: 64,
-            fit_lr: 1e-3,
-            init_log_std: -1.5,
-            augment: 0,
-            labels_from: None,
-            jobs: 1,
             hidden: 128,
             tie_tolerance: Some(0.0),
             rollout_base: RolloutBase::Policy,
+            ..DistillOptions::small(root.join("wide"))
         };
         let (dir, report) = distill(&spec, &opts).unwrap();
         let ck = Checkpoint::load(&dir).unwrap();

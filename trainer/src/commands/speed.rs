@@ -849,20 +849,9 @@ mod tests {
         let root = std::env::temp_dir().join(format!("speed-distilled-{}", std::process::id()));
         let dir = root.join(format!("{}{DISTILLED_SUFFIX}", c4.run_name(1)));
         let opts = DistillOptions {
-            out: dir.clone(),
-            force: true,
-            rounds: 1,
             round_episodes: 2,
-            fit_epochs: 1,
             fit_minibatch: 32,
-            fit_lr: 1e-3,
-            init_log_std: -1.5,
-            augment: 0,
-            labels_from: None,
-            jobs: 1,
-            hidden: crate::algo::nn::HIDDEN,
-            tie_tolerance: None,
-            rollout_base: crate::commands::distill::RolloutBase::Baseline,
+            ..DistillOptions::small(dir.clone())
         };
         distill(&spec, &opts).unwrap();
         let (ck, family) = distilled_run(&root, &c4).unwrap();
