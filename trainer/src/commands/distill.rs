@@ -803,6 +803,17 @@ fn load_labels(
     if f.augment != opts.augment || f.round_episodes != opts.round_episodes {
         return differs("--augment or --round-episodes");
     }
+    // labels.bin does not say what the planner's rollouts ran under; the source's
+    // distill.json does (a `--rollout-base policy` run's labels are not the plain
+    // planner's).
+    let report_path = dir.join(DISTILL_FILE);
+    if let Ok(text) = std::fs::read_to_string(&report_path) {
+        let report: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("--labels-from: cannot read {}", report_path.display()))?;
+        if report.get("rollout_base").and_then(|v| v.as_str()) == Some("policy") {
+            return differs("rollout base (--rollout-base policy: the policy of each round)");
+        }
+    }
     if f.rounds
         .iter()
         .any(|r| r.obs.len() != r.actions.len() * env.obs_len())
@@ -1160,6 +1171,12 @@ mod tests {
             &spec,
             "--rollout-base policy cannot take --labels-from",
         );
+        // Nor do its labels pass for the plain planner's.
+        let from_plain = DistillOptions {
+            labels_from: Some(dir.clone()),
+            ..DistillOptions::small(root.join("from-plain"))
+        };
+        refused(from_plain, &spec, "another rollout base");
         let _ = std::fs::remove_dir_all(&root);
     }
 
