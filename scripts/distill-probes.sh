@@ -5,25 +5,32 @@
 # with its own DAgger rounds), tied labels, and the planning reference rolled out under
 # the policy being distilled. Writes results/speed/probes.csv (and prints it).
 #
-#   scripts/distill-probes.sh [NAME...]     # default: every probe
+#   scripts/distill-probes.sh [NAME...]                 # default: every probe, seed 1
+#   SEEDS="2 3" scripts/distill-probes.sh h128 ties0    # other seeds of some probes
 #
-# Runs go to results/speed/runs/probes/NAME; a finished run is not made again. The
-# reference run is results/speed/runs/distill-sorted/env-2-n16-ppo-s1-distilled (the
-# `best` family of the speed table; scripts/speed.sh makes it).
+# Runs go to results/speed/runs/probes/NAME (seed 1) and NAME-sSEED (other seeds); a
+# finished run is not made again. The reference runs are
+# results/speed/runs/distill-sorted/env-2-n16-ppo-sSEED-distilled (the `best` family
+# of the speed table; scripts/speed.sh makes seed 1, scripts/distill.sh the others,
+# README "Sorted rows"). The CSV has a row for every run found, whatever was selected.
 set -euo pipefail
 cargo build --release -q -p trainer
 trainer=target/release/trainer
 runs=results/speed/runs/probes
-sorted=results/speed/runs/distill-sorted/env-2-n16-ppo-s1-distilled
-if [ ! -f "$sorted/labels.bin" ]; then
-    echo "missing $sorted: make it with scripts/speed.sh (or its first step)" >&2
-    exit 1
-fi
+seeds=(${SEEDS:-1})
+best() { echo "results/speed/runs/distill-sorted/env-2-n16-ppo-s$1-distilled"; }
+for seed in "${seeds[@]}"; do
+    if [ ! -f "$(best "$seed")/labels.bin" ]; then
+        echo "missing $(best "$seed"): make it with scripts/speed.sh or scripts/distill.sh" >&2
+        exit 1
+    fi
+done
 mkdir -p "$runs"
-# name|options (beyond: --preset env-2 --swimmers 16 --seed 1 --encoding ego-sorted --rounds 10)
+# name|options (beyond: --preset env-2 --swimmers 16 --seed SEED --encoding ego-sorted
+# --rounds 10); <best> is the seed's reference run.
 probes=(
-    "h96-refit|--hidden 96 --labels-from $sorted"
-    "h128-refit|--hidden 128 --labels-from $sorted"
+    "h96-refit|--hidden 96 --labels-from <best>"
+    "h128-refit|--hidden 128 --labels-from <best>"
     "h128|--hidden 128"
     "ties0|--tie-tolerance 0"
     "ties1|--tie-tolerance 1"
@@ -37,23 +44,28 @@ want() {
     return 1
 }
 selected=("$@")
-for p in "${probes[@]}"; do
-    name="${p%%|*}"
-    opts="${p#*|}"
-    want "$name" || continue
-    dir="$runs/$name"
-    if [ ! -f "$dir/distill.json" ]; then
-        # shellcheck disable=SC2086 # the options are words
-        "$trainer" distill --preset env-2 --swimmers 16 --seed 1 --encoding ego-sorted \
-            --rounds 10 $opts --out "$dir" --force
-    fi
-    [ -f "$dir/eval.json" ] || "$trainer" eval --run "$dir" --seed 1 >/dev/null
+run_dir() { if [ "$2" = 1 ]; then echo "$runs/$1"; else echo "$runs/$1-s$2"; fi; }
+for seed in "${seeds[@]}"; do
+    for p in "${probes[@]}"; do
+        name="${p%%|*}"
+        opts="${p#*|}"
+        opts="${opts//<best>/$(best "$seed")}"
+        want "$name" || continue
+        dir=$(run_dir "$name" "$seed")
+        if [ ! -f "$dir/distill.json" ]; then
+            # shellcheck disable=SC2086 # the options are words
+            "$trainer" distill --preset env-2 --swimmers 16 --seed "$seed" --encoding ego-sorted \
+                --rounds 10 $opts --out "$dir" --force
+        fi
+        # The speed table's episodes (evaluation seed 1) for every seed's run.
+        [ -f "$dir/eval.json" ] || "$trainer" eval --run "$dir" --seed 1 >/dev/null
+    done
 done
-python3 - "$runs" "$sorted" "${probes[@]}" <<'PY'
+python3 - "$runs" "${probes[@]}" <<'PY'
 import csv, io, json, os, sys
-runs, sorted_run, probes = sys.argv[1], sys.argv[2], sys.argv[3:]
+runs, probes = sys.argv[1], sys.argv[2:]
 rows = []
-def row(name, options, d):
+def row(name, seed, options, d):
     if not os.path.isfile(os.path.join(d, "eval.json")):
         return
     ev = json.load(open(os.path.join(d, "eval.json")))
@@ -61,16 +73,19 @@ def row(name, options, d):
     fit = ds["rounds"][-1]["fit"]
     p, b = ev["policy"], ev["baseline"]
     rows.append({
-        "probe": name, "options": options,
+        "probe": name, "seed": seed, "options": options,
         "all_in": f"{p['success_rate']:.2f}", "steps": f"{p['mean_steps']:.1f}",
         "baseline_steps": f"{b['mean_steps']:.1f}",
         "fit_error_rad": f"{fit['mean_abs_error']:.3f}", "within_0_1": f"{fit['within_0_1']:.2f}",
         "seconds": f"{ds['seconds']:.0f}",
     })
-row("ego-sorted (best)", "", sorted_run)
-for p in probes:
-    name, options = p.split("|", 1)
-    row(name, options.replace(sorted_run, "<best>"), os.path.join(runs, name))
+for seed in (1, 2, 3):
+    row("ego-sorted (best)", seed, "",
+        f"results/speed/runs/distill-sorted/env-2-n16-ppo-s{seed}-distilled")
+    for p in probes:
+        name, options = p.split("|", 1)
+        d = os.path.join(runs, name if seed == 1 else f"{name}-s{seed}")
+        row(name, seed, options, d)
 buf = io.StringIO()
 w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
 w.writeheader()
