@@ -185,10 +185,11 @@ pub struct DistillOptions {
 }
 
 /// `--rollout-base`: the base policy of the planning reference's rollouts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RolloutBase {
     /// The classical baseline (`controller::Baseline`).
+    #[default]
     Baseline,
     /// The policy fitted so far (the baseline in round 0, before any fit).
     Policy,
@@ -311,7 +312,7 @@ struct Labelled {
 }
 
 /// One round's figures in `distill.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RoundReport {
     /// 0: the teacher (a planner) steered; from 1 the fitted policy.
     pub round: u32,
@@ -337,25 +338,27 @@ pub struct RoundReport {
     pub seconds: f64,
 }
 
-/// `distill.json`.
-#[derive(Debug, Clone, Serialize)]
+/// `distill.json` (the fields added since the first version default when absent, so
+/// every report on disk reads: [`DistillReport::read`]).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct DistillReport {
     /// Run name.
     pub run: String,
-    /// Who labelled the states (module docs).
+    /// Who labelled the states (module docs; empty in reports from before it was kept).
+    #[serde(default)]
     pub teacher: String,
     /// The planning reference's settings (the speed table's; open space only).
     pub planner: Option<PlannerConfig>,
     /// The fit's settings.
     pub fit: FitConfig,
     /// Units per hidden layer of the actor and critic (`--hidden`; not written when 64).
-    #[serde(skip_serializing_if = "is_default_width")]
+    #[serde(default = "default_width", skip_serializing_if = "is_default_width")]
     pub hidden: usize,
     /// `--tie-tolerance` (steps), when given.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tie_tolerance: Option<f64>,
     /// `--rollout-base` (not written for the baseline).
-    #[serde(skip_serializing_if = "is_baseline")]
+    #[serde(default, skip_serializing_if = "is_baseline")]
     pub rollout_base: RolloutBase,
     /// Log-std the run starts with.
     pub init_log_std: f32,
@@ -369,6 +372,17 @@ pub struct DistillReport {
     pub seconds: f64,
 }
 
+impl DistillReport {
+    /// The `distill.json` of the run in `dir`.
+    pub fn read(dir: &Path) -> Result<DistillReport> {
+        let path = dir.join(DISTILL_FILE);
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a distillation report", path.display()))
+    }
+}
+
 /// `--rollout-base baseline`, the default.
 fn is_baseline(b: &RolloutBase) -> bool {
     *b == RolloutBase::Baseline
@@ -377,6 +391,11 @@ fn is_baseline(b: &RolloutBase) -> bool {
 /// `--hidden` is cleanRL's 64.
 fn is_default_width(h: &usize) -> bool {
     *h == crate::algo::nn::HIDDEN
+}
+
+/// cleanRL's 64, the width of the reports from before `--hidden`.
+fn default_width() -> usize {
+    crate::algo::nn::HIDDEN
 }
 
 /// Reset seed of episode `k` of round `round` for run seed `seed` (see the module docs).
@@ -806,11 +825,9 @@ fn load_labels(
     // labels.bin does not say what the planner's rollouts ran under; the source's
     // distill.json does (a `--rollout-base policy` run's labels are not the plain
     // planner's).
-    let report_path = dir.join(DISTILL_FILE);
-    if let Ok(text) = std::fs::read_to_string(&report_path) {
-        let report: serde_json::Value = serde_json::from_str(&text)
-            .with_context(|| format!("--labels-from: cannot read {}", report_path.display()))?;
-        if report.get("rollout_base").and_then(|v| v.as_str()) == Some("policy") {
+    if dir.join(DISTILL_FILE).exists() {
+        let report = DistillReport::read(dir).context("--labels-from")?;
+        if report.rollout_base == RolloutBase::Policy {
             return differs("rollout base (--rollout-base policy: the policy of each round)");
         }
     }
@@ -1177,6 +1194,46 @@ mod tests {
             ..DistillOptions::small(root.join("from-plain"))
         };
         refused(from_plain, &spec, "another rollout base");
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// A report of the first version (no teacher, width, ties or rollout base) reads
+    /// with those defaulted; one with them reads them back.
+    #[test]
+    fn every_version_of_the_report_reads() {
+        let root = std::env::temp_dir().join(format!("distill-report-{}", std::process::id()));
+        std::fs::create_dir_all(&root).unwrap();
+        let round = r#"{"round": 0, "steered_by": "planner", "first_seed": 5001000000,
+            "episodes": 2, "mean_steps": 40.0, "all_in": 1.0, "labels": 80, "dataset": 80,
+            "ms_per_label": 1.5, "fit": {"loss": 0.1, "mean_abs_error": 0.2,
+            "within_0_1": 0.3, "outside_pi": 0.0}, "seconds": 1.0}"#;
+        let old = format!(
+            r#"{{"run": "env-0-n4-ppo-s1", "planner": null,
+            "fit": {{"epochs": 20, "minibatch": 256, "learning_rate": 0.001}},
+            "init_log_std": -1.5, "labels_from": null, "seed_scheme": "s",
+            "rounds": [{round}], "seconds": 2.0}}"#
+        );
+        std::fs::write(root.join(DISTILL_FILE), &old).unwrap();
+        let r = DistillReport::read(&root).unwrap();
+        assert_eq!((r.rounds.len(), r.teacher.as_str()), (1, ""));
+        assert_eq!(
+            (r.hidden, r.tie_tolerance, r.rollout_base),
+            (64, None, RolloutBase::Baseline)
+        );
+        let new = old.replacen(
+            r#""planner": null,"#,
+            r#""planner": null, "teacher": "t", "hidden": 96, "tie_tolerance": 1.0, "rollout_base": "policy","#,
+            1,
+        );
+        std::fs::write(root.join(DISTILL_FILE), &new).unwrap();
+        let r = DistillReport::read(&root).unwrap();
+        assert_eq!(
+            (r.hidden, r.tie_tolerance, r.rollout_base),
+            (96, Some(1.0), RolloutBase::Policy)
+        );
+        std::fs::write(root.join(DISTILL_FILE), "{").unwrap();
+        let err = format!("{:#}", DistillReport::read(&root).unwrap_err());
+        assert!(err.contains("not a distillation report"), "{err}");
         let _ = std::fs::remove_dir_all(&root);
     }
 

@@ -297,15 +297,11 @@ fn distilled_run(root: &Path, cell: &SpeedCell) -> Result<(Checkpoint, Distilled
             ck.trainer.iteration()
         );
     }
-    let text = std::fs::read_to_string(&report)
-        .with_context(|| format!("cannot read {}", report.display()))?;
-    let json: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not valid JSON", report.display()))?;
     // Round 0 is the planner's own; the rest are DAgger rounds.
-    let rounds = json
-        .get("rounds")
-        .and_then(|r| r.as_array())
-        .and_then(|r| r.len().checked_sub(1))
+    let rounds = super::distill::DistillReport::read(&dir)?
+        .rounds
+        .len()
+        .checked_sub(1)
         .ok_or_else(|| anyhow!("{} lists no rounds", report.display()))?;
     let family = DistilledFamily {
         encoding: cfg.train.env.encoding,
