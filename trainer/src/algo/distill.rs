@@ -78,13 +78,19 @@ impl Dataset {
     pub fn extend(&mut self, other: &Dataset) {
         assert_eq!(self.obs_len, other.obs_len, "datasets of different inputs");
         if !other.alternatives.is_empty() || !self.alternatives.is_empty() {
-            self.alternatives.resize(self.actions.len(), Vec::new());
-            self.alternatives.extend(other.alternatives.iter().cloned());
-            self.alternatives
-                .resize(self.actions.len() + other.actions.len(), Vec::new());
+            let n = self.actions.len() + other.actions.len();
+            self.padded_alternatives()
+                .extend(other.alternatives.iter().cloned());
+            self.alternatives.resize(n, Vec::new());
         }
         self.obs.extend_from_slice(&other.obs);
         self.actions.extend_from_slice(&other.actions);
+    }
+
+    /// The alternatives, one (perhaps empty) list for every sample so far.
+    fn padded_alternatives(&mut self) -> &mut Vec<Vec<f32>> {
+        self.alternatives.resize(self.actions.len(), Vec::new());
+        &mut self.alternatives
     }
 
     /// Appends one sample.
@@ -95,8 +101,7 @@ impl Dataset {
     /// Appends one sample whose label is `action` or, as well, any of `alternatives`.
     pub fn push_with(&mut self, obs: &[f32], action: f32, alternatives: &[f32]) {
         if !alternatives.is_empty() || !self.alternatives.is_empty() {
-            self.alternatives.resize(self.actions.len(), Vec::new());
-            self.alternatives.push(alternatives.to_vec());
+            self.padded_alternatives().push(alternatives.to_vec());
         }
         self.obs.extend_from_slice(&obs[..self.obs_len]);
         self.actions.push(action);
@@ -119,6 +124,9 @@ impl Dataset {
 /// assert_eq!(nearest_label(-3.0, 2.0, &[3.0]), 3.0);
 /// ```
 pub fn nearest_label(mu: f32, label: f32, alternatives: &[f32]) -> f32 {
+    if alternatives.is_empty() {
+        return label;
+    }
     let closeness = |a: f32| libm::cos((mu as f64) - (a as f64));
     let mut best = (closeness(label), label);
     for &a in alternatives {
@@ -482,11 +490,12 @@ mod tests {
     /// Two labels a radian either side of zero for the same inputs: the plain fit
     /// settles between them, at zero, a radian from both; given each other as
     /// alternatives, the fit settles on one of them (and the figures measure against
-    /// the nearer). A dataset whose alternatives are all empty fits as one without.
+    /// the nearer). A dataset whose every sample has an empty list of alternatives
+    /// (the fit's alternatives path) fits as one without, bit for bit.
     #[test]
     fn tied_labels_let_the_fit_choose_one() {
         let mut r = Pcg64::seed_from_u64(8);
-        let (mut plain, mut tied, mut empty) = (Dataset::new(2), Dataset::new(2), Dataset::new(2));
+        let (mut plain, mut tied) = (Dataset::new(2), Dataset::new(2));
         for j in 0..600 {
             let obs = [
                 standard_normal(&mut r) as f32,
@@ -495,9 +504,12 @@ mod tests {
             let a = if j % 2 == 0 { 1.0 } else { -1.0 };
             plain.push(&obs, a);
             tied.push_with(&obs, a, &[-a]);
-            empty.push_with(&obs, a, &[]);
         }
-        assert!(tied.alternatives.len() == 600 && empty.alternatives.is_empty());
+        let empty = Dataset {
+            alternatives: vec![Vec::new(); 600],
+            ..plain.clone()
+        };
+        assert!(tied.alternatives.len() == 600 && plain.alternatives.is_empty());
         let run = |ds: &Dataset| {
             let mut rng = Pcg64::seed_from_u64(4);
             let mut net = Mlp::orthogonal(2, 1, 0.01, &mut rng);
@@ -526,7 +538,7 @@ mod tests {
         let (e, net_e) = run(&empty);
         assert_eq!((e, net_e), (p, net_p));
         // Appending keeps one list per sample, empty for the samples that had none.
-        let mut joined = empty.clone();
+        let mut joined = plain.clone();
         joined.extend(&tied);
         assert_eq!(joined.alternatives.len(), 1200);
         assert!(joined.alternatives_of(3).is_empty() && joined.alternatives_of(603) == [1.0]);

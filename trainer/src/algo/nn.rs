@@ -32,7 +32,7 @@ pub const HIDDEN: usize = kernels::MATVEC_ROWS;
 pub const WIDTHS: [usize; 4] = [32, 64, 96, 128];
 
 /// The widest of [`WIDTHS`].
-pub const MAX_WIDTH: usize = 128;
+pub const MAX_WIDTH: usize = WIDTHS[WIDTHS.len() - 1];
 
 /// A `input -> hidden -> hidden -> output` tanh MLP with a linear output layer (`hidden`
 /// 64 unless built with another width of [`WIDTHS`]).
@@ -49,7 +49,7 @@ pub struct Mlp {
 }
 
 /// What an [`Mlp`] is stored as.
-#[derive(Clone, Serialize, Deserialize)]
+#[derive(Serialize, Deserialize)]
 struct MlpRepr {
     input: usize,
     output: usize,
