@@ -62,20 +62,32 @@ for seed in "${seeds[@]}"; do
     done
 done
 python3 - "$runs" "${probes[@]}" <<'PY'
-import csv, io, json, os, sys
+import csv, io, json, math, os, sys
 runs, probes = sys.argv[1], sys.argv[2:]
 rows = []
+best_steps = {}
 def row(name, seed, options, d):
     if not os.path.isfile(os.path.join(d, "eval.json")):
         return
     ev = json.load(open(os.path.join(d, "eval.json")))
+    # Against the seed's best run on the same episodes: the mean of the per-episode
+    # step differences and its standard error.
+    steps = ev["policy"]["steps"]
+    if not options:
+        best_steps[seed] = steps
+    vs, se = "", ""
+    if options and seed in best_steps:
+        diff = [a - b for a, b in zip(steps, best_steps[seed])]
+        m = sum(diff) / len(diff)
+        sd = math.sqrt(sum((x - m) ** 2 for x in diff) / len(diff))
+        vs, se = f"{m:.1f}", f"{sd / math.sqrt(len(diff)):.1f}"
     ds = json.load(open(os.path.join(d, "distill.json")))
     fit = ds["rounds"][-1]["fit"]
     p, b = ev["policy"], ev["baseline"]
     rows.append({
         "probe": name, "seed": seed, "options": options,
         "all_in": f"{p['success_rate']:.2f}", "steps": f"{p['mean_steps']:.1f}",
-        "baseline_steps": f"{b['mean_steps']:.1f}",
+        "baseline_steps": f"{b['mean_steps']:.1f}", "vs_best": vs, "se_vs_best": se,
         "fit_error_rad": f"{fit['mean_abs_error']:.3f}", "within_0_1": f"{fit['within_0_1']:.2f}",
         "seconds": f"{ds['seconds']:.0f}",
     })
