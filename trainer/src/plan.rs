@@ -269,9 +269,30 @@ impl Planner {
         state: &State,
         base: &dyn Controller,
     ) -> Result<(Vec<Candidate>, u64), SimError> {
+        let candidates = self.candidate_angles(state, base);
+        let mut sim_steps = 0u64;
+        let mut costed = Vec::with_capacity(candidates.len());
+        for &(angle, hold) in &candidates {
+            let (mut cost, steps) = self.cost(state, angle, hold, false, base)?;
+            sim_steps += steps;
+            if self.config.farthest_base {
+                let (c, steps) = self.cost(state, angle, hold, true, base)?;
+                sim_steps += steps;
+                cost = cost.min(c);
+            }
+            costed.push(Candidate { angle, cost });
+        }
+        Ok((costed, sim_steps))
+    }
+
+    /// The candidates of the search in `state` without their costs: `(angle, steps
+    /// held)` in the search's order. First `base`'s angle held one step (its own
+    /// continuation, so that ties keep its choice) and, when `hold > 1`, held `hold`
+    /// steps; then the fan `a_b + k fan_step`, `k = -fan..=fan` but 0; then the
+    /// straight-in angles of the farthest free swimmers, farthest first (fewer when
+    /// fewer are free).
+    pub fn candidate_angles(&self, state: &State, base: &dyn Controller) -> Vec<(f32, u32)> {
         let a_b = base.act_view(&state.view()).theta_m;
-        // (angle, steps held). First the baseline itself (held one step, then the
-        // baseline again: its own continuation), so that ties keep its choice.
         let hold = self.config.hold;
         let mut candidates: Vec<(f32, u32)> = Vec::with_capacity(self.config.max_candidates());
         candidates.push((a_b, 1));
@@ -286,19 +307,12 @@ impl Planner {
             ));
         }
         candidates.extend(self.straight_in(state).into_iter().map(|a| (a, hold)));
-        let mut sim_steps = 0u64;
-        let mut costed = Vec::with_capacity(candidates.len());
-        for &(angle, hold) in &candidates {
-            let (mut cost, steps) = self.cost(state, angle, hold, false, base)?;
-            sim_steps += steps;
-            if self.config.farthest_base {
-                let (c, steps) = self.cost(state, angle, hold, true, base)?;
-                sim_steps += steps;
-                cost = cost.min(c);
-            }
-            costed.push(Candidate { angle, cost });
-        }
-        Ok((costed, sim_steps))
+        candidates
+    }
+
+    /// The baseline the search rolls out under by default.
+    pub fn baseline(&self) -> &Baseline {
+        &self.baseline
     }
 
     /// The farthest-first rule: the angle that sends the free swimmer farthest from

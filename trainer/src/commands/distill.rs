@@ -182,6 +182,10 @@ pub struct DistillOptions {
     /// not with --labels-from.
     #[arg(long = "rollout-base", value_enum, default_value_t = RolloutBase::Baseline)]
     pub rollout_base: RolloutBase,
+    /// The planning reference's search (the speed table's by default). Open space only;
+    /// `--labels-from` takes only labels of the same search.
+    #[command(flatten)]
+    pub planner: PlannerConfig,
 }
 
 /// `--rollout-base`: the base policy of the planning reference's rollouts.
@@ -215,6 +219,7 @@ impl DistillOptions {
             hidden: crate::algo::nn::HIDDEN,
             tie_tolerance: None,
             rollout_base: RolloutBase::Baseline,
+            planner: PlannerConfig::DEFAULT,
         }
     }
 }
@@ -239,12 +244,11 @@ enum Teacher {
 }
 
 impl Teacher {
-    fn for_env(env: &EnvConfig) -> Result<Teacher> {
+    fn for_env(env: &EnvConfig, planner: PlannerConfig) -> Result<Teacher> {
         Ok(match env.map {
             Some(map) => Teacher::Map(Box::new(controller::Planner::new(&map, &env.params))),
             None => Teacher::Search(Box::new(
-                Planner::new(PlannerConfig::DEFAULT, env.params)
-                    .map_err(|e| anyhow!("planner: {e}"))?,
+                Planner::new(planner, env.params).map_err(|e| anyhow!("planner: {e}"))?,
             )),
         })
     }
@@ -607,7 +611,10 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
             dir.display()
         );
     }
-    let teacher = Teacher::for_env(&env)?;
+    let teacher = Teacher::for_env(&env, opts.planner)?;
+    if opts.planner != PlannerConfig::DEFAULT && matches!(teacher, Teacher::Map(_)) {
+        bail!("the planner's search options (--hold, --fan, --straight-in, ...) set the planning reference: open space only, a map's teacher is the map planner");
+    }
     if opts.tie_tolerance.is_some() && matches!(teacher, Teacher::Map(_)) {
         bail!(
             "--tie-tolerance needs the planning reference's candidates: open space only, not a map"
@@ -648,7 +655,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
     let mut file = LabelFile {
         env: labelling_env(env, half_width),
         seed,
-        planner: PlannerConfig::DEFAULT,
+        planner: opts.planner,
         augment: opts.augment,
         round_episodes: opts.round_episodes,
         rounds: Vec::new(),
@@ -763,7 +770,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
     let report = DistillReport {
         run: ck.config.name.clone(),
         teacher: teacher.name().into(),
-        planner: matches!(teacher, Teacher::Search(_)).then_some(PlannerConfig::DEFAULT),
+        planner: matches!(teacher, Teacher::Search(_)).then_some(opts.planner),
         fit: fit_cfg,
         hidden: opts.hidden,
         tie_tolerance: opts.tie_tolerance,
@@ -816,8 +823,8 @@ fn load_labels(
     if f.seed != seed {
         return differs(&format!("seed ({}, this run {seed})", f.seed));
     }
-    if f.planner != PlannerConfig::DEFAULT {
-        return differs("planner");
+    if f.planner != opts.planner {
+        return differs("planner search (--hold, --fan, --straight-in, ...)");
     }
     if f.augment != opts.augment || f.round_episodes != opts.round_episodes {
         return differs("--augment or --round-episodes");
@@ -938,7 +945,7 @@ mod tests {
         .unwrap();
         let (env, half_width) = eval_env(&config).unwrap();
         let map = env.map.expect("env-4-bend has a map");
-        let teacher = Teacher::for_env(&env).unwrap();
+        let teacher = Teacher::for_env(&env, PlannerConfig::DEFAULT).unwrap();
         assert!(matches!(teacher, Teacher::Map(_)));
         let seed = distill_seed(1, 0, 0);
         let got = label_episode(env, half_width, &teacher, None, seed, LabelRule::PLAIN).unwrap();
@@ -1051,7 +1058,7 @@ mod tests {
         spec.options.env.encoding = Some(EncodingName::EgoSorted);
         let config = RunConfig::new(&spec).unwrap();
         let (env, half_width) = eval_env(&config).unwrap();
-        let teacher = Teacher::for_env(&env).unwrap();
+        let teacher = Teacher::for_env(&env, PlannerConfig::DEFAULT).unwrap();
         let Teacher::Search(planner) = &teacher else {
             panic!("open space has the search planner");
         };
@@ -1194,6 +1201,81 @@ mod tests {
             ..DistillOptions::small(root.join("from-plain"))
         };
         refused(from_plain, &spec, "another rollout base");
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// The planner's search options reach the teacher: with no fan and no straight-in
+    /// candidates the search has only the baseline's angle to choose, so round 0's
+    /// episode (steered by the planner) is the baseline's own, step for step; the
+    /// report and labels.bin record the search. Labels of another search, and search
+    /// options on a map (whose teacher is the map planner), are refused.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn the_planners_search_options_set_the_teacher() {
+        use crate::env::options::{EncodingName, PresetName};
+        use controller::Controller;
+        let root = std::env::temp_dir().join(format!("distill-search-{}", std::process::id()));
+        let mut spec = test_spec(PresetName::Env2, 9, crate::algo::config::Algo::Ppo);
+        spec.options.env.encoding = Some(EncodingName::EgoSorted);
+        let only_baseline = PlannerConfig {
+            fan: 0,
+            straight_in: 0,
+            ..PlannerConfig::DEFAULT
+        };
+        let opts = DistillOptions {
+            planner: only_baseline,
+            ..DistillOptions::small(root.join("baseline-only"))
+        };
+        let (dir, report) = distill(&spec, &opts).unwrap();
+        assert_eq!(report.planner, Some(only_baseline));
+        let labels: LabelFile = container::load(&dir.join(LABELS_FILE)).unwrap();
+        assert_eq!(labels.planner, only_baseline);
+        let config = RunConfig::new(&spec).unwrap();
+        let (env, _) = eval_env(&config).unwrap();
+        let mut e = SwarmEnv::new(env).unwrap();
+        e.reset(Some(report.rounds[0].first_seed)).unwrap();
+        let baseline = controller::Baseline::from_params(&env.params);
+        loop {
+            let a = baseline.act_view(&e.camera_view()).theta_m;
+            let r = e.step_state(a).unwrap();
+            if r.terminated || r.truncated {
+                break;
+            }
+        }
+        assert_eq!(report.rounds[0].mean_steps, e.state().steps as f64);
+        assert_eq!(labels.rounds[0].labels, e.state().steps as usize);
+        let refused = |o: DistillOptions, spec: &RunSpec, what: &str| {
+            let err = distill(spec, &o).unwrap_err().to_string();
+            assert!(err.contains(what), "{err}");
+        };
+        let from = DistillOptions {
+            labels_from: Some(dir.clone()),
+            ..DistillOptions::small(root.join("from"))
+        };
+        refused(from, &spec, "another planner search");
+        let bend = test_spec(PresetName::Env4Bend, 4, crate::algo::config::Algo::Rpo);
+        refused(
+            DistillOptions {
+                out: root.join("map"),
+                ..opts.clone()
+            },
+            &bend,
+            "open space only",
+        );
+        refused(
+            DistillOptions {
+                planner: PlannerConfig {
+                    hold: 0,
+                    ..PlannerConfig::DEFAULT
+                },
+                ..DistillOptions::small(root.join("hold0"))
+            },
+            &spec,
+            "--hold must be at least 1",
+        );
         let _ = std::fs::remove_dir_all(&root);
     }
 
