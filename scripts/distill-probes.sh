@@ -2,8 +2,9 @@
 # Probes of what limits the distilled ego-sorted policy on env-2 with 16 swimmers
 # (issue 13; seed 1, 10 DAgger rounds, evaluated on the speed table's episodes with
 # `trainer eval --seed 1`): a wider actor (fitted again to the 64-wide run's labels, or
-# with its own DAgger rounds), tied labels, and the planning reference rolled out under
-# the policy being distilled. Writes results/speed/probes.csv (and prints it).
+# with its own DAgger rounds), tied labels, the planning reference rolled out under
+# the policy being distilled, and other searches as the teacher (no straight-in
+# candidates, a shorter hold). Writes results/speed/probes.csv (and prints it).
 #
 #   scripts/distill-probes.sh [NAME...]                 # default: every probe, seed 1
 #   SEEDS="2 3" scripts/distill-probes.sh h128 ties0    # other seeds of some probes
@@ -36,6 +37,8 @@ probes=(
     "ties1|--tie-tolerance 1"
     "ties0-h128|--tie-tolerance 0 --hidden 128"
     "rollout-policy|--rollout-base policy"
+    "straight-in0|--straight-in 0"
+    "hold3|--hold 3"
 )
 want() {
     [ ${#selected[@]} -eq 0 ] && return 0
@@ -89,6 +92,8 @@ def row(name, seed, options, d):
         "all_in": f"{p['success_rate']:.2f}", "steps": f"{p['mean_steps']:.1f}",
         "baseline_steps": f"{b['mean_steps']:.1f}", "vs_best": vs, "se_vs_best": se,
         "fit_error_rad": f"{fit['mean_abs_error']:.3f}", "within_0_1": f"{fit['within_0_1']:.2f}",
+        # The teacher's own pace: round 0, the planner steering the training episodes.
+        "teacher_train_steps": f"{ds['rounds'][0]['mean_steps']:.1f}",
         "seconds": f"{ds['seconds']:.0f}",
     })
 for seed in (1, 2, 3):
