@@ -582,6 +582,7 @@ pub struct Step {
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(from = "SwarmEnvFields"))]
 pub struct SwarmEnv {
     config: EnvConfig,
     state: State,
@@ -594,10 +595,51 @@ pub struct SwarmEnv {
     #[cfg_attr(feature = "serde", serde(default))]
     reach: Option<Reach>,
     /// The map and its grid for the `ego-path` frame and the planner, built
-    /// once (none without a map; not serialized: a deserialized environment
-    /// builds it per observation, same bits).
+    /// once (none without a map). Not serialized: deserialization builds it
+    /// again ([`SwarmEnvFields`]).
     #[cfg_attr(feature = "serde", serde(skip))]
     nav: Option<crate::nav::Navigator>,
+}
+
+/// What a [`SwarmEnv`] serializes, in its order: every field but the
+/// navigator. Read back, the environment builds its navigator again, with the
+/// distances to the episode's target once there has been a reset, as
+/// [`SwarmEnv::reset`] leaves it; without this a resumed run would build the
+/// map's grid for every observation.
+#[cfg(feature = "serde")]
+#[derive(serde::Deserialize)]
+#[serde(rename = "SwarmEnv")]
+struct SwarmEnvFields {
+    config: EnvConfig,
+    state: State,
+    rng: EpisodeRng,
+    running: bool,
+    world: WorldState,
+    #[serde(default)]
+    reach: Option<Reach>,
+}
+
+#[cfg(feature = "serde")]
+impl From<SwarmEnvFields> for SwarmEnv {
+    fn from(f: SwarmEnvFields) -> SwarmEnv {
+        let reset_before = f.running || f.state.steps > 0;
+        let nav = f.config.map.as_ref().map(|m| {
+            let mut nav = crate::nav::Navigator::new(m);
+            if reset_before {
+                nav.set_target(&f.state.target);
+            }
+            nav
+        });
+        SwarmEnv {
+            config: f.config,
+            state: f.state,
+            rng: f.rng,
+            running: f.running,
+            world: f.world,
+            reach: f.reach,
+            nav,
+        }
+    }
 }
 
 impl SwarmEnv {
@@ -777,8 +819,7 @@ impl SwarmEnv {
         }
     }
 
-    /// The map and its grid (built once), `None` without a map (or after
-    /// deserialization). Pass it to [`crate::obs::field_angle_nav`] to turn an
+    /// The map and its grid (built once), `None` without a map. Pass it to [`crate::obs::field_angle_nav`] to turn an
     /// `ego-path` policy's action into `theta_m`, or to a controller.
     pub fn navigator(&self) -> Option<&crate::nav::Navigator> {
         self.nav.as_ref()

@@ -514,6 +514,45 @@ mod tests {
     use super::*;
     use sim::Preset;
 
+    /// An environment read back from a checkpoint mid-episode (postcard, as
+    /// `train --resume` reads it) has its map's navigator again, with the
+    /// episode's target, and goes on exactly as the one that was written: the
+    /// same `ego-path` observations and field angles, step for step. (The
+    /// navigator is not serialized; before it was rebuilt once, a resumed run
+    /// built the map's grid for every observation.)
+    #[test]
+    fn a_deserialized_map_environment_has_its_navigator() {
+        let mut cfg = EnvConfig::preset(Preset::Env4Fork, 9);
+        cfg.encoding = sim::obs::Encoding::EgoPath;
+        let mut e = SwarmEnv::new(cfg).unwrap();
+        e.reset(Some(5)).unwrap();
+        for k in 0..10 {
+            e.step(0.3 * k as f32).unwrap();
+        }
+        let bytes = postcard::to_allocvec(&e).unwrap();
+        let mut back: SwarmEnv = postcard::from_bytes(&bytes).unwrap();
+        assert!(e.navigator().is_some());
+        assert_eq!(back.navigator(), e.navigator());
+        assert_eq!(back, e);
+        for k in 0..30 {
+            let a = 1.0 - 0.1 * k as f32;
+            let view = e.camera_view();
+            assert_eq!(
+                back.field_angle(&back.camera_view(), a).to_bits(),
+                e.field_angle(&view, a).to_bits()
+            );
+            let (x, y) = (e.step(a).unwrap(), back.step(a).unwrap());
+            assert_eq!(x, y);
+            if x.terminated || x.truncated {
+                break;
+            }
+        }
+        // Without a map there is none, before and after.
+        let open = SwarmEnv::new(EnvConfig::preset(Preset::Env2, 4)).unwrap();
+        let back: SwarmEnv = postcard::from_bytes(&postcard::to_allocvec(&open).unwrap()).unwrap();
+        assert!(open.navigator().is_none() && back.navigator().is_none());
+    }
+
     #[test]
     fn first_reset_seeds_env_i_with_seed_plus_i() {
         let cfg = EnvConfig::preset(Preset::Env0, 4);
