@@ -1216,7 +1216,6 @@ mod tests {
     )]
     fn the_planners_search_options_set_the_teacher() {
         use crate::env::options::{EncodingName, PresetName};
-        use controller::Controller;
         let root = std::env::temp_dir().join(format!("distill-search-{}", std::process::id()));
         let mut spec = test_spec(PresetName::Env2, 9, crate::algo::config::Algo::Ppo);
         spec.options.env.encoding = Some(EncodingName::EgoSorted);
