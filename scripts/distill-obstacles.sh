@@ -13,7 +13,9 @@
 #   - the maze with 16 and 25 swimmers and the fork with 25 in the `ego-path` observation
 #     (the frame follows the planner's path: sim::obs::Encoding::EgoPath), 4 rounds
 #     (maze-path/, maze25-path/, fork25-path/), and the maze runs with 8 rounds
-#     (maze-path8/, maze25-path8/: the 4-round runs' labels, then 4 more rounds).
+#     (maze-path8/, maze25-path8/: the 4-round runs' labels, then 4 more rounds);
+#   - the ego-path fork runs fine-tuned by RPO for 3M steps as above
+#     (fork25-path-tuned/, from fork25-path's labels).
 # (The maze in ego-rays and in the world frame is not here: README "Distilling the map
 # planner" says why and gives the commands of the two runs tried.)
 # Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
@@ -106,6 +108,7 @@ want fork25-path && sweep fork25-path 4 ego-path env-4-fork 25
 want maze25-path && sweep maze25-path 4 ego-path env-4-maze 25
 want fork25-tuned && tuned fork25-tuned fork25-distill 10 3000000 - env-4-fork 25
 want fork25-tuned-6m && tuned fork25-tuned-6m fork25-distill 10 6000000 - env-4-fork 25
+want fork25-path-tuned && tuned fork25-path-tuned fork25-path 4 3000000 ego-path env-4-fork 25
 want maze-path8 && longer maze-path8 maze-path 8 ego-path env-4-maze 16
 want maze25-path8 && longer maze25-path8 maze25-path 8 ego-path env-4-maze 25
 python3 scripts/obstacles-table.py "$out"
