@@ -22,17 +22,13 @@
 mod probe;
 
 use anyhow::{anyhow, Result};
-use probe::{arg, env_and_planner, on_two_threads, EPISODES};
+use probe::{arg, dagger, env_and_planner, Episode};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use sim::{EnvConfig, State, SwarmEnv};
-use trainer::algo::distill::dataset_statistics;
-use trainer::algo::distill::Dataset;
 use trainer::algo::nn::{Mlp, Workspace};
 use trainer::algo::optim::Adam;
-use trainer::commands::distill::distill_seed;
-use trainer::commands::eval::episode_seed;
 use trainer::env::normalize::RunningMeanStd;
 use trainer::plan::Planner;
 
@@ -131,7 +127,7 @@ fn episode(
     student: Option<&Student>,
     seed: u64,
     label: bool,
-) -> Result<(Vec<Sample>, u32, bool)> {
+) -> Result<Episode<Sample>> {
     let mut e = SwarmEnv::new(env)?;
     e.reset(Some(seed))?;
     let mut raw = vec![0.0f32; env.obs_len()];
@@ -299,39 +295,17 @@ fn main() -> Result<()> {
         mode,
     };
     let mut adam = Adam::new(student.net.params().len(), 1e-5);
-    let mut data: Vec<Sample> = Vec::new();
-    let eval_seeds: Vec<u64> = (0..EPISODES).map(|k| episode_seed(1, k)).collect();
-    for round in 0..=rounds {
-        let t = std::time::Instant::now();
-        let seeds: Vec<u64> = (0..EPISODES)
-            .map(|k| distill_seed(seed, round, k))
-            .collect();
-        let steer = (round > 0).then_some(&student);
-        let eps = on_two_threads(&seeds, |sd| episode(env, &planner, steer, sd, true))?;
-        let steps: f64 = eps.iter().map(|e| e.1 as f64).sum::<f64>() / eps.len() as f64;
-        for (s, _, _) in eps {
-            data.extend(s);
-        }
-        if round == 0 {
-            let mut ds = Dataset::new(env.obs_len());
-            for s in &data {
-                ds.push(&s.obs, 0.0);
-            }
-            student.rms = dataset_statistics(&ds);
-        }
-        let (loss, hit) = fit(&mut student, &mut adam, &data, &mut rng);
-        let ev = on_two_threads(&eval_seeds, |sd| {
-            episode(env, &planner, Some(&student), sd, false)
-        })?;
-        let eval_steps: f64 = ev.iter().map(|e| e.1 as f64).sum::<f64>() / ev.len() as f64;
-        let all_in = ev.iter().filter(|e| e.2).count();
-        println!(
-            "round {round}: training episodes {steps:.1} steps ({}), {} labels, fit loss {loss:.3}, top class best in {:.0}%; evaluation {eval_steps:.1} steps, {all_in}% all-in ({:.0} s)",
-            if round == 0 { "planner" } else { "student" },
-            data.len(),
-            100.0 * hit,
-            t.elapsed().as_secs_f64()
-        );
-    }
-    Ok(())
+    dagger(
+        seed,
+        rounds,
+        env.obs_len(),
+        &mut student,
+        |steer, sd, label| episode(env, &planner, steer, sd, label),
+        |s| &s.obs,
+        |st, rms| st.rms = rms,
+        |st, data| {
+            let (loss, hit) = fit(st, &mut adam, data, &mut rng);
+            format!("fit loss {loss:.3}, top class best in {:.0}%", 100.0 * hit)
+        },
+    )
 }

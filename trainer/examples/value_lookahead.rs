@@ -21,17 +21,14 @@
 mod probe;
 
 use anyhow::{anyhow, Result};
-use probe::{arg, env_and_planner, on_two_threads, EPISODES};
+use probe::{arg, dagger, env_and_planner};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use sim::obs::{encode, Encoding};
 use sim::{EnvConfig, Params, State, SwarmEnv};
-use trainer::algo::distill::{dataset_statistics, Dataset};
 use trainer::algo::nn::{Mlp, Workspace};
 use trainer::algo::optim::Adam;
-use trainer::commands::distill::distill_seed;
-use trainer::commands::eval::episode_seed;
 use trainer::env::normalize::RunningMeanStd;
 use trainer::plan::{Planner, OUT_OF_RANGE_COST};
 
@@ -108,7 +105,7 @@ impl Value {
 
 /// An episode's samples (observation after a hold, its cost-to-go in hundreds of
 /// steps), its steps and whether every swimmer got in.
-type Episode = (Vec<(Vec<f32>, f32)>, u32, bool);
+type Episode = probe::Episode<(Vec<f32>, f32)>;
 
 /// One training (labelled) or evaluation episode, steered by the planner (`value`
 /// None) or the controller.
@@ -212,38 +209,14 @@ fn main() -> Result<()> {
         rms: RunningMeanStd::new(env.obs_len()),
     };
     let mut adam = Adam::new(value.net.params().len(), 1e-5);
-    let mut data = Vec::new();
-    let eval_seeds: Vec<u64> = (0..EPISODES).map(|k| episode_seed(1, k)).collect();
-    for round in 0..=rounds {
-        let t = std::time::Instant::now();
-        let seeds: Vec<u64> = (0..EPISODES)
-            .map(|k| distill_seed(seed, round, k))
-            .collect();
-        let steer = (round > 0).then_some(&value);
-        let eps = on_two_threads(&seeds, |sd| episode(env, &planner, steer, sd, true))?;
-        let steps: f64 = eps.iter().map(|e| e.1 as f64).sum::<f64>() / eps.len() as f64;
-        for (s, _, _) in eps {
-            data.extend(s);
-        }
-        if round == 0 {
-            let mut ds = Dataset::new(env.obs_len());
-            for (o, _) in &data {
-                ds.push(o, 0.0);
-            }
-            value.rms = dataset_statistics(&ds);
-        }
-        let err = fit(&mut value, &mut adam, &data, &mut rng);
-        let ev = on_two_threads(&eval_seeds, |sd| {
-            episode(env, &planner, Some(&value), sd, false)
-        })?;
-        let eval_steps: f64 = ev.iter().map(|e| e.1 as f64).sum::<f64>() / ev.len() as f64;
-        let all_in = ev.iter().filter(|e| e.2).count();
-        println!(
-            "round {round}: training episodes {steps:.1} steps ({}), {} samples, value error {err:.2} steps; evaluation {eval_steps:.1} steps, {all_in}% all-in ({:.0} s)",
-            if round == 0 { "planner" } else { "lookahead" },
-            data.len(),
-            t.elapsed().as_secs_f64()
-        );
-    }
-    Ok(())
+    dagger(
+        seed,
+        rounds,
+        env.obs_len(),
+        &mut value,
+        |steer, sd, label| episode(env, &planner, steer, sd, label),
+        |(obs, _)| obs,
+        |v, rms| v.rms = rms,
+        |v, data| format!("value error {:.2} steps", fit(v, &mut adam, data, &mut rng)),
+    )
 }
