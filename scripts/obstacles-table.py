@@ -14,7 +14,8 @@ none either. The map curriculum (`--map-curriculum KIND`) is read from the sweep
 settings.json; the bare flag (its first spelling, before `reverse` existed) is `target`.
 A sweep of distilled runs (scripts/distill-obstacles.sh: settings.json has
 "distill_rounds", and "rl_steps" when they were fine-tuned) is its own row, "distilled" in
-the training column; the others' training is their RL steps.
+the training column; the others' training is their RL steps (and the encoding, when the
+sweep chose one: "RL, ENCODING" in runs.csv's training column).
 
     python3 scripts/obstacles-table.py results/obstacles
 """
@@ -37,6 +38,10 @@ def training(sweep_dir: Path) -> str:
     settings = json.loads((sweep_dir / "settings.json").read_text())
     rounds = settings.get("distill_rounds")
     if rounds is None:
+        # An RL sweep: "-", or "RL, ENCODING" when it chose an encoding.
+        extra = settings.get("extra", [])
+        if "--encoding" in extra and extra.index("--encoding") + 1 < len(extra):
+            return f"RL, {extra[extra.index('--encoding') + 1]}"
         return "-"
     tuned = settings.get("rl_steps")
     then = f", then {tuned / 1e6:.1f}M RL" if tuned else ""
@@ -97,7 +102,12 @@ def main(out: Path) -> None:
 
     cells = {}
     for r in rows:
-        steps = f"{int(r['steps']) / 1e6:.1f}M RL" if r["training"] == "-" else r["training"]
+        if r["training"] == "-":
+            steps = f"{int(r['steps']) / 1e6:.1f}M RL"
+        elif r["training"].startswith("RL, "):
+            steps = f"{int(r['steps']) / 1e6:.1f}M {r['training']}"
+        else:
+            steps = r["training"]
         key = (r["preset"], int(r["swimmers"]), steps, r["curriculum"])
         cells.setdefault(key, []).append(r)
     mean = lambda rs, k: sum(float(r[k]) for r in rs) / len(rs)
@@ -121,7 +131,7 @@ def main(out: Path) -> None:
         "# Obstacles and vessels: learned policy, planning baseline, plain rule\n\n"
         "Produced by `scripts/reproduce-obstacles.sh` (RL) and `scripts/distill-obstacles.sh` (distilled) "
         "(this table: `python3 scripts/obstacles-table.py results/obstacles`). RL rows: RPO for the "
-        "training steps shown, the env-4-* presets' own settings (ego-rays, 2 parallel envs, the map's "
+        "training steps shown, the env-4-* presets' own settings (ego-rays unless the training names another encoding, 2 parallel envs, the map's "
         "episode limit). Distilled rows: `trainer distill`, the planner's actions fitted by behaviour cloning "
         "and DAgger rounds (the same network and observation), with no RL or then fine-tuned by RPO (`trainer train --resume`) for the steps shown. Every run evaluated on 100 episodes (seeds disjoint from training); the planner "
         "(`controller::Planner`) and the plain nearest-free rule (`controller::Baseline`) on the same "
