@@ -908,6 +908,12 @@ mod tests {
         assert!(permute_swimmers(Encoding::Full, &want, &perm).is_none());
     }
 
+    /// `distill` refuses `o` for `spec` with an error that says `what`.
+    fn refused(o: DistillOptions, spec: &RunSpec, what: &str) {
+        let err = distill(spec, &o).unwrap_err().to_string();
+        assert!(err.contains(what), "{err}");
+    }
+
     /// The run spec of `preset` with `swimmers` and `algo`, defaults otherwise.
     fn test_spec(
         preset: crate::env::options::PresetName,
@@ -1148,10 +1154,6 @@ mod tests {
             assert!(json.contains(field), "{field} not in {json}");
         }
         assert_eq!(report.hidden, 128);
-        let refused = |o: DistillOptions, spec: &RunSpec, what: &str| {
-            let err = distill(spec, &o).unwrap_err().to_string();
-            assert!(err.contains(what), "{err}");
-        };
         let from = DistillOptions {
             labels_from: Some(dir.clone()),
             out: root.join("from"),
@@ -1246,10 +1248,6 @@ mod tests {
         }
         assert_eq!(report.rounds[0].mean_steps, e.state().steps as f64);
         assert_eq!(labels.rounds[0].labels, e.state().steps as usize);
-        let refused = |o: DistillOptions, spec: &RunSpec, what: &str| {
-            let err = distill(spec, &o).unwrap_err().to_string();
-            assert!(err.contains(what), "{err}");
-        };
         let from = DistillOptions {
             labels_from: Some(dir.clone()),
             ..DistillOptions::small(root.join("from"))
