@@ -55,15 +55,18 @@ fn class_angles(planner: &Planner, state: &State) -> [Option<f32>; K] {
     out
 }
 
-/// Per class, the planner's cost (infinite when absent).
-fn class_costs(planner: &Planner, state: &State) -> Result<[f64; K]> {
+/// Per class, the angle and the planner's cost (None and infinite when absent), from
+/// one search: the angles are [`class_angles`]'s.
+fn classes(planner: &Planner, state: &State) -> Result<([Option<f32>; K], [f64; K])> {
     let (c, _) = planner.candidates(state)?;
-    let mut out = [f64::INFINITY; K];
+    let mut angles = [None; K];
+    let mut costs = [f64::INFINITY; K];
     for (i, c) in c.iter().enumerate().take(K + 1) {
         let k = class_of(i);
-        out[k] = out[k].min(c.cost);
+        angles[k] = Some(c.angle);
+        costs[k] = costs[k].min(c.cost);
     }
-    Ok(out)
+    Ok((angles, costs))
 }
 
 struct Student {
@@ -135,9 +138,16 @@ fn episode(
     let mut out = Vec::new();
     loop {
         e.observe(&mut raw)?;
-        let angles = class_angles(planner, e.state());
-        let planner_angle = if label || student.is_none() {
-            let costs = class_costs(planner, e.state())?;
+        let searched = if label || student.is_none() {
+            Some(classes(planner, e.state())?)
+        } else {
+            None
+        };
+        let angles = match &searched {
+            Some((angles, _)) => *angles,
+            None => class_angles(planner, e.state()),
+        };
+        let planner_angle = if let Some((_, costs)) = searched {
             let min = costs.iter().copied().fold(f64::INFINITY, f64::min);
             let mut s = Sample {
                 obs: raw.clone(),
