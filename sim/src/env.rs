@@ -819,8 +819,9 @@ impl SwarmEnv {
         }
     }
 
-    /// The map and its grid (built once), `None` without a map. Pass it to [`crate::obs::field_angle_nav`] to turn an
-    /// `ego-path` policy's action into `theta_m`, or to a controller.
+    /// The map and its grid (built once), `None` without a map. Pass it to
+    /// [`crate::obs::field_angle_nav`] to turn an `ego-path` policy's action into
+    /// `theta_m`, or to a controller.
     pub fn navigator(&self) -> Option<&crate::nav::Navigator> {
         self.nav.as_ref()
     }
