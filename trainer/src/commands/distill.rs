@@ -43,6 +43,15 @@
 //!   if that policy steers on, so the rounds are approximate policy iteration rather
 //!   than the imitation of a fixed teacher. A label then costs a rollout of the
 //!   policy per candidate (tens of ms with 16 swimmers).
+//! - `--steer-noise RAD`: every field angle applied in the training episodes (the
+//!   teacher's in round 0, the policy's from round 1) gets Gaussian noise of `RAD`
+//!   standard deviation added; the labels stay the teacher's noiseless action in the
+//!   states visited (disturbances in the demonstrations, as DART, Laskey et al.
+//!   2017). The episodes then leave the teacher's and the policy's own paths, so the
+//!   labels cover the states around them: with a fixed start and target (env-0)
+//!   every noiseless episode of a round is the same one. The noise comes from a
+//!   generator seeded by the episode's reset seed, so it does not depend on the
+//!   threads either.
 //!
 //! # Episodes
 //!
@@ -182,6 +191,12 @@ pub struct DistillOptions {
     /// not with --labels-from.
     #[arg(long = "rollout-base", value_enum, default_value_t = RolloutBase::Baseline)]
     pub rollout_base: RolloutBase,
+    /// Gaussian noise (standard deviation, rad) added to every field angle applied in
+    /// the training episodes, the teacher's and the policy's; the labels stay the
+    /// teacher's noiseless actions (module docs). 0, the default: none.
+    #[arg(long = "steer-noise", value_name = "RAD", default_value_t = 0.0,
+          value_parser = crate::env::options::finite_f32)]
+    pub steer_noise: f32,
     /// The planning reference's search (the speed table's by default). Open space only;
     /// `--labels-from` takes only labels of the same search.
     #[command(flatten)]
@@ -219,6 +234,7 @@ impl DistillOptions {
             hidden: crate::algo::nn::HIDDEN,
             tie_tolerance: None,
             rollout_base: RolloutBase::Baseline,
+            steer_noise: 0.0,
             planner: PlannerConfig::DEFAULT,
         }
     }
@@ -364,6 +380,9 @@ pub struct DistillReport {
     /// `--rollout-base` (not written for the baseline).
     #[serde(default, skip_serializing_if = "is_baseline")]
     pub rollout_base: RolloutBase,
+    /// `--steer-noise` (rad; not written when 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub steer_noise: f32,
     /// Log-std the run starts with.
     pub init_log_std: f32,
     /// The distillation whose labels were taken (`--labels-from`).
@@ -390,6 +409,11 @@ impl DistillReport {
 /// `--rollout-base baseline`, the default.
 fn is_baseline(b: &RolloutBase) -> bool {
     *b == RolloutBase::Baseline
+}
+
+/// `--steer-noise 0`, the default.
+fn is_zero(x: &f32) -> bool {
+    *x == 0.0
 }
 
 /// `--hidden` is cleanRL's 64.
@@ -476,13 +500,14 @@ fn augmented(
     Ok(out)
 }
 
-/// How the states of an episode are labelled: `--augment`, `--tie-tolerance` and
-/// `--rollout-base`.
+/// How the episodes are steered and their states labelled: `--augment`,
+/// `--tie-tolerance`, `--rollout-base` and `--steer-noise`.
 #[derive(Debug, Clone, Copy)]
 struct LabelRule {
     augment: u32,
     tie_tolerance: Option<f64>,
     rollout_base: RolloutBase,
+    steer_noise: f32,
 }
 
 impl LabelRule {
@@ -492,6 +517,7 @@ impl LabelRule {
         augment: 0,
         tie_tolerance: None,
         rollout_base: RolloutBase::Baseline,
+        steer_noise: 0.0,
     };
 
     fn of(opts: &DistillOptions) -> LabelRule {
@@ -499,6 +525,7 @@ impl LabelRule {
             augment: opts.augment,
             tie_tolerance: opts.tie_tolerance,
             rollout_base: opts.rollout_base,
+            steer_noise: opts.steer_noise,
         }
     }
 }
@@ -517,6 +544,7 @@ fn label_episode(
         augment,
         tie_tolerance,
         rollout_base,
+        steer_noise,
     } = rule;
     let base = match rollout_base {
         RolloutBase::Baseline => None,
@@ -530,6 +558,9 @@ fn label_episode(
     let mut data = Dataset::new(env.obs_len());
     let mut raw = vec![0.0f32; env.obs_len()];
     let mut planner_seconds = 0.0;
+    // The disturbances' own generator, from the episode's seed: the same whatever the
+    // threads, and untouched without --steer-noise.
+    let mut noise = Pcg64::seed_from_u64(seed ^ 0x6e6f_6973_6500_0000);
     loop {
         e.observe(&mut raw)?;
         let view = e.camera_view();
@@ -545,6 +576,11 @@ fn label_episode(
                 p.act_view_nav(&view, env.map.as_ref(), e.navigator())
                     .theta_m
             }
+        };
+        let applied = if steer_noise > 0.0 {
+            applied + steer_noise * crate::algo::nn::standard_normal(&mut noise) as f32
+        } else {
+            applied
         };
         let r = e.step_state(applied)?;
         if r.terminated || r.truncated {
@@ -597,6 +633,12 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         if opts.augment > 0 {
             bail!("--tie-tolerance and --augment cannot be combined");
         }
+    }
+    if !(opts.steer_noise >= 0.0 && opts.steer_noise.is_finite()) {
+        bail!(
+            "--steer-noise must be a finite standard deviation of at least 0 rad, got {}",
+            opts.steer_noise
+        );
     }
     // Finite by the parser; NaN from a caller is refused too.
     if opts.fit_lr.is_nan() || opts.fit_lr <= 0.0 {
@@ -775,6 +817,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         hidden: opts.hidden,
         tie_tolerance: opts.tie_tolerance,
         rollout_base: opts.rollout_base,
+        steer_noise: opts.steer_noise,
         init_log_std: opts.init_log_std,
         labels_from: opts.labels_from.clone(),
         seed_scheme:
@@ -829,14 +872,22 @@ fn load_labels(
     if f.augment != opts.augment || f.round_episodes != opts.round_episodes {
         return differs("--augment or --round-episodes");
     }
-    // labels.bin does not say what the planner's rollouts ran under; the source's
-    // distill.json does (a `--rollout-base policy` run's labels are not the plain
-    // planner's).
+    // labels.bin does not say what the planner's rollouts ran under, nor the steering's
+    // noise; the source's distill.json does (a `--rollout-base policy` run's labels are
+    // not the plain planner's, a noisy run's states not a noiseless one's).
     if dir.join(DISTILL_FILE).exists() {
         let report = DistillReport::read(dir).context("--labels-from")?;
         if report.rollout_base == RolloutBase::Policy {
             return differs("rollout base (--rollout-base policy: the policy of each round)");
         }
+        if report.steer_noise != opts.steer_noise {
+            return differs(&format!(
+                "--steer-noise ({} rad, this run {})",
+                report.steer_noise, opts.steer_noise
+            ));
+        }
+    } else if opts.steer_noise != 0.0 {
+        return differs("--steer-noise (it has no distill.json to say its noise; 0 assumed)");
     }
     if f.rounds
         .iter()
@@ -1272,6 +1323,101 @@ mod tests {
             },
             &spec,
             "--hold must be at least 1",
+        );
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// `--steer-noise`: round 0's episode is the teacher's with the disturbances of the
+    /// episode's own generator added to every applied angle, and its labels are the
+    /// teacher's noiseless actions in the states so visited. With the baseline as the
+    /// only candidate the teacher is the baseline, so the test replays it by hand.
+    /// Labels of another noise, and a negative noise, are refused.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn steering_noise_disturbs_the_episodes_not_the_labels() {
+        use crate::env::options::{EncodingName, PresetName};
+        let root = std::env::temp_dir().join(format!("distill-noise-{}", std::process::id()));
+        let mut spec = test_spec(PresetName::Env2, 9, crate::algo::config::Algo::Ppo);
+        spec.options.env.encoding = Some(EncodingName::EgoSorted);
+        let only_baseline = PlannerConfig {
+            fan: 0,
+            straight_in: 0,
+            ..PlannerConfig::DEFAULT
+        };
+        let sigma = 0.3f32;
+        let opts = DistillOptions {
+            rounds: 0,
+            planner: only_baseline,
+            steer_noise: sigma,
+            ..DistillOptions::small(root.join("noisy"))
+        };
+        let (dir, report) = distill(&spec, &opts).unwrap();
+        assert_eq!(report.steer_noise, sigma);
+        let json = std::fs::read_to_string(dir.join(DISTILL_FILE)).unwrap();
+        assert!(json.contains("\"steer_noise\": 0.3"), "{json}");
+        let labels: LabelFile = container::load(&dir.join(LABELS_FILE)).unwrap();
+        let round = &labels.rounds[0];
+        let config = RunConfig::new(&spec).unwrap();
+        let (env, _) = eval_env(&config).unwrap();
+        let len = env.obs_len();
+        let baseline = controller::Baseline::from_params(&env.params);
+        let replay = |noise: Option<f32>| {
+            let seed = report.rounds[0].first_seed;
+            let mut e = SwarmEnv::new(env).unwrap();
+            e.reset(Some(seed)).unwrap();
+            let mut rng = Pcg64::seed_from_u64(seed ^ 0x6e6f_6973_6500_0000);
+            let (mut obs, mut actions) = (Vec::new(), Vec::new());
+            let mut raw = vec![0.0f32; len];
+            loop {
+                e.observe(&mut raw).unwrap();
+                obs.extend_from_slice(&raw);
+                let view = e.camera_view();
+                let a = baseline.act_view(&view).theta_m;
+                actions.push(policy_frame_action(env.encoding, &view, None, a));
+                let applied = match noise {
+                    Some(s) => a + s * crate::algo::nn::standard_normal(&mut rng) as f32,
+                    None => a,
+                };
+                let r = e.step_state(applied).unwrap();
+                if r.terminated || r.truncated {
+                    break;
+                }
+            }
+            (obs, actions, e.state().steps)
+        };
+        let (obs, actions, steps) = replay(Some(sigma));
+        assert_eq!(round.obs, obs);
+        assert_eq!(round.actions, actions);
+        assert_eq!(report.rounds[0].mean_steps, steps as f64);
+        // The disturbed episode is not the baseline's own.
+        let (plain_obs, _, plain_steps) = replay(None);
+        assert!(plain_steps != steps || plain_obs != obs);
+        let from = |noise: f32, name: &str| DistillOptions {
+            rounds: 0,
+            planner: only_baseline,
+            steer_noise: noise,
+            labels_from: Some(dir.clone()),
+            ..DistillOptions::small(root.join(name))
+        };
+        refused(from(0.0, "from-plain"), &spec, "another --steer-noise");
+        refused(
+            from(0.1, "from-other"),
+            &spec,
+            "another --steer-noise (0.3 rad, this run 0.1)",
+        );
+        // The same noise takes the labels and gives the run again.
+        let (_, again) = distill(&spec, &from(sigma, "from-same")).unwrap();
+        assert_eq!(again.rounds[0].fit.loss, report.rounds[0].fit.loss);
+        refused(
+            DistillOptions {
+                steer_noise: -0.1,
+                ..DistillOptions::small(root.join("negative"))
+            },
+            &spec,
+            "--steer-noise must be a finite standard deviation of at least 0 rad, got -0.1",
         );
         let _ = std::fs::remove_dir_all(&root);
     }
