@@ -147,6 +147,46 @@ impl PlannerConfig {
         Ok(())
     }
 
+    /// The command-line flags that set this search, for the settings that differ from
+    /// [`PlannerConfig::DEFAULT`] (none for the default), in the order of the fields.
+    pub fn flags(&self) -> Vec<String> {
+        let d = PlannerConfig::DEFAULT;
+        let mut out = Vec::new();
+        let mut flag = |differs: bool, name: &str, value: String| {
+            if differs {
+                out.push(format!("--{name} {value}"));
+            }
+        };
+        flag(
+            self.horizon != d.horizon,
+            "horizon",
+            self.horizon.to_string(),
+        );
+        flag(self.hold != d.hold, "hold", self.hold.to_string());
+        flag(self.fan != d.fan, "fan", self.fan.to_string());
+        flag(
+            self.fan_step != d.fan_step,
+            "fan-step",
+            self.fan_step.to_string(),
+        );
+        flag(
+            self.straight_in != d.straight_in,
+            "straight-in",
+            self.straight_in.to_string(),
+        );
+        flag(
+            self.sum_weight != d.sum_weight,
+            "sum-weight",
+            self.sum_weight.to_string(),
+        );
+        flag(
+            self.farthest_base != d.farthest_base,
+            "farthest-base",
+            self.farthest_base.to_string(),
+        );
+        out
+    }
+
     /// Candidates per control step, at most.
     pub fn max_candidates(&self) -> usize {
         2 * self.fan as usize + 2 + self.straight_in

@@ -246,11 +246,26 @@ fn best_dir(opts: &SpeedOptions) -> PathBuf {
 /// The run-name suffix of a distilled run (`scripts/distill.sh`'s layout).
 pub const DISTILLED_SUFFIX: &str = "-distilled";
 
-/// What a distilled `best` family is: the actor's encoding and the DAgger rounds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// What a distilled `best` family is: the actor's encoding, the DAgger rounds, the
+/// teacher's search and the steering noise of the training episodes.
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct DistilledFamily {
     encoding: sim::obs::Encoding,
     rounds: usize,
+    planner: Option<PlannerConfig>,
+    steer_noise: f32,
+}
+
+impl DistilledFamily {
+    /// The `trainer distill` options that make the family, beyond the cell's.
+    fn options(&self) -> String {
+        let mut o = vec![format!("--rounds {}", self.rounds)];
+        o.extend(self.planner.map(|p| p.flags()).unwrap_or_default());
+        if self.steer_noise != 0.0 {
+            o.push(format!("--steer-noise {}", self.steer_noise));
+        }
+        o.join(" ")
+    }
 }
 
 /// The distilled run of `cell` (seed 1) in `root`, checked to be the cell's run at
@@ -258,8 +273,9 @@ struct DistilledFamily {
 fn distilled_run(root: &Path, cell: &SpeedCell) -> Result<(Checkpoint, DistilledFamily)> {
     let dir = root.join(format!("{}{DISTILLED_SUFFIX}", cell.run_name(1)));
     let make = format!(
-        "make it with `ENCODING=ego-sorted TUNE=0 scripts/distill.sh {} {}:{}:1 -- --rounds 10` \
-         (or run scripts/speed.sh)",
+        "make it with `ENCODING=ego-sorted TUNE=0 scripts/distill.sh {} {}:{}:1 -- OPTIONS`, \
+         the `trainer distill` options of the family's other runs (scripts/speed.sh makes \
+         every cell of its family)",
         root.display(),
         cell.preset,
         cell.swimmers
@@ -297,8 +313,9 @@ fn distilled_run(root: &Path, cell: &SpeedCell) -> Result<(Checkpoint, Distilled
             ck.trainer.iteration()
         );
     }
+    let distilled = super::distill::DistillReport::read(&dir)?;
     // Round 0 is the planner's own; the rest are DAgger rounds.
-    let rounds = super::distill::DistillReport::read(&dir)?
+    let rounds = distilled
         .rounds
         .len()
         .checked_sub(1)
@@ -306,6 +323,8 @@ fn distilled_run(root: &Path, cell: &SpeedCell) -> Result<(Checkpoint, Distilled
     let family = DistilledFamily {
         encoding: cfg.train.env.encoding,
         rounds,
+        planner: distilled.planner,
+        steer_noise: distilled.steer_noise,
     };
     Ok((ck, family))
 }
@@ -564,13 +583,13 @@ pub fn speed(opts: &SpeedOptions) -> Result<PathBuf> {
                 match family {
                     Some(first) if first != f => bail!(
                         "the distilled runs in {} are not one family: {} has encoding {} and \
-                         {} DAgger round(s), an earlier cell {} and {}",
+                         `{}`, an earlier cell {} and `{}`",
                         root.display(),
                         cell.run_name(1),
                         f.encoding.name(),
-                        f.rounds,
+                        f.options(),
                         first.encoding.name(),
-                        first.rounds
+                        first.options()
                     ),
                     _ => family = Some(f),
                 }
@@ -612,10 +631,10 @@ pub fn speed(opts: &SpeedOptions) -> Result<PathBuf> {
     let results: Vec<EpisodeResult> = results.into_iter().collect::<Result<_>>()?;
     let best = match (distilled, family) {
         (Some(root), Some(f)) => format!(
-            "the planner distilled into an `--encoding {}` actor (`trainer distill --rounds {}`, \
+            "the planner distilled into an `--encoding {}` actor (`trainer distill {}`, \
              no RL fine-tuning; runs `{}/<name>{DISTILLED_SUFFIX}`), seed 1",
             f.encoding.name(),
-            f.rounds,
+            f.options(),
             root.display()
         ),
         _ => "`--encoding ego`, seed 1".to_string(),
@@ -856,8 +875,25 @@ mod tests {
             family,
             DistilledFamily {
                 encoding: sim::obs::Encoding::EgoSorted,
-                rounds: 1
+                rounds: 1,
+                planner: Some(PlannerConfig::DEFAULT),
+                steer_noise: 0.0,
             }
+        );
+        assert_eq!(family.options(), "--rounds 1");
+        let other = DistilledFamily {
+            rounds: 10,
+            planner: Some(PlannerConfig {
+                straight_in: 0,
+                hold: 3,
+                ..PlannerConfig::DEFAULT
+            }),
+            steer_noise: 0.2,
+            ..family
+        };
+        assert_eq!(
+            other.options(),
+            "--rounds 10 --hold 3 --straight-in 0 --steer-noise 0.2"
         );
         let c9 = cell(PresetName::Env0, 9);
         let missing = distilled_run(&root, &c9).unwrap_err().to_string();
