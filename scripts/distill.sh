@@ -13,7 +13,8 @@
 # (the distilled run, iteration 0) and OUT/<preset>-n<N>-<algo>-s<seed>-tuned/ (the
 # fine-tuned one); a finished run is not made again. Environment: WARMUP (critic-only
 # iterations of the fine-tuning, default 10), TUNE (0: distil only, default 1),
-# ENCODING (the actor's observation, default ego; ego-sorted: the rows in canonical order).
+# ENCODING (the actor's observation, default ego; ego-sorted: the rows in canonical order),
+# TRAINER (a trainer binary to use instead of building one).
 set -euo pipefail
 if [ $# -lt 2 ]; then
     echo "usage: $0 OUT PRESET:SWIMMERS:SEED... [-- OPTIONS...]" >&2
@@ -30,8 +31,12 @@ done
 warmup="${WARMUP:-10}"
 tune="${TUNE:-1}"
 encoding="${ENCODING:-ego}"
-cargo build --release -q -p trainer
-trainer=(target/release/trainer)
+if [ -n "${TRAINER:-}" ]; then
+    trainer=("$TRAINER")
+else
+    cargo build --release -q -p trainer
+    trainer=(target/release/trainer)
+fi
 report() {
     python3 - "$1" <<'PY'
 import json, sys
