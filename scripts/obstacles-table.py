@@ -118,7 +118,18 @@ def main(out: Path) -> None:
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     order = ["env-4-bend", "env-4-fork", "env-4-posts", "env-4-maze"]
-    for key in sorted(cells, key=lambda k: (order.index(k[0]) if k[0] in order else 9, k[1], k[2], k[3])):
+    def training_order(t):
+        # RL rows by their steps (3.0M before 10.0M), then the distilled ones.
+        head = t.split("M", 1)[0]
+        try:
+            return (0, float(head), t)
+        except ValueError:
+            return (1, 0.0, t)
+
+    for key in sorted(
+        cells,
+        key=lambda k: (order.index(k[0]) if k[0] in order else 9, k[1], training_order(k[2]), k[3]),
+    ):
         rs = sorted(cells[key], key=lambda r: int(r["seed"]))
         per_seed = ", ".join(pct(float(r["eval_success"])) for r in rs)
         lines.append(
