@@ -3,17 +3,18 @@
 # (issue 13; seed 1, 10 DAgger rounds, evaluated on the speed table's episodes with
 # `trainer eval --seed 1`): a wider actor (fitted again to the 64-wide run's labels, or
 # with its own DAgger rounds), tied labels, the planning reference rolled out under
-# the policy being distilled, and other searches as the teacher (no straight-in
-# candidates, a shorter hold). Writes results/speed/probes.csv (and prints it).
+# the policy being distilled, other searches as the teacher (no straight-in
+# candidates, a shorter hold), and training episodes steered with noise. Writes
+# results/speed/probes.csv (and prints it).
 #
 #   scripts/distill-probes.sh [NAME...]                 # default: every probe, seed 1
 #   SEEDS="2 3" scripts/distill-probes.sh h128 ties0    # other seeds of some probes
 #
 # Runs go to results/speed/runs/probes/NAME (seed 1) and NAME-sSEED (other seeds); a
 # finished run is not made again. The reference runs are
-# results/speed/runs/distill-sorted/env-2-n16-ppo-sSEED-distilled (the `best` family
-# of the speed table; scripts/speed.sh makes seed 1, scripts/distill.sh the others,
-# README "Sorted rows"). The CSV has a row for every run found, whatever was selected.
+# results/speed/runs/distill-sorted/env-2-n16-ppo-sSEED-distilled (the `sorted`
+# family, the speed table's `best` when these probes began and called `best` here;
+# scripts/distill.sh makes them, README "Sorted rows"). The CSV has a row for every run found, whatever was selected.
 set -euo pipefail
 cargo build --release -q -p trainer
 trainer=target/release/trainer
@@ -39,6 +40,8 @@ probes=(
     "rollout-policy|--rollout-base policy"
     "straight-in0|--straight-in 0"
     "hold3|--hold 3"
+    "noise0.2|--steer-noise 0.2"
+    "si0-noise0.2|--straight-in 0 --steer-noise 0.2"
 )
 want() {
     [ ${#selected[@]} -eq 0 ] && return 0

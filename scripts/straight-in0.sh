@@ -3,7 +3,8 @@
 # "What limits the distilled policy") on the four goal cells of issue 13: env-2 and
 # env-2-omc with 16 and 25 swimmers, seeds 1-3, `ego-sorted`, 10 DAgger rounds, each run
 # evaluated on the speed table's episodes (`trainer eval --seed 1`) and set against the
-# `best` run of its cell and seed (results/speed/runs/distill-sorted/). env-2-omc's runs
+# `best` run of its cell and seed when this was made (results/speed/runs/distill-sorted/,
+# the `sorted` family; scripts/best-seeds.sh compares today's `best` with both). env-2-omc's runs
 # take env-2's labels of the same seed (its final environment is env-2's), as
 # scripts/distill.sh does. Writes results/speed/straight-in0.csv (and prints it).
 #
