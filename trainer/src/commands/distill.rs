@@ -1257,6 +1257,55 @@ mod tests {
         let _ = std::fs::remove_dir_all(&root);
     }
 
+    /// A 9-swimmer env-2 `ego-sorted` run, and a search with no fan and no straight-in
+    /// candidates: only the baseline's angle to choose, so that teacher is the baseline.
+    fn baseline_only() -> (RunSpec, PlannerConfig) {
+        use crate::env::options::{EncodingName, PresetName};
+        let mut spec = test_spec(PresetName::Env2, 9, crate::algo::config::Algo::Ppo);
+        spec.options.env.encoding = Some(EncodingName::EgoSorted);
+        let planner = PlannerConfig {
+            fan: 0,
+            straight_in: 0,
+            ..PlannerConfig::DEFAULT
+        };
+        (spec, planner)
+    }
+
+    /// The baseline's episode of `spec`'s evaluation environment from reset `seed`, by
+    /// hand, with `noise` (standard deviation) from the episode's disturbance generator
+    /// added to every applied angle: every observation, every action in the policy's
+    /// frame, and the steps.
+    fn baseline_episode(
+        spec: &RunSpec,
+        seed: u64,
+        noise: Option<f32>,
+    ) -> (Vec<f32>, Vec<f32>, u32) {
+        let config = RunConfig::new(spec).unwrap();
+        let (env, _) = eval_env(&config).unwrap();
+        let baseline = controller::Baseline::from_params(&env.params);
+        let mut e = SwarmEnv::new(env).unwrap();
+        e.reset(Some(seed)).unwrap();
+        let mut rng = Pcg64::seed_from_u64(seed ^ 0x6e6f_6973_6500_0000);
+        let (mut obs, mut actions) = (Vec::new(), Vec::new());
+        let mut raw = vec![0.0f32; env.obs_len()];
+        loop {
+            e.observe(&mut raw).unwrap();
+            obs.extend_from_slice(&raw);
+            let view = e.camera_view();
+            let a = baseline.act_view(&view).theta_m;
+            actions.push(policy_frame_action(env.encoding, &view, None, a));
+            let applied = match noise {
+                Some(s) => a + s * crate::algo::nn::standard_normal(&mut rng) as f32,
+                None => a,
+            };
+            let r = e.step_state(applied).unwrap();
+            if r.terminated || r.truncated {
+                break;
+            }
+        }
+        (obs, actions, e.state().steps)
+    }
+
     /// The planner's search options reach the teacher: with no fan and no straight-in
     /// candidates the search has only the baseline's angle to choose, so round 0's
     /// episode (steered by the planner) is the baseline's own, step for step; the
@@ -1268,15 +1317,9 @@ mod tests {
         ignore = "slow in a debug build; run cargo test --release"
     )]
     fn the_planners_search_options_set_the_teacher() {
-        use crate::env::options::{EncodingName, PresetName};
+        use crate::env::options::PresetName;
         let root = std::env::temp_dir().join(format!("distill-search-{}", std::process::id()));
-        let mut spec = test_spec(PresetName::Env2, 9, crate::algo::config::Algo::Ppo);
-        spec.options.env.encoding = Some(EncodingName::EgoSorted);
-        let only_baseline = PlannerConfig {
-            fan: 0,
-            straight_in: 0,
-            ..PlannerConfig::DEFAULT
-        };
+        let (spec, only_baseline) = baseline_only();
         let opts = DistillOptions {
             planner: only_baseline,
             ..DistillOptions::small(root.join("baseline-only"))
@@ -1285,20 +1328,9 @@ mod tests {
         assert_eq!(report.planner, Some(only_baseline));
         let labels: LabelFile = container::load(&dir.join(LABELS_FILE)).unwrap();
         assert_eq!(labels.planner, only_baseline);
-        let config = RunConfig::new(&spec).unwrap();
-        let (env, _) = eval_env(&config).unwrap();
-        let mut e = SwarmEnv::new(env).unwrap();
-        e.reset(Some(report.rounds[0].first_seed)).unwrap();
-        let baseline = controller::Baseline::from_params(&env.params);
-        loop {
-            let a = baseline.act_view(&e.camera_view()).theta_m;
-            let r = e.step_state(a).unwrap();
-            if r.terminated || r.truncated {
-                break;
-            }
-        }
-        assert_eq!(report.rounds[0].mean_steps, e.state().steps as f64);
-        assert_eq!(labels.rounds[0].labels, e.state().steps as usize);
+        let (_, _, steps) = baseline_episode(&spec, report.rounds[0].first_seed, None);
+        assert_eq!(report.rounds[0].mean_steps, steps as f64);
+        assert_eq!(labels.rounds[0].labels, steps as usize);
         let from = DistillOptions {
             labels_from: Some(dir.clone()),
             ..DistillOptions::small(root.join("from"))
@@ -1338,15 +1370,8 @@ mod tests {
         ignore = "slow in a debug build; run cargo test --release"
     )]
     fn steering_noise_disturbs_the_episodes_not_the_labels() {
-        use crate::env::options::{EncodingName, PresetName};
         let root = std::env::temp_dir().join(format!("distill-noise-{}", std::process::id()));
-        let mut spec = test_spec(PresetName::Env2, 9, crate::algo::config::Algo::Ppo);
-        spec.options.env.encoding = Some(EncodingName::EgoSorted);
-        let only_baseline = PlannerConfig {
-            fan: 0,
-            straight_in: 0,
-            ..PlannerConfig::DEFAULT
-        };
+        let (spec, only_baseline) = baseline_only();
         let sigma = 0.3f32;
         let opts = DistillOptions {
             rounds: 0,
@@ -1360,40 +1385,13 @@ mod tests {
         assert!(json.contains("\"steer_noise\": 0.3"), "{json}");
         let labels: LabelFile = container::load(&dir.join(LABELS_FILE)).unwrap();
         let round = &labels.rounds[0];
-        let config = RunConfig::new(&spec).unwrap();
-        let (env, _) = eval_env(&config).unwrap();
-        let len = env.obs_len();
-        let baseline = controller::Baseline::from_params(&env.params);
-        let replay = |noise: Option<f32>| {
-            let seed = report.rounds[0].first_seed;
-            let mut e = SwarmEnv::new(env).unwrap();
-            e.reset(Some(seed)).unwrap();
-            let mut rng = Pcg64::seed_from_u64(seed ^ 0x6e6f_6973_6500_0000);
-            let (mut obs, mut actions) = (Vec::new(), Vec::new());
-            let mut raw = vec![0.0f32; len];
-            loop {
-                e.observe(&mut raw).unwrap();
-                obs.extend_from_slice(&raw);
-                let view = e.camera_view();
-                let a = baseline.act_view(&view).theta_m;
-                actions.push(policy_frame_action(env.encoding, &view, None, a));
-                let applied = match noise {
-                    Some(s) => a + s * crate::algo::nn::standard_normal(&mut rng) as f32,
-                    None => a,
-                };
-                let r = e.step_state(applied).unwrap();
-                if r.terminated || r.truncated {
-                    break;
-                }
-            }
-            (obs, actions, e.state().steps)
-        };
-        let (obs, actions, steps) = replay(Some(sigma));
+        let seed = report.rounds[0].first_seed;
+        let (obs, actions, steps) = baseline_episode(&spec, seed, Some(sigma));
         assert_eq!(round.obs, obs);
         assert_eq!(round.actions, actions);
         assert_eq!(report.rounds[0].mean_steps, steps as f64);
         // The disturbed episode is not the baseline's own.
-        let (plain_obs, _, plain_steps) = replay(None);
+        let (plain_obs, _, plain_steps) = baseline_episode(&spec, seed, None);
         assert!(plain_steps != steps || plain_obs != obs);
         let from = |noise: f32, name: &str| DistillOptions {
             rounds: 0,
