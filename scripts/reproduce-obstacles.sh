@@ -9,12 +9,13 @@
 #     maze (results/obstacles/maze-3m/): does more training fix what 1M does not?
 #   - 3M steps on posts (16 and 25, posts-3m/), fork with 25 (fork25-3m/) and bend
 #     with 25 (bend-3m/), and the fork with 25 in the ego-path observation
-#     (fork25-path-3m/, and 10M steps in fork25-path-10m/);
+#     (fork25-path-3m/, and 10M and 20M steps in fork25-path-10m/ and -20m/);
 #   - the maze with the two map curricula, 3M steps (maze-c/, maze-r/).
 # Then results/obstacles/runs.csv (every run, the columns of results/runs.csv plus
 # sweep, the plain rule's figures and the map curriculum), table.md (per cell: policy,
 # planner and plain rule), and a figure-9 render of seed 1 of each map's 16-swimmer cell
-# (its longest training) and of the 25-swimmer bend at 3M steps, with the walls drawn.
+# (its longest training), of the 25-swimmer bend at 3M steps and of the 25-swimmer fork
+# at 20M steps, with the walls drawn.
 #
 #   scripts/reproduce-obstacles.sh [JOBS]
 #
@@ -57,6 +58,7 @@ sweep bend-3m bend "env-2-omc n=25" --seeds 3 --steps 3000000
 sweep fork25-path-3m fork "env-2-omc n=25" --seeds 3 --steps 3000000 --encoding ego-path
 # Its training return was still rising at 3M steps: 10M.
 sweep fork25-path-10m fork "env-2-omc n=25" --seeds 3 --steps 10000000 --encoding ego-path
+sweep fork25-path-20m fork "env-2-omc n=25" --seeds 3 --steps 20000000 --encoding ego-path
 # The maze with a map curriculum (--map-curriculum, README): targets first near the start
 # along the vessel (maze-c), or the swarm first starting near the target region (maze-r);
 # evaluated on the map's own start and targets.
@@ -69,6 +71,8 @@ for run in bend/runs/env-4-bend fork-3m/runs/env-4-fork posts-3m/runs/env-4-post
     m="${run%%/*}"
     "$trainer" render --run "$out/$run-n16-rpo-s1" --out "$out/fig9_${m%-3m}.png"
 done
-# And the 25-swimmer bend after 3M steps, the one 25-swimmer cell at 95% or more.
+# And the 25-swimmer bend after 3M steps.
 "$trainer" render --run "$out/bend-3m/runs/env-4-bend-n25-rpo-s1" --out "$out/fig9_bend_n25.png"
+# And the 25-swimmer fork after 20M steps in the path's frame.
+"$trainer" render --run "$out/fork25-path-20m/runs/env-4-fork-n25-rpo-s1" --out "$out/fig9_fork_n25.png"
 echo "reproduce-obstacles: done; see $out/"
