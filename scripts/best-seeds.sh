@@ -27,21 +27,11 @@ done
 ENCODING=ego-sorted TUNE=0 scripts/distill.sh "$runs" "${cells[@]}" -- \
     --rounds 10 --straight-in 0 --steer-noise 0.2 "$@" >/dev/null
 python3 - "$runs" <<'PY'
-import csv, io, json, math, os, sys
+import json, os, sys
+sys.path.insert(0, "scripts")
+from speed_csv import against, planner_steps, write_rows
 runs = sys.argv[1]
-planner = {}
-for r in csv.DictReader(open("results/speed/speed.csv")):
-    if r["method"] == "planner":
-        planner[(r["preset"], r["swimmers"])] = float(r["steps"])
-
-def against(a, ref_dir):
-    """Mean per-episode step difference against the run in ref_dir, and its standard error."""
-    b = json.load(open(os.path.join(ref_dir, "eval.json")))["policy"]["steps"]
-    d = [x - y for x, y in zip(a, b)]
-    m = sum(d) / len(d)
-    sd = math.sqrt(sum((x - m) ** 2 for x in d) / len(d))
-    return f"{m:.1f}", f"{sd / math.sqrt(len(d)):.1f}"
-
+planner = planner_steps()
 rows = []
 for preset in ("env-2", "env-2-omc"):
     for n in ("16", "25"):
@@ -64,13 +54,5 @@ for preset in ("env-2", "env-2-omc"):
                 "vs_sorted": vs_sorted[0], "se_vs_sorted": vs_sorted[1],
                 "vs_straight_in0": vs_si0[0], "se_vs_straight_in0": vs_si0[1],
             })
-buf = io.StringIO()
-w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-w.writeheader()
-w.writerows(rows)
-out = "results/speed/best-seeds.csv"
-with open(out + ".tmp", "w") as f:
-    f.write(buf.getvalue())
-os.replace(out + ".tmp", out)
-print(buf.getvalue(), end="")
+write_rows(rows, "results/speed/best-seeds.csv")
 PY

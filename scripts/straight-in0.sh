@@ -43,12 +43,11 @@ for seed in 1 2 3; do
     done
 done
 python3 - "$runs" <<'PY'
-import csv, io, json, math, os, sys
+import json, os, sys
+sys.path.insert(0, "scripts")
+from speed_csv import against, planner_steps, write_rows
 runs = sys.argv[1]
-planner = {}
-for r in csv.DictReader(open("results/speed/speed.csv")):
-    if r["method"] == "planner":
-        planner[(r["preset"], r["swimmers"])] = float(r["steps"])
+planner = planner_steps()
 rows = []
 for preset in ("env-2", "env-2-omc"):
     for n in ("16", "25"):
@@ -59,28 +58,17 @@ for preset in ("env-2", "env-2-omc"):
             best = f"results/speed/runs/distill-sorted/{preset}-n{n}-{algo}-s{seed}-distilled"
             ev = json.load(open(os.path.join(runs, name, "eval.json")))
             ref = json.load(open(os.path.join(best, "eval.json")))
-            a, b = ev["policy"]["steps"], ref["policy"]["steps"]
-            diff = [x - y for x, y in zip(a, b)]
-            m = sum(diff) / len(diff)
-            sd = math.sqrt(sum((x - m) ** 2 for x in diff) / len(diff))
+            vs, se = against(ev["policy"]["steps"], best)
             base = ev["baseline"]["mean_steps"]
             steps = ev["policy"]["mean_steps"]
             rows.append({
                 "preset": preset, "swimmers": n, "seed": seed,
                 "all_in": f"{ev['policy']['success_rate']:.2f}", "steps": f"{steps:.1f}",
                 "best_steps": f"{ref['policy']['mean_steps']:.1f}",
-                "vs_best": f"{m:.1f}", "se_vs_best": f"{sd / math.sqrt(len(diff)):.1f}",
+                "vs_best": vs, "se_vs_best": se,
                 "baseline_steps": f"{base:.1f}", "planner_steps": f"{planner[(preset, n)]:.1f}",
                 "of_baseline": f"{steps / base:.3f}",
                 "of_planner": f"{steps / planner[(preset, n)]:.3f}",
             })
-buf = io.StringIO()
-w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-w.writeheader()
-w.writerows(rows)
-out = "results/speed/straight-in0.csv"
-with open(out + ".tmp", "w") as f:
-    f.write(buf.getvalue())
-os.replace(out + ".tmp", out)
-print(buf.getvalue(), end="")
+write_rows(rows, "results/speed/straight-in0.csv")
 PY
