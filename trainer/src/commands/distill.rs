@@ -530,6 +530,10 @@ impl LabelRule {
     }
 }
 
+/// `--steer-noise`'s generator for an episode is seeded with its reset seed XOR this
+/// ("noise" in ASCII), apart from every other generator of the episode.
+const NOISE_SEED_XOR: u64 = 0x6e6f_6973_6500_0000;
+
 /// One training episode steered by `policy` (the teacher when `None`), every state
 /// labelled by the teacher.
 fn label_episode(
@@ -560,7 +564,7 @@ fn label_episode(
     let mut planner_seconds = 0.0;
     // The disturbances' own generator, from the episode's seed: the same whatever the
     // threads, and untouched without --steer-noise.
-    let mut noise = Pcg64::seed_from_u64(seed ^ 0x6e6f_6973_6500_0000);
+    let mut noise = Pcg64::seed_from_u64(seed ^ NOISE_SEED_XOR);
     loop {
         e.observe(&mut raw)?;
         let view = e.camera_view();
@@ -1285,7 +1289,7 @@ mod tests {
         let baseline = controller::Baseline::from_params(&env.params);
         let mut e = SwarmEnv::new(env).unwrap();
         e.reset(Some(seed)).unwrap();
-        let mut rng = Pcg64::seed_from_u64(seed ^ 0x6e6f_6973_6500_0000);
+        let mut rng = Pcg64::seed_from_u64(seed ^ NOISE_SEED_XOR);
         let (mut obs, mut actions) = (Vec::new(), Vec::new());
         let mut raw = vec![0.0f32; env.obs_len()];
         loop {
