@@ -9,7 +9,8 @@
 #     maze (results/obstacles/maze-3m/): does more training fix what 1M does not?
 #   - 3M steps on posts (16 and 25, posts-3m/), fork with 25 (fork25-3m/) and bend
 #     with 25 (bend-3m/), and the fork with 25 in the ego-path observation
-#     (fork25-path-3m/, and 10M and 20M steps in fork25-path-10m/ and -20m/);
+#     (fork25-path-3m/, and 10M and 20M steps in fork25-path-10m/ and -20m/); the
+#     bend with 25 for 10M steps (bend25-10m/);
 #   - the maze with the two map curricula, 3M steps (maze-c/, maze-r/).
 # Then results/obstacles/runs.csv (every run, the columns of results/runs.csv plus
 # sweep, the plain rule's figures and the map curriculum), table.md (per cell: policy,
@@ -59,6 +60,8 @@ sweep fork25-path-3m fork "env-2-omc n=25" --seeds 3 --steps 3000000 --encoding 
 # Its training return was still rising at 3M steps: 10M.
 sweep fork25-path-10m fork "env-2-omc n=25" --seeds 3 --steps 10000000 --encoding ego-path
 sweep fork25-path-20m fork "env-2-omc n=25" --seeds 3 --steps 20000000 --encoding ego-path
+# Does longer training make the 25-swimmer bend faster than the planner, as on the fork?
+sweep bend25-10m bend "env-2-omc n=25" --seeds 3 --steps 10000000
 # The maze with a map curriculum (--map-curriculum, README): targets first near the start
 # along the vessel (maze-c), or the swarm first starting near the target region (maze-r);
 # evaluated on the map's own start and targets.
