@@ -273,6 +273,10 @@ pub mod env_2_n16_ppo_ego_sorted_distilled_s1;
 #[rustfmt::skip]
 #[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub mod env_4_maze_n16_rpo_ego_path_distilled_s1;
+/// `rpo` on `env-4-fork`, 25 swimmers, seed 1, 19996672 steps (training return 25.00, eval mean absorbed 25.00 over 100 episodes).
+#[rustfmt::skip]
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+pub mod env_4_fork_n25_rpo_ego_path_s1;
 // END EXPORTED MODULES
 
 /// Every exported policy, in the order they were registered.
@@ -290,6 +294,7 @@ pub static ALL: &[ExportedPolicy] = &[
     exported!(env_4_fork_n16_rpo_ego_rays_s1),
     exported!(env_2_n16_ppo_ego_sorted_distilled_s1),
     exported!(env_4_maze_n16_rpo_ego_path_distilled_s1),
+    exported!(env_4_fork_n25_rpo_ego_path_s1),
     // END EXPORTED ENTRIES
 ];
 
