@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The speed table's `best` family (scripts/speed.sh: the planner without straight-in
+# The speed table's `best` family (scripts/best-family.sh: the planner without straight-in
 # candidates distilled into an `ego-sorted` actor, 10 DAgger rounds, training episodes
 # steered with 0.2 rad of noise) on issue 13's four goal cells, env-2 and env-2-omc with
 # 16 and 25 swimmers, seeds 1-3, each run evaluated on the speed table's episodes
@@ -17,15 +17,16 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 [ "${1:-}" = "--" ] && shift
-runs=results/speed/runs/distill-si0-noise
+. scripts/best-family.sh
+runs=$best_runs
 cells=()
 for seed in 1 2 3; do
     for n in 16 25; do
         cells+=("env-2:$n:$seed" "env-2-omc:$n:$seed")
     done
 done
-ENCODING=ego-sorted TUNE=0 scripts/distill.sh "$runs" "${cells[@]}" -- \
-    --rounds 10 --straight-in 0 --steer-noise 0.2 "$@" >/dev/null
+ENCODING=ego-sorted TUNE=0 scripts/distill.sh "$runs" "${cells[@]}" -- "${best_options[@]}" "$@" \
+    >/dev/null
 python3 - "$runs" <<'PY'
 import json, os, sys
 sys.path.insert(0, "scripts")

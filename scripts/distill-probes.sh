@@ -14,7 +14,8 @@
 # finished run is not made again. The reference runs are
 # results/speed/runs/distill-sorted/env-2-n16-ppo-sSEED-distilled (the `sorted`
 # family, the speed table's `best` when these probes began and called `best` here;
-# scripts/distill.sh makes them, README "Sorted rows"). The CSV has a row for every run found, whatever was selected.
+# scripts/distill.sh makes them, README "Sorted rows"). The CSV has a row for every
+# run found, whatever was selected.
 set -euo pipefail
 cargo build --release -q -p trainer
 trainer=target/release/trainer
