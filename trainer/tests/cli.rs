@@ -584,6 +584,39 @@ fn damaged_or_foreign_checkpoints_are_clear_errors() {
     );
 }
 
+/// `--hidden` trains networks of that width from the start, `config.json` names it (and
+/// reads back as the checkpoint's configuration), a resume keeps it, and the exported
+/// controller has it; a default run's `config.json` does not name a width.
+#[test]
+fn a_wider_run_keeps_its_width_from_start_to_export() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let width = |ck: &Checkpoint| ck.trainer.actor().as_mlp().map(|m| m.hidden());
+    ok(&train_tiny(
+        d,
+        "wide",
+        1536,
+        25,
+        &["--hidden", "32", "--stop-after", "1"],
+    ));
+    let mid = Checkpoint::load(&d.join("wide")).unwrap();
+    assert_eq!((width(&mid), mid.trainer.iteration()), (Some(32), 1));
+    let text = std::fs::read_to_string(d.join("wide/config.json")).unwrap();
+    assert!(text.contains("\"hidden\": 32"), "{text}");
+    let config: trainer::rundir::config::RunConfig = serde_json::from_str(&text).unwrap();
+    assert_eq!(config, mid.config);
+    ok(&trainer(&["train", "--resume", "wide", "--no-progress"], d));
+    let end = Checkpoint::load(&d.join("wide")).unwrap();
+    assert_eq!((width(&end), end.trainer.iteration()), (Some(32), 3));
+    let policy = std::fs::read_to_string(d.join("wide/policy.rs")).unwrap();
+    assert!(policy.contains("controller::Policy<OBS, 32>"), "{policy}");
+    ok(&train_tiny(d, "plain", 512, 25, &[]));
+    let plain = std::fs::read_to_string(d.join("plain/config.json")).unwrap();
+    assert!(!plain.contains("\"hidden\""), "{plain}");
+    let ck = Checkpoint::load(&d.join("plain")).unwrap();
+    assert_eq!(width(&ck), Some(64));
+}
+
 #[test]
 fn bad_training_options_are_rejected_before_anything_is_written() {
     let dir = tempfile::tempdir().unwrap();
@@ -629,6 +662,11 @@ fn bad_training_options_are_rejected_before_anything_is_written() {
     );
     fails_with(&t(&["--rpo-alpha", "0.3"]), "--algo rpo only");
     fails_with(&t(&["--checkpoint-every", "0"]), "at least 1");
+    fails_with(&t(&["--hidden", "100"]), "must be one of [32, 64, 96, 128]");
+    fails_with(
+        &t(&["--preset", "env-2", "--net", "anysize", "--hidden", "96"]),
+        "--hidden applies to the MLP only",
+    );
     assert!(
         !d.join("never").exists(),
         "nothing is written for a bad configuration"

@@ -30,10 +30,10 @@
 //!
 //! # Variants (each off by default)
 //!
-//! - `--hidden H`: the run's actor and critic have `H` units per hidden layer (32, 64,
-//!   96 or 128; [`crate::algo::trainer::Trainer::with_hidden`]). The width lives in
-//!   the networks, so `train --resume` keeps it; `config.json` does not say it,
-//!   `distill.json` does.
+//! - `--hidden H` (a run option, as for `trainer train`): the run's actor and critic
+//!   have `H` units per hidden layer (32, 64, 96 or 128;
+//!   [`crate::algo::trainer::Trainer::with_hidden`]). The width lives in the networks,
+//!   so `train --resume` keeps it; `config.json` and `distill.json` name it.
 //! - `--tie-tolerance STEPS`: a state's label also accepts the planning reference's
 //!   other candidates within `STEPS` of the best cost (the fit's "Tied labels",
 //!   [`crate::algo::distill`]).
@@ -84,13 +84,14 @@ use sim::{EnvConfig, SwarmEnv};
 
 use super::eval::{eval_env, not_a_controller_policy};
 use crate::algo::distill::{dataset_statistics, fit, Dataset, FitConfig, FitStats};
+use crate::algo::nn::{Mlp, HIDDEN};
 use crate::algo::optim::Adam;
 use crate::algo::policy::owned_policy;
 use crate::algo::trainer::Trainer;
 use crate::plan::{Planner, PlannerConfig};
 use crate::rundir::atomic::{remove_stale_temporaries, write_atomic};
 use crate::rundir::checkpoint::Checkpoint;
-use crate::rundir::config::{RunConfig, RunSpec};
+use crate::rundir::config::{config_json, RunConfig, RunSpec};
 use crate::rundir::container;
 use crate::rundir::{holds_run, CONFIG_FILE, EVAL_FILE, POLICY_FILE};
 
@@ -171,12 +172,6 @@ pub struct DistillOptions {
     /// Threads labelling episodes.
     #[arg(long = "distill-jobs", default_value_t = 2)]
     pub jobs: usize,
-    /// Units in each hidden layer of the run's actor and critic: 32, 64 (cleanRL's, the
-    /// default), 96 or 128. The controller runs up to 128; the weights of a 16-swimmer
-    /// `ego-sorted` actor take 30 KiB of flash at 64, 55 KiB at 96 and 90 KiB at 128
-    /// (half with bf16 weight matrices).
-    #[arg(long, default_value_t = crate::algo::nn::HIDDEN, value_parser = parse_width)]
-    pub hidden: usize,
     /// Also accept as a state's label every other candidate of the planning reference
     /// whose cost is within this many steps of the best one (0: exact ties only); the
     /// fit pulls the actor toward the acceptable angle nearest its mean (module docs of
@@ -231,21 +226,11 @@ impl DistillOptions {
             augment: 0,
             labels_from: None,
             jobs: 1,
-            hidden: crate::algo::nn::HIDDEN,
             tie_tolerance: None,
             rollout_base: RolloutBase::Baseline,
             steer_noise: 0.0,
             planner: PlannerConfig::DEFAULT,
         }
-    }
-}
-
-/// `--hidden`: one of [`crate::algo::nn::WIDTHS`].
-fn parse_width(s: &str) -> std::result::Result<usize, String> {
-    let widths = crate::algo::nn::WIDTHS;
-    match s.parse::<usize>() {
-        Ok(h) if widths.contains(&h) => Ok(h),
-        _ => Err(format!("must be one of {widths:?}, got {s:?}")),
     }
 }
 
@@ -674,7 +659,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
             bail!("--rollout-base policy cannot take --labels-from: its labels depend on the policy of each round");
         }
     }
-    let mut trainer = Trainer::with_hidden(config.train.clone(), opts.hidden)
+    let mut trainer = Trainer::with_hidden(config.train.clone(), spec.options.hidden)
         .context("cannot start the trainer")?;
     let Some(actor) = trainer.actor().as_mlp() else {
         bail!("trainer distill fits an MLP actor; --net anysize is not supported");
@@ -818,7 +803,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         teacher: teacher.name().into(),
         planner: matches!(teacher, Teacher::Search(_)).then_some(opts.planner),
         fit: fit_cfg,
-        hidden: opts.hidden,
+        hidden: spec.options.hidden,
         tie_tolerance: opts.tie_tolerance,
         rollout_base: opts.rollout_base,
         steer_noise: opts.steer_noise,
@@ -920,7 +905,8 @@ fn write_run(dir: &Path, ck: &Checkpoint, force: bool) -> Result<()> {
             }
         }
     }
-    let json = serde_json::to_string_pretty(&ck.config).context("cannot encode config.json")?;
+    let hidden = ck.trainer.actor().as_mlp().map_or(HIDDEN, Mlp::hidden);
+    let json = config_json(&ck.config, hidden).context("cannot encode config.json")?;
     write_atomic(&dir.join(CONFIG_FILE), json.as_bytes())?;
     ck.save(dir)?;
     Ok(())
@@ -983,6 +969,7 @@ mod tests {
                 hyper: Default::default(),
                 env: Default::default(),
                 net: Default::default(),
+                hidden: HIDDEN,
                 checkpoint_every: 50,
                 eval_episodes: 5,
             },
@@ -1180,7 +1167,7 @@ mod tests {
 
     /// `--tie-tolerance` and `--rollout-base policy` are refused where they cannot
     /// apply; `--hidden` gives the run's networks that width; `distill.json` records
-    /// all three.
+    /// all three, and `config.json` the width.
     #[test]
     #[cfg_attr(
         debug_assertions,
@@ -1191,8 +1178,8 @@ mod tests {
         let root = std::env::temp_dir().join(format!("distill-wide-{}", std::process::id()));
         let mut spec = test_spec(PresetName::Env0, 4, crate::algo::config::Algo::Ppo);
         spec.options.env.encoding = Some(EncodingName::EgoSorted);
+        spec.options.hidden = 128;
         let opts = DistillOptions {
-            hidden: 128,
             tie_tolerance: Some(0.0),
             rollout_base: RolloutBase::Policy,
             ..DistillOptions::small(root.join("wide"))
@@ -1209,6 +1196,8 @@ mod tests {
             assert!(json.contains(field), "{field} not in {json}");
         }
         assert_eq!(report.hidden, 128);
+        let config = std::fs::read_to_string(dir.join(CONFIG_FILE)).unwrap();
+        assert!(config.contains("\"hidden\": 128"), "{config}");
         let from = DistillOptions {
             labels_from: Some(dir.clone()),
             out: root.join("from"),

@@ -335,6 +335,7 @@ fn spec(cell: &SpeedCell, ego: bool, steps: u64) -> RunSpec {
         hyper: Default::default(),
         env: EnvOptions::default(),
         net: Default::default(),
+        hidden: crate::algo::nn::HIDDEN,
         checkpoint_every: 50,
         eval_episodes: 100,
     };

@@ -17,7 +17,7 @@ use crate::algo::error::TrainError;
 use crate::algo::trainer::Trainer;
 use crate::rundir::atomic::{remove_stale_temporaries, write_atomic};
 use crate::rundir::checkpoint::Checkpoint;
-use crate::rundir::config::{RunConfig, RunSpec};
+use crate::rundir::config::{config_json, RunConfig, RunSpec};
 use crate::rundir::metrics::{iteration_row, write_metrics, EpisodeRow};
 use crate::rundir::{
     holds_run, CHECKPOINT_FILE, CONFIG_FILE, EVAL_FILE, POLICY_FILE, RETURN_WINDOW,
@@ -147,10 +147,11 @@ pub fn train(job: &TrainJob) -> Result<TrainOutcome> {
                     }
                 }
             }
-            let json =
-                serde_json::to_string_pretty(&config).context("cannot encode config.json")?;
+            let hidden = spec.options.hidden;
+            let json = config_json(&config, hidden).context("cannot encode config.json")?;
             write_atomic(&dir.join(CONFIG_FILE), json.as_bytes())?;
-            let trainer = Trainer::new(config.train.clone()).context("cannot start the trainer")?;
+            let trainer = Trainer::with_hidden(config.train.clone(), hidden)
+                .context("cannot start the trainer")?;
             let ck = Checkpoint::fresh(config, trainer);
             ck.save(&dir)?;
             (dir, ck)

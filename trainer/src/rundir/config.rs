@@ -14,6 +14,7 @@ use super::container::FORMAT_VERSION;
 use crate::algo::config::{Algo, AlgoConfig, RpoConfig, TrainConfig};
 use crate::algo::error::TrainError;
 use crate::algo::net::NetKind;
+use crate::algo::nn::{HIDDEN, WIDTHS};
 use crate::algo::trainer::Trainer;
 use crate::env::anysize::AnySizeEnv;
 use crate::env::options::{env_config, EnvOptions, OptionError, PresetName};
@@ -55,6 +56,14 @@ pub struct RunOptions {
     #[arg(long, value_enum, default_value_t, help_heading = "Hyperparameters")]
     #[serde(default)]
     pub net: NetKind,
+    /// Units in each hidden layer of the actor and critic (`--net mlp`): 32, 64
+    /// (cleanRL's, the default), 96 or 128. The controller runs up to 128; a 16-swimmer
+    /// `ego-sorted` actor's weights take 30 KiB of flash at 64, 55 KiB at 96 and 90 KiB
+    /// at 128 (half with bf16 weight matrices). The width lives in the networks, so
+    /// `--resume` keeps it; `config.json` names it when it is not 64.
+    #[arg(long, default_value_t = HIDDEN, value_parser = parse_width, help_heading = "Hyperparameters")]
+    #[serde(default = "cleanrl_width")]
+    pub hidden: usize,
     /// Write a checkpoint (and refresh the metrics files) every this many iterations, and at the end
     /// (one checkpoint of a 1M-step env-0 run costs ~20 ms, mostly fsync and the metrics rewrite;
     /// every 50 iterations keeps that near 1% of the run).
@@ -64,6 +73,37 @@ pub struct RunOptions {
     /// `trainer table`'s evaluation of each run).
     #[arg(long, default_value_t = 100, help_heading = "Run")]
     pub eval_episodes: u32,
+}
+
+/// `--hidden`: one of [`WIDTHS`].
+pub fn parse_width(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(h) if WIDTHS.contains(&h) => Ok(h),
+        _ => Err(format!("must be one of {WIDTHS:?}, got {s:?}")),
+    }
+}
+
+/// The width of options stored before `--hidden` was a run option: cleanRL's 64.
+fn cleanrl_width() -> usize {
+    HIDDEN
+}
+
+/// The text of `config.json`: the run's configuration, and the width of its networks
+/// (`hidden`) when it is not cleanRL's 64, so that a default run's file reads as before.
+/// The width is not a field of [`RunConfig`]: it lives in the networks, and the
+/// checkpoint (which holds a [`RunConfig`]) keeps its layout.
+pub fn config_json(config: &RunConfig, hidden: usize) -> serde_json::Result<String> {
+    #[derive(Serialize)]
+    struct ConfigFile<'a> {
+        #[serde(flatten)]
+        config: &'a RunConfig,
+        #[serde(skip_serializing_if = "is_cleanrl_width")]
+        hidden: usize,
+    }
+    fn is_cleanrl_width(h: &usize) -> bool {
+        *h == HIDDEN
+    }
+    serde_json::to_string_pretty(&ConfigFile { config, hidden })
 }
 
 /// A run to start: its cell and its options.
@@ -188,8 +228,18 @@ impl RunConfig {
             action_range: options.env.action_range,
             anysize,
         };
-        // The trainer's own checks (hyperparameter ranges, a fixed target over a swimmer).
-        Trainer::new(train.clone())?;
+        // The trainer's own checks (hyperparameter ranges, a fixed target over a swimmer,
+        // the width of the networks).
+        Trainer::with_hidden(train.clone(), options.hidden).map_err(|e| match e {
+            TrainError::Config {
+                field: "hidden",
+                why,
+            } => ConfigError::Invalid {
+                option: "--hidden",
+                why,
+            },
+            other => other.into(),
+        })?;
         Ok(RunConfig {
             trainer_version: env!("CARGO_PKG_VERSION").to_string(),
             checkpoint_format: FORMAT_VERSION,
@@ -263,5 +313,28 @@ mod tests {
         let plain = RunConfig::new(&spec(&[]).unwrap()).unwrap();
         assert!(plain.train.anysize.is_none());
         assert_eq!(plain.name, "env-0-n4-ppo-s1");
+    }
+
+    /// `--hidden` is cleanRL's 64 unless given; `config.json` names another width and
+    /// reads back as the configuration, and a default run's file is the configuration's
+    /// own JSON, as before the option.
+    #[test]
+    fn the_width_is_an_option_and_config_json_names_it() {
+        assert_eq!(spec(&[]).unwrap().options.hidden, 64);
+        assert!(spec(&["--hidden", "48"]).is_err());
+        let wide = spec(&["--hidden", "96"]).unwrap();
+        assert_eq!(wide.options.hidden, 96);
+        let config = RunConfig::new(&wide).unwrap();
+        let text = config_json(&config, 96).unwrap();
+        assert!(text.contains("\n  \"hidden\": 96\n}"), "{text}");
+        assert_eq!(serde_json::from_str::<RunConfig>(&text).unwrap(), config);
+        assert_eq!(
+            config_json(&config, 64).unwrap(),
+            serde_json::to_string_pretty(&config).unwrap()
+        );
+        let err = RunConfig::new(&spec(&["--net", "anysize", "--hidden", "32"]).unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("--hidden applies to the MLP only"), "{err}");
     }
 }
