@@ -4,7 +4,8 @@
 # `trainer eval --seed 1`): a wider actor (fitted again to the 64-wide run's labels, or
 # with its own DAgger rounds), tied labels, the planning reference rolled out under
 # the policy being distilled, other searches as the teacher (no straight-in
-# candidates, a shorter hold), and training episodes steered with noise. Writes
+# candidates, a shorter hold), and training episodes steered with noise (0.1, 0.2 and
+# 0.4 rad, without straight-in candidates; 0.2 also with them). Writes
 # results/speed/probes.csv (and prints it).
 #
 #   scripts/distill-probes.sh [NAME...]                 # default: every probe, seed 1
@@ -43,6 +44,8 @@ probes=(
     "hold3|--hold 3"
     "noise0.2|--steer-noise 0.2"
     "si0-noise0.2|--straight-in 0 --steer-noise 0.2"
+    "si0-noise0.1|--straight-in 0 --steer-noise 0.1"
+    "si0-noise0.4|--straight-in 0 --steer-noise 0.4"
 )
 want() {
     [ ${#selected[@]} -eq 0 ] && return 0
