@@ -11,12 +11,17 @@
 #     with 25 (bend-3m/), and the fork with 25 in the ego-path observation
 #     (fork25-path-3m/, and 10M and 20M steps in fork25-path-10m/ and -20m/); the
 #     bend with 25 for 10M steps (bend25-10m/);
+#   - 10M steps in ego-path on posts and bend (16 and 25, 3 seeds) and one seed on
+#     the maze (posts-path-10m/, posts25-path-10m/, bend16-path-10m/,
+#     bend25-path-10m/, maze-path-10m/), and 20M steps on the maze with 3 seeds
+#     (maze-path-20m/);
 #   - the maze with the two map curricula, 3M steps (maze-c/, maze-r/).
 # Then results/obstacles/runs.csv (every run, the columns of results/runs.csv plus
 # sweep, the plain rule's figures and the map curriculum), table.md (per cell: policy,
 # planner and plain rule), and a figure-9 render of seed 1 of each map's 16-swimmer cell
 # (its longest training), of the 25-swimmer bend at 3M steps and of the 25-swimmer fork
-# at 20M steps, with the walls drawn.
+# at 20M steps, of the 16-swimmer bend at 10M steps in ego-path, and an RL maze
+# policy's stall, with the walls drawn.
 #
 #   scripts/reproduce-obstacles.sh [JOBS]
 #
@@ -62,6 +67,14 @@ sweep fork25-path-10m fork "env-2-omc n=25" --seeds 3 --steps 10000000 --encodin
 sweep fork25-path-20m fork "env-2-omc n=25" --seeds 3 --steps 20000000 --encoding ego-path
 # Does longer training make the 25-swimmer bend faster than the planner, as on the fork?
 sweep bend25-10m bend "env-2-omc n=25" --seeds 3 --steps 10000000
+# The path's frame with 10M steps of RL on the maps where the planner is still ahead.
+sweep posts-path-10m posts "env-2-omc n=16" --seeds 3 --steps 10000000 --encoding ego-path
+sweep posts25-path-10m posts "env-2-omc n=25" --seeds 3 --steps 10000000 --encoding ego-path
+sweep bend16-path-10m bend "env-2-omc n=16" --seeds 3 --steps 10000000 --encoding ego-path
+sweep bend25-path-10m bend "env-2-omc n=25" --seeds 3 --steps 10000000 --encoding ego-path
+sweep maze-path-10m maze "env-2-omc n=16" --seeds 1 --steps 10000000 --encoding ego-path
+# RL learns the maze in the path's frame: 20M steps, 3 seeds.
+sweep maze-path-20m maze "env-2-omc n=16" --seeds 3 --steps 20000000 --encoding ego-path
 # The maze with a map curriculum (--map-curriculum, README): targets first near the start
 # along the vessel (maze-c), or the swarm first starting near the target region (maze-r);
 # evaluated on the map's own start and targets.
@@ -78,4 +91,9 @@ done
 "$trainer" render --run "$out/bend-3m/runs/env-4-bend-n25-rpo-s1" --out "$out/fig9_bend_n25.png"
 # And the 25-swimmer fork after 20M steps in the path's frame.
 "$trainer" render --run "$out/fork25-path-20m/runs/env-4-fork-n25-rpo-s1" --out "$out/fig9_fork_n25.png"
+# And the 16-swimmer bend after 10M steps in the path's frame.
+"$trainer" render --run "$out/bend16-path-10m/runs/env-4-bend-n16-rpo-s1" --out "$out/fig9_bend_path.png"
+# And an RL maze policy's stall (seed 2 of the 20M-step ego-path runs, its first
+# evaluation episode: two swimmers left at a wall's end).
+"$trainer" render --run "$out/maze-path-20m/runs/env-4-maze-n16-rpo-s2" --out "$out/fig9_maze_rl_stall.png"
 echo "reproduce-obstacles: done; see $out/"
