@@ -76,7 +76,7 @@ pub struct RunOptions {
 }
 
 /// `--hidden`: one of [`WIDTHS`].
-pub fn parse_width(s: &str) -> Result<usize, String> {
+fn parse_width(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(h) if WIDTHS.contains(&h) => Ok(h),
         _ => Err(format!("must be one of {WIDTHS:?}, got {s:?}")),
