@@ -277,6 +277,10 @@ pub mod env_4_maze_n16_rpo_ego_path_distilled_s1;
 #[rustfmt::skip]
 #[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub mod env_4_fork_n25_rpo_ego_path_s1;
+/// `rpo` on `env-4-bend`, 16 swimmers, seed 2, 9998336 steps (training return 16.00, eval mean absorbed 16.00 over 100 episodes).
+#[rustfmt::skip]
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+pub mod env_4_bend_n16_rpo_ego_path_s2;
 // END EXPORTED MODULES
 
 /// Every exported policy, in the order they were registered.
@@ -295,6 +299,7 @@ pub static ALL: &[ExportedPolicy] = &[
     exported!(env_2_n16_ppo_ego_sorted_distilled_s1),
     exported!(env_4_maze_n16_rpo_ego_path_distilled_s1),
     exported!(env_4_fork_n25_rpo_ego_path_s1),
+    exported!(env_4_bend_n16_rpo_ego_path_s2),
     // END EXPORTED ENTRIES
 ];
 
