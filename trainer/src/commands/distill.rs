@@ -84,7 +84,6 @@ use sim::{EnvConfig, SwarmEnv};
 
 use super::eval::{eval_env, not_a_controller_policy};
 use crate::algo::distill::{dataset_statistics, fit, Dataset, FitConfig, FitStats};
-use crate::algo::nn::{Mlp, HIDDEN};
 use crate::algo::optim::Adam;
 use crate::algo::policy::owned_policy;
 use crate::algo::trainer::Trainer;
@@ -905,8 +904,7 @@ fn write_run(dir: &Path, ck: &Checkpoint, force: bool) -> Result<()> {
             }
         }
     }
-    let hidden = ck.trainer.actor().as_mlp().map_or(HIDDEN, Mlp::hidden);
-    let json = config_json(&ck.config, hidden).context("cannot encode config.json")?;
+    let json = config_json(&ck.config, &ck.trainer).context("cannot encode config.json")?;
     write_atomic(&dir.join(CONFIG_FILE), json.as_bytes())?;
     ck.save(dir)?;
     Ok(())
@@ -969,7 +967,7 @@ mod tests {
                 hyper: Default::default(),
                 env: Default::default(),
                 net: Default::default(),
-                hidden: HIDDEN,
+                hidden: crate::algo::nn::HIDDEN,
                 checkpoint_every: 50,
                 eval_episodes: 5,
             },

@@ -147,11 +147,10 @@ pub fn train(job: &TrainJob) -> Result<TrainOutcome> {
                     }
                 }
             }
-            let hidden = spec.options.hidden;
-            let json = config_json(&config, hidden).context("cannot encode config.json")?;
-            write_atomic(&dir.join(CONFIG_FILE), json.as_bytes())?;
-            let trainer = Trainer::with_hidden(config.train.clone(), hidden)
+            let trainer = Trainer::with_hidden(config.train.clone(), spec.options.hidden)
                 .context("cannot start the trainer")?;
+            let json = config_json(&config, &trainer).context("cannot encode config.json")?;
+            write_atomic(&dir.join(CONFIG_FILE), json.as_bytes())?;
             let ck = Checkpoint::fresh(config, trainer);
             ck.save(&dir)?;
             (dir, ck)

@@ -14,7 +14,7 @@ use super::container::FORMAT_VERSION;
 use crate::algo::config::{Algo, AlgoConfig, RpoConfig, TrainConfig};
 use crate::algo::error::TrainError;
 use crate::algo::net::NetKind;
-use crate::algo::nn::{HIDDEN, WIDTHS};
+use crate::algo::nn::{Mlp, HIDDEN, WIDTHS};
 use crate::algo::trainer::Trainer;
 use crate::env::anysize::AnySizeEnv;
 use crate::env::options::{env_config, EnvOptions, OptionError, PresetName};
@@ -88,11 +88,11 @@ fn cleanrl_width() -> usize {
     HIDDEN
 }
 
-/// The text of `config.json`: the run's configuration, and the width of its networks
-/// (`hidden`) when it is not cleanRL's 64, so that a default run's file reads as before.
-/// The width is not a field of [`RunConfig`]: it lives in the networks, and the
-/// checkpoint (which holds a [`RunConfig`]) keeps its layout.
-pub fn config_json(config: &RunConfig, hidden: usize) -> serde_json::Result<String> {
+/// The text of `config.json`: the run's configuration, and the width of `trainer`'s
+/// networks (`hidden`) when it is not cleanRL's 64, so that a default run's file reads
+/// as before. The width is not a field of [`RunConfig`]: it lives in the networks, and
+/// the checkpoint (which holds a [`RunConfig`]) keeps its layout.
+pub fn config_json(config: &RunConfig, trainer: &Trainer) -> serde_json::Result<String> {
     #[derive(Serialize)]
     struct ConfigFile<'a> {
         #[serde(flatten)]
@@ -103,6 +103,7 @@ pub fn config_json(config: &RunConfig, hidden: usize) -> serde_json::Result<Stri
     fn is_cleanrl_width(h: &usize) -> bool {
         *h == HIDDEN
     }
+    let hidden = trainer.actor().as_mlp().map_or(HIDDEN, Mlp::hidden);
     serde_json::to_string_pretty(&ConfigFile { config, hidden })
 }
 
@@ -325,11 +326,12 @@ mod tests {
         let wide = spec(&["--hidden", "96"]).unwrap();
         assert_eq!(wide.options.hidden, 96);
         let config = RunConfig::new(&wide).unwrap();
-        let text = config_json(&config, 96).unwrap();
+        let trainer = |h| Trainer::with_hidden(config.train.clone(), h).unwrap();
+        let text = config_json(&config, &trainer(96)).unwrap();
         assert!(text.contains("\n  \"hidden\": 96\n}"), "{text}");
         assert_eq!(serde_json::from_str::<RunConfig>(&text).unwrap(), config);
         assert_eq!(
-            config_json(&config, 64).unwrap(),
+            config_json(&config, &trainer(64)).unwrap(),
             serde_json::to_string_pretty(&config).unwrap()
         );
         let err = RunConfig::new(&spec(&["--net", "anysize", "--hidden", "32"]).unwrap())
