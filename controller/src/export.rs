@@ -140,6 +140,7 @@ fn encoding_path(e: sim::obs::Encoding) -> &'static str {
         EgoRays => "EgoRays",
         EgoSorted => "EgoSorted",
         EgoPath => "EgoPath",
+        EgoPathLift => "EgoPathLift",
     }
 }
 

@@ -64,15 +64,24 @@ fn in_the_ego_path_frame_the_planner_turns_by_rho_pi_over_2() {
 
 #[test]
 fn an_ego_path_policy_acts_in_the_path_frame() {
+    acts_in_the_path_frame(Encoding::EgoPath);
+}
+
+#[test]
+fn an_ego_path_lift_policy_acts_in_the_lifted_path_frame() {
+    acts_in_the_path_frame(Encoding::EgoPathLift);
+}
+
+fn acts_in_the_path_frame(encoding: Encoding) {
     // A network of zero weights answers its output bias b3 whatever it sees: the
     // field angle is then b3 turned by the frame's bearing, along the vessel in a
     // map and at the target in open space.
     let n = 9;
     let mut cfg = EnvConfig::preset(Preset::Env4Maze, n);
-    cfg.encoding = Encoding::EgoPath;
+    cfg.encoding = encoding;
     let (obs, hidden) = (cfg.obs_len(), 8);
     let policy = OwnedPolicy {
-        encoding: Encoding::EgoPath,
+        encoding,
         swimmers: n,
         hidden,
         w1: vec![0.0; obs * hidden],
@@ -94,7 +103,7 @@ fn an_ego_path_policy_acts_in_the_path_frame() {
         let a = p.act_view_nav(&view, Some(&map), nav);
         let slow = p.act_view_in(&view, Some(&map));
         assert_eq!(a.theta_m.to_bits(), slow.theta_m.to_bits());
-        let want = field_angle_nav(Encoding::EgoPath, &view, nav, 0.4);
+        let want = field_angle_nav(encoding, &view, nav, 0.4);
         assert!(gap(a.theta_m, want) < 1e-6);
         // Without the map: the ego-rays frame, straight at the target.
         let open = p.act_view(&view);

@@ -20,6 +20,10 @@
 //!    `clearance` to spare from every wall (the first [`MIN_AHEAD`] cells in
 //!    plain sight are always taken).
 //!
+//! [`Navigator::aim_lifted`] draws step 3's sight lines from `k` lifted a little
+//! off the walls it touches ([`LIFT`]); the planner and `ego-path` use
+//! [`Navigator::aim`], where they start at `k` itself.
+//!
 //! # Cost
 //!
 //! [`Navigator::new`] builds the grid once (one distance test per cell and
@@ -31,7 +35,7 @@
 
 use crate::maps::{Grid, Map, CELLS, GRID};
 use crate::obs::SwarmView;
-use crate::obstacles::{Obstacle, Segment};
+use crate::obstacles::{Obstacle, Segment, CONTACT_MARGIN};
 
 /// Path cells always aimed past, if in plain sight, before the clearance rule
 /// applies (about 10 um on the built-in maps).
@@ -44,6 +48,11 @@ pub const CLEARANCE: f32 = 6.0;
 /// The planner's default number of path cells searched for the farthest waypoint
 /// in sight.
 pub const LOOK_AHEAD: usize = 64;
+
+/// How far off the walls (um) [`crate::obs::Encoding::EgoPathLift`] starts its
+/// waypoint's sight lines ([`Navigator::aim_lifted`]): two steps of a swimmer at
+/// the default speed (1 um per step).
+pub const LIFT: f32 = 2.0;
 
 /// A map and its occupancy grid, built once, and perhaps the distances to one
 /// target ([`Navigator::set_target`]).
@@ -132,18 +141,61 @@ impl Navigator {
     /// assert_eq!(aim.swimmer, 0);
     /// assert!(aim.steps_left > 0 && aim.x > -10.0); // on along the channel first
     /// ```
+    #[inline]
+    pub fn aim(&self, view: &SwarmView<'_>, clearance: f32, look_ahead: usize) -> Option<Aim> {
+        self.aim_lifted(view, clearance, look_ahead, 0.0)
+    }
+
+    /// [`Navigator::aim`] with the sight lines of step 3 drawn from the steered
+    /// swimmer lifted `lift` um off the walls it is closer to than that
+    /// ([`lifted`]), not from the swimmer itself; `lift = 0` is
+    /// [`Navigator::aim`], bit for bit. What it changes: a swimmer touching a
+    /// wall near the wall's end sees around the end as it does 1 um away, so
+    /// the waypoint does not jump from one side of the end to the other as the
+    /// swimmer touches the wall and leaves it ([`crate::obs::Encoding::EgoPathLift`]).
+    ///
+    /// ```
+    /// use sim::maps::Map;
+    /// use sim::nav::{Navigator, CLEARANCE, LIFT, LOOK_AHEAD};
+    /// use sim::obs::SwarmView;
+    /// use sim::Target;
+    /// // The maze's middle wall runs from (50, 100) to (200, 100); the route goes
+    /// // left under it, round its end and up. One swimmer touching the wall's
+    /// // underside, one 1 um below it.
+    /// let at = |y: f32| {
+    ///     let view = SwarmView {
+    ///         x: &[50.8], y: &[y], phi: &[0.0], absorbed: &[false],
+    ///         target: Target { x: 25.0, y: 175.0, r: 5.0 },
+    ///     };
+    ///     let nav = Navigator::new(&Map::MAZE);
+    ///     let plain = nav.aim(&view, CLEARANCE, LOOK_AHEAD).unwrap();
+    ///     let lifted = nav.aim_lifted(&view, CLEARANCE, LOOK_AHEAD, LIFT).unwrap();
+    ///     ((plain.x, plain.y), (lifted.x, lifted.y))
+    /// };
+    /// let (touching, touching_lifted) = at(99.999);
+    /// let (below, below_lifted) = at(99.0);
+    /// assert!(touching.1 < 100.0 && below.1 > 100.0); // the plain waypoint jumps
+    /// assert_eq!(touching_lifted, below_lifted); // the lifted one does not
+    /// assert!(below_lifted.1 > 100.0);
+    /// ```
     // Not inlined: its 16 KiB of search buffers stay off the stack of callers
     // that have no map.
     #[inline(never)]
-    pub fn aim(&self, view: &SwarmView<'_>, clearance: f32, look_ahead: usize) -> Option<Aim> {
+    pub fn aim_lifted(
+        &self,
+        view: &SwarmView<'_>,
+        clearance: f32,
+        look_ahead: usize,
+        lift: f32,
+    ) -> Option<Aim> {
         let t = view.target;
         let goal = self.goal(&t)?;
         match &self.field {
-            Some(f) if f.goal == goal => self.aim_with(view, &f.dist, clearance, look_ahead),
+            Some(f) if f.goal == goal => self.aim_with(view, &f.dist, clearance, look_ahead, lift),
             _ => {
                 let mut dist = [u16::MAX; CELLS];
                 self.grid.distances(goal, &mut dist);
-                self.aim_with(view, &dist, clearance, look_ahead)
+                self.aim_with(view, &dist, clearance, look_ahead, lift)
             }
         }
     }
@@ -155,6 +207,7 @@ impl Navigator {
         dist: &[u16; CELLS],
         clearance: f32,
         look_ahead: usize,
+        lift: f32,
     ) -> Option<Aim> {
         let (map, grid) = (&self.map, &self.grid);
         let t = view.target;
@@ -177,6 +230,12 @@ impl Navigator {
         }
         let (_, _, k, mut cell) = best?;
         let (xk, yk) = (*view.x.get(k)?, *view.y.get(k)?);
+        // Where the sight lines start: `k` itself unless lifted off the walls.
+        let (xk, yk) = if lift > 0.0 {
+            lifted(map, xk, yk, lift)
+        } else {
+            (xk, yk)
+        };
         // Step 3: the target itself, or the farthest path cell in sight.
         if map.line_of_sight(xk, yk, t.x, t.y) {
             return Some(Aim {
@@ -253,6 +312,55 @@ fn cell_for(
         }
     }
     best.map(|(_, c)| c)
+}
+
+/// `(x, y)` moved straight away from the nearest wall (an obstacle or a side of
+/// the map's bounds) to `lift` um from it when it is closer, then once more from
+/// the nearest wall of the moved point (a corner has two); `(x, y)` itself when
+/// the moved point is not clear of every wall or not in sight of `(x, y)`: where
+/// [`Navigator::aim_lifted`] starts its sight lines from the steered swimmer.
+pub fn lifted(map: &Map, x: f32, y: f32, lift: f32) -> (f32, f32) {
+    let mut p = (x, y);
+    for _ in 0..2 {
+        let Some((d, (qx, qy))) = nearest_wall(map, p.0, p.1) else {
+            break;
+        };
+        // Also false for NaN: a point on a wall (d = 0) has no way off it.
+        if !(d < lift && d > 0.0) {
+            break;
+        }
+        let k = lift / d;
+        p = (qx + (p.0 - qx) * k, qy + (p.1 - qy) * k);
+    }
+    let free = map.blocked_by(p.0, p.1, CONTACT_MARGIN).is_none();
+    if free && map.line_of_sight(x, y, p.0, p.1) {
+        p
+    } else {
+        (x, y)
+    }
+}
+
+/// The distance from `(x, y)` to the nearest obstacle or side of the map's
+/// bounds, and the point of it nearest to `(x, y)`.
+fn nearest_wall(map: &Map, x: f32, y: f32) -> Option<(f32, (f32, f32))> {
+    let [x0, y0, x1, y1] = map.bounds;
+    let sides = [
+        (x - x0, (x0, y)),
+        (x1 - x, (x1, y)),
+        (y - y0, (x, y0)),
+        (y1 - y, (x, y1)),
+    ];
+    let walls = map
+        .obstacles
+        .as_slice()
+        .iter()
+        .map(|o| (o.distance(x, y), o.closest(x, y)));
+    walls
+        .chain(sides)
+        .fold(None, |best: Option<(f32, (f32, f32))>, w| match best {
+            Some(b) if !(w.0 < b.0) => Some(b),
+            _ => Some(w),
+        })
 }
 
 /// True when the segment `a`-`b` keeps `c` um from every obstacle.

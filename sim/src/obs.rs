@@ -88,6 +88,16 @@ pub enum Encoding {
     /// the target's distances, then the sight-line tests), twice per control
     /// step (the observation and the field angle).
     EgoPath,
+    /// [`Encoding::EgoPath`] with the waypoint of
+    /// [`crate::nav::Navigator::aim_lifted`]: its sight lines start from `k`
+    /// lifted [`crate::nav::LIFT`] um off the walls it is closer to than that,
+    /// so that a swimmer touching a wall near the wall's end gets the waypoint it
+    /// gets 1 um away (with `ego-path` the waypoint, and so the frame, flips from
+    /// one side of the end to the other as the swimmer touches the wall and
+    /// leaves it). The origin, the rays and the values are `ego-path`'s. Not in
+    /// the paper (issue 12). Cost over `ego-path`: a distance to every obstacle,
+    /// twice, per lifted aim.
+    EgoPathLift,
 }
 
 /// Number of wall rays of [`Encoding::EgoRays`].
@@ -98,7 +108,7 @@ pub const RAY_RANGE: f32 = 50.0;
 
 impl Encoding {
     /// Every encoding, in the order of SPEC section 2.
-    pub const ALL: [Encoding; 10] = [
+    pub const ALL: [Encoding; 11] = [
         Encoding::Full,
         Encoding::Positions,
         Encoding::Mean,
@@ -109,6 +119,7 @@ impl Encoding {
         Encoding::EgoRays,
         Encoding::EgoSorted,
         Encoding::EgoPath,
+        Encoding::EgoPathLift,
     ];
 
     /// Length of the observation vector for `n` swimmers.
@@ -125,7 +136,7 @@ impl Encoding {
             Encoding::Mean | Encoding::MeanFree => 6,
             Encoding::FullBearing => 3 * n + 4,
             Encoding::Relative | Encoding::Ego | Encoding::EgoSorted => 3 * n + 1,
-            Encoding::EgoRays | Encoding::EgoPath => 3 * n + 1 + RAYS,
+            Encoding::EgoRays | Encoding::EgoPath | Encoding::EgoPathLift => 3 * n + 1 + RAYS,
         }
     }
 
@@ -160,6 +171,7 @@ impl Encoding {
             Encoding::EgoRays => "ego-rays",
             Encoding::EgoSorted => "ego-sorted",
             Encoding::EgoPath => "ego-path",
+            Encoding::EgoPathLift => "ego-path-lift",
         }
     }
 
@@ -484,7 +496,9 @@ pub fn field_angle_in(
     a: f32,
 ) -> f32 {
     match (encoding, map) {
-        (Encoding::EgoPath, Some(map)) => field_angle_built(encoding, view, map, a),
+        (Encoding::EgoPath | Encoding::EgoPathLift, Some(map)) => {
+            field_angle_built(encoding, view, map, a)
+        }
         _ => field_angle_nav(encoding, view, None, a),
     }
 }
@@ -508,7 +522,9 @@ pub fn field_angle_nav(
         Encoding::Ego | Encoding::EgoRays | Encoding::EgoSorted => {
             crate::angle::wrap(a + frame_bearing(view))
         }
-        Encoding::EgoPath => crate::angle::wrap(a + path_frame(view, nav).bearing),
+        Encoding::EgoPath | Encoding::EgoPathLift => {
+            crate::angle::wrap(a + encoding_path_frame(encoding, view, nav).bearing)
+        }
         Encoding::Full
         | Encoding::Positions
         | Encoding::Mean
@@ -576,9 +592,30 @@ pub struct PathFrame {
 /// assert!(bend.edge > 100.0);
 /// ```
 pub fn path_frame(view: &SwarmView<'_>, nav: Option<&Navigator>) -> PathFrame {
+    path_frame_lifted(view, nav, 0.0)
+}
+
+/// The frame of `encoding`, [`Encoding::EgoPath`] or [`Encoding::EgoPathLift`]
+/// (any other: `ego-path`'s).
+fn encoding_path_frame(
+    encoding: Encoding,
+    view: &SwarmView<'_>,
+    nav: Option<&Navigator>,
+) -> PathFrame {
+    let lift = match encoding {
+        Encoding::EgoPathLift => crate::nav::LIFT,
+        _ => 0.0,
+    };
+    path_frame_lifted(view, nav, lift)
+}
+
+/// [`path_frame`] with the waypoint of [`Navigator::aim_lifted`] (`lift` um;
+/// 0: [`path_frame`], bit for bit): the [`Encoding::EgoPathLift`] frame when
+/// `lift` is [`crate::nav::LIFT`].
+pub fn path_frame_lifted(view: &SwarmView<'_>, nav: Option<&Navigator>, lift: f32) -> PathFrame {
     let t = view.target;
     if let Some(nav) = nav {
-        let aim = nav.aim(view, crate::nav::CLEARANCE, crate::nav::LOOK_AHEAD);
+        let aim = nav.aim_lifted(view, crate::nav::CLEARANCE, crate::nav::LOOK_AHEAD, lift);
         let at = aim.and_then(|a| Some((a, *view.x.get(a.swimmer)?, *view.y.get(a.swimmer)?)));
         if let Some((aim, x, y)) = at {
             let (w, h) = nav.grid().cell_size();
@@ -668,7 +705,9 @@ pub fn encode_in(
     out: &mut [f32],
 ) -> Result<usize, ObsError> {
     match (encoding, map) {
-        (Encoding::EgoPath, Some(m)) => encode_built(encoding, view, m, out),
+        (Encoding::EgoPath | Encoding::EgoPathLift, Some(m)) => {
+            encode_built(encoding, view, m, out)
+        }
         _ => encode_with(encoding, view, map, None, out),
     }
 }
@@ -701,13 +740,7 @@ pub fn encode_nav(
 /// its own frame: the path search's buffers are not on the stack of the other
 /// encodings.
 #[inline(never)]
-fn encode_path(
-    view: &SwarmView<'_>,
-    map: Option<&crate::Map>,
-    nav: Option<&Navigator>,
-    out: &mut [f32],
-) {
-    let f = path_frame(view, nav);
+fn encode_path(f: PathFrame, map: Option<&crate::Map>, view: &SwarmView<'_>, out: &mut [f32]) {
     let (wx, wy) = f.waypoint;
     let (s, c) = libm::sincosf(f.bearing);
     let rows = view.x.iter().zip(view.y).zip(view.absorbed);
@@ -780,7 +813,9 @@ fn encode_with(
             };
             put(&mut ego.chain([view.target.r]).chain(rays))
         }
-        Encoding::EgoPath => encode_path(view, map, nav, out),
+        Encoding::EgoPath | Encoding::EgoPathLift => {
+            encode_path(encoding_path_frame(encoding, view, nav), map, view, out)
+        }
         Encoding::EgoSorted => {
             let (tx, ty) = (view.target.x, view.target.y);
             let (s, c) = libm::sincosf(frame_bearing(view));
@@ -863,6 +898,7 @@ mod tests {
             Encoding::EgoRays,
             Encoding::EgoSorted,
             Encoding::EgoPath,
+            Encoding::EgoPathLift,
         ];
         for e in Encoding::ALL.into_iter().filter(|e| !ego_frame.contains(e)) {
             assert_eq!(field_angle(e, &v, -PI).to_bits(), (-PI).to_bits());

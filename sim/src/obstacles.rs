@@ -155,6 +155,22 @@ impl Obstacle {
         }
     }
 
+    /// The point of the obstacle's boundary nearest to `(px, py)` (for a disc's
+    /// centre, the point of its edge on the +x side).
+    pub fn closest(&self, px: f32, py: f32) -> (f32, f32) {
+        match *self {
+            Obstacle::Circle(c) => {
+                let d = libm::hypotf(px - c.x, py - c.y);
+                if d > 0.0 {
+                    (c.x + (px - c.x) * (c.r / d), c.y + (py - c.y) * (c.r / d))
+                } else {
+                    (c.x + c.r, c.y)
+                }
+            }
+            Obstacle::Segment(s) => closest_on_segment(&s, px, py),
+        }
+    }
+
     /// Every number of the obstacle, for validation.
     pub(crate) fn values(&self) -> [f32; 4] {
         match *self {

@@ -723,10 +723,19 @@ fn ego_path_is_ego_rays_when_the_target_is_in_sight_or_there_is_no_map() {
 
 #[test]
 fn an_ego_path_env_observes_and_turns_as_the_slow_path() {
+    an_env_observes_and_turns_as_the_slow_path(Encoding::EgoPath);
+}
+
+#[test]
+fn an_ego_path_lift_env_observes_and_turns_as_the_slow_path() {
+    an_env_observes_and_turns_as_the_slow_path(Encoding::EgoPathLift);
+}
+
+fn an_env_observes_and_turns_as_the_slow_path(encoding: Encoding) {
     // The environment keeps the map's grid; encode_in and field_angle_in build
     // one per call. Same bits along a maze episode.
     let mut cfg = EnvConfig::preset(Preset::Env4Maze, 9);
-    cfg.encoding = Encoding::EgoPath;
+    cfg.encoding = encoding;
     let map = cfg.map.unwrap();
     let mut env = SwarmEnv::new(cfg).unwrap();
     assert!(env.navigator().is_some_and(|n| *n.map() == map));
@@ -737,12 +746,12 @@ fn an_ego_path_env_observes_and_turns_as_the_slow_path() {
     for k in 0..300 {
         env.observe(&mut fast).unwrap();
         let view = env.camera_view();
-        encode_in(Encoding::EgoPath, &view, Some(&map), &mut slow).unwrap();
+        encode_in(encoding, &view, Some(&map), &mut slow).unwrap();
         assert_eq!(fast, slow, "step {k}");
         out_of_sight += usize::from(fast[3 * 9] > 0.0);
         let a = 0.3 * libm::sinf(k as f32 * 0.1);
         let theta = env.field_angle(&view, a);
-        let want = sim::obs::field_angle_in(Encoding::EgoPath, &view, Some(&map), a);
+        let want = sim::obs::field_angle_in(encoding, &view, Some(&map), a);
         assert_eq!(theta.to_bits(), want.to_bits());
         if env.step_state(theta).unwrap().truncated {
             break;
@@ -750,4 +759,112 @@ fn an_ego_path_env_observes_and_turns_as_the_slow_path() {
     }
     // The maze hides the target behind its baffles: the frame did follow a path.
     assert!(out_of_sight > 100, "{out_of_sight}");
+}
+
+#[test]
+fn the_lifted_waypoint_stays_put_as_a_swimmer_touches_a_wall_near_its_end() {
+    use sim::nav::{Navigator, CLEARANCE, LIFT, LOOK_AHEAD};
+    use sim::obs::{path_frame, path_frame_lifted};
+    // The maze's middle wall, (50, 100) to (200, 100): the route runs left under
+    // it, round its left end and up. A swimmer just right of the end, touching
+    // the wall (1e-3 um under it, where the contact rule leaves it) and 0.5, 1
+    // and 1.5 um below it. Plain sight lines from the touching swimmer cross the
+    // wall; from the others they pass the end. Lifted 2 um off the wall, every
+    // one of them starts its sight lines at y = 98 and sees the same waypoint.
+    let t = Target {
+        x: 25.0,
+        y: 175.0,
+        r: 5.0,
+    };
+    let nav = Navigator::new(&Map::MAZE);
+    let aims = [99.999f32, 99.5, 99.0, 98.5].map(|y| {
+        let s = State::new(&[50.8], &[y], &[0.0], t).unwrap();
+        let plain = nav.aim(&s.view(), CLEARANCE, LOOK_AHEAD).unwrap();
+        let lifted = nav
+            .aim_lifted(&s.view(), CLEARANCE, LOOK_AHEAD, LIFT)
+            .unwrap();
+        // The frame reads the lifted aim's waypoint; its origin is the swimmer.
+        let f = path_frame_lifted(&s.view(), Some(&nav), LIFT);
+        assert_eq!((f.waypoint, f.origin), ((lifted.x, lifted.y), (50.8, y)));
+        assert_eq!(
+            path_frame(&s.view(), Some(&nav)).waypoint,
+            (plain.x, plain.y)
+        );
+        ((plain.x, plain.y), (lifted.x, lifted.y))
+    });
+    let (touching, _) = aims[0];
+    assert!(
+        touching.1 < 100.0,
+        "plain, touching: under the wall {touching:?}"
+    );
+    for (plain, _) in &aims[1..] {
+        assert!(
+            plain.1 > 100.0,
+            "plain, clear of the wall: round its end {plain:?}"
+        );
+    }
+    for (_, lifted) in &aims {
+        assert_eq!(*lifted, aims[0].1);
+    }
+    assert!(aims[0].1 .1 > 100.0);
+    // Far from every wall the lift changes nothing, bit for bit.
+    let s = State::new(&[100.0], &[75.0], &[0.0], t).unwrap();
+    assert_eq!(
+        nav.aim(&s.view(), CLEARANCE, LOOK_AHEAD),
+        nav.aim_lifted(&s.view(), CLEARANCE, LOOK_AHEAD, LIFT)
+    );
+    // Lift 0 is the plain aim, bit for bit, touching a wall too.
+    let s = State::new(&[50.8], &[99.999], &[0.0], t).unwrap();
+    assert_eq!(
+        nav.aim(&s.view(), CLEARANCE, LOOK_AHEAD),
+        nav.aim_lifted(&s.view(), CLEARANCE, LOOK_AHEAD, 0.0)
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// Along random episodes on every built-in map: the lifted aim steers the
+    /// same swimmer as the plain one; its sight lines start at a point in sight
+    /// of that swimmer, clear of every wall, at most 2 LIFT away (the swimmer
+    /// itself when no wall is within LIFT), and that point sees the waypoint
+    /// (or the swimmer does: the cell it plans from).
+    #[test]
+    fn the_lifted_aim_steers_the_same_swimmer_from_a_point_it_sees(
+        map in 0usize..4,
+        seed in 0u64..1000,
+        actions in proptest::collection::vec(-3.2f32..3.2, 1..120),
+    ) {
+        use sim::nav::{lifted, Navigator, CLEARANCE, LIFT, LOOK_AHEAD};
+        let preset = [Preset::Env4Bend, Preset::Env4Fork, Preset::Env4Posts, Preset::Env4Maze][map];
+        let cfg = EnvConfig::preset(preset, 9);
+        let m = cfg.map.unwrap();
+        let nav = Navigator::new(&m);
+        let mut env = SwarmEnv::new(cfg).unwrap();
+        env.reset(Some(seed)).unwrap();
+        for a in actions {
+            let view = env.camera_view();
+            let plain = nav.aim(&view, CLEARANCE, LOOK_AHEAD);
+            let lift = nav.aim_lifted(&view, CLEARANCE, LOOK_AHEAD, LIFT);
+            prop_assert_eq!(plain.map(|p| p.swimmer), lift.map(|l| l.swimmer));
+            if let Some(l) = lift {
+                let (x, y) = (view.x[l.swimmer], view.y[l.swimmer]);
+                let (px, py) = lifted(&m, x, y, LIFT);
+                prop_assert!(m.blocked_by(px, py, 0.0).is_none(), "({px}, {py}) in a wall");
+                prop_assert!(m.line_of_sight(x, y, px, py));
+                prop_assert!(libm::hypotf(px - x, py - y) <= 2.0 * LIFT + 1e-4);
+                if m.blocked_by(x, y, LIFT).is_none() {
+                    prop_assert_eq!((px.to_bits(), py.to_bits()), (x.to_bits(), y.to_bits()));
+                }
+                // The waypoint is seen from the lifted point, or it is the cell
+                // the swimmer plans from (the walk stopped at once), which the
+                // swimmer sees.
+                let seen = m.line_of_sight(px, py, l.x, l.y) || m.line_of_sight(x, y, l.x, l.y);
+                prop_assert!(seen, "waypoint ({}, {}) from ({px}, {py})", l.x, l.y);
+            }
+            if env.step_state(a).unwrap().terminated {
+                break;
+            }
+        }
+    }
 }

@@ -218,6 +218,7 @@ pub fn parse_exported(src: &str) -> Result<ParsedPolicy, String> {
         "EgoRays" => Encoding::EgoRays,
         "EgoSorted" => Encoding::EgoSorted,
         "EgoPath" => Encoding::EgoPath,
+        "EgoPathLift" => Encoding::EgoPathLift,
         other => return Err(format!("unknown encoding `{other}`")),
     };
     let unquote = |s: &str| s.trim().trim_matches('"').to_string();

@@ -131,12 +131,13 @@ pub fn encode(encoding: Encoding, view: &FixedView<'_>, out: &mut [i32]) -> Opti
             put(&mut ego.chain([t.r]));
         }
         // No integer ray caster, sort or path search (yet): `ego-rays`,
-        // `ego-sorted` and `ego-path` run on the float controller.
+        // `ego-sorted` and the `ego-path` frames run on the float controller.
         Encoding::Mean
         | Encoding::MeanFree
         | Encoding::EgoRays
         | Encoding::EgoSorted
-        | Encoding::EgoPath => return None,
+        | Encoding::EgoPath
+        | Encoding::EgoPathLift => return None,
     }
     Some((needed, turn))
 }

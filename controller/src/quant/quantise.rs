@@ -83,7 +83,8 @@ impl Quantum {
             | Encoding::MeanFree
             | Encoding::EgoRays
             | Encoding::EgoSorted
-            | Encoding::EgoPath => return None,
+            | Encoding::EgoPath
+            | Encoding::EgoPathLift => return None,
         })
     }
 }
@@ -573,6 +574,7 @@ fn encoding_path(e: Encoding) -> &'static str {
         Encoding::EgoRays => "EgoRays",
         Encoding::EgoSorted => "EgoSorted",
         Encoding::EgoPath => "EgoPath",
+        Encoding::EgoPathLift => "EgoPathLift",
     }
 }
 

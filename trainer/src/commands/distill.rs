@@ -431,6 +431,10 @@ pub fn policy_frame_action(
             sim::angle::wrap(theta_m - sim::obs::frame_bearing(view))
         }
         Encoding::EgoPath => sim::angle::wrap(theta_m - sim::obs::path_frame(view, nav).bearing),
+        Encoding::EgoPathLift => {
+            let frame = sim::obs::path_frame_lifted(view, nav, sim::nav::LIFT);
+            sim::angle::wrap(theta_m - frame.bearing)
+        }
         Encoding::Full
         | Encoding::Positions
         | Encoding::Mean

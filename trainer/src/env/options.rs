@@ -190,6 +190,10 @@ pub enum EncodingName {
     /// nearest to the target along the vessel, the frame points at its next waypoint
     /// (obstacle maps; ours).
     EgoPath,
+    /// ego-path with the waypoint's sight lines drawn from the origin swimmer lifted
+    /// 2 um off the walls it touches, so that the frame does not flip at a wall's end
+    /// as the swimmer touches the wall and leaves it (obstacle maps; ours).
+    EgoPathLift,
 }
 
 impl From<EncodingName> for Encoding {
@@ -205,6 +209,7 @@ impl From<EncodingName> for Encoding {
             EncodingName::EgoRays => Encoding::EgoRays,
             EncodingName::EgoSorted => Encoding::EgoSorted,
             EncodingName::EgoPath => Encoding::EgoPath,
+            EncodingName::EgoPathLift => Encoding::EgoPathLift,
         }
     }
 }
