@@ -106,6 +106,38 @@ impl Navigator {
         });
     }
 
+    /// The path length (um) from `(x, y)` to `target`'s cell along the grid: the
+    /// grid steps `D` of the cell a swimmer at `(x, y)` plans from (module docs,
+    /// step 2) times the mean cell side. `None` when the distances kept by
+    /// [`Navigator::set_target`] are not `target`'s (no search is run here), or
+    /// no free cell near `(x, y)` has a path.
+    ///
+    /// ```
+    /// use sim::maps::Map;
+    /// use sim::nav::Navigator;
+    /// use sim::Target;
+    /// let t = Target { x: 25.0, y: 175.0, r: 5.0 };
+    /// let mut nav = Navigator::new(&Map::MAZE);
+    /// assert_eq!(nav.path_length(25.0, 25.0, &t), None); // no distances kept yet
+    /// nav.set_target(&t);
+    /// // From the maze's start: four lanes, far longer than the straight 150 um.
+    /// let start = nav.path_length(25.0, 25.0, &t).unwrap();
+    /// assert!(start > 600.0 && start < 900.0);
+    /// // Half-way along the first lane is nearer along the vessel.
+    /// assert!(nav.path_length(100.0, 25.0, &t).unwrap() < start);
+    /// assert!(nav.path_length(25.0, 175.0, &t).unwrap() < 5.0);
+    /// ```
+    pub fn path_length(&self, x: f32, y: f32, target: &crate::Target) -> Option<f32> {
+        let f = self.field.as_ref()?;
+        if self.goal(target)? != f.goal {
+            return None;
+        }
+        let at = |c: (usize, usize)| f.dist.get(c.1 * GRID + c.0).copied().unwrap_or(u16::MAX);
+        let d = at(cell_for(&self.grid, &self.map, x, y, &at)?);
+        let (w, h) = self.grid.cell_size();
+        (d != u16::MAX).then(|| f32::from(d) * (0.5 * (w + h)))
+    }
+
     /// The free cell the search starts from for `target`.
     fn goal(&self, t: &crate::Target) -> Option<(usize, usize)> {
         let grid = &self.grid;

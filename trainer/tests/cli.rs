@@ -667,6 +667,25 @@ fn bad_training_options_are_rejected_before_anything_is_written() {
         &t(&["--preset", "env-2", "--net", "anysize", "--hidden", "96"]),
         "--hidden applies to the MLP only",
     );
+    fails_with(
+        &t(&["--preset", "env-4-maze", "--shaping-metric", "path"]),
+        "give --shaping a coefficient above 0",
+    );
+    fails_with(
+        &t(&[
+            "--preset",
+            "env-2",
+            "--shaping",
+            "0.1",
+            "--shaping-metric",
+            "path",
+        ]),
+        "env-2 is open space",
+    );
+    fails_with(
+        &t(&["--shaping-metric", "crow"]),
+        "invalid value 'crow' for '--shaping-metric",
+    );
     assert!(
         !d.join("never").exists(),
         "nothing is written for a bad configuration"

@@ -326,6 +326,19 @@ pub enum ActionRange {
     Wrap,
 }
 
+/// What the distance of the reward shaping ([`TrainConfig::shaping`]) measures.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ShapingMetric {
+    /// The straight line from each swimmer to the target disc.
+    #[default]
+    Straight,
+    /// The path along the map's vessel (`sim::nav::Navigator::path_length`: grid steps to
+    /// the target's cell) minus the target's radius; the straight line where a swimmer has
+    /// no path. Needs a map (ours, issue 12).
+    Path,
+}
+
 /// Everything that defines a training run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -338,6 +351,9 @@ pub struct TrainConfig {
     /// Coefficient of the distance-based reward shaping (0 = the paper's reward only);
     /// see [`crate::env::vecenv::VecEnv::with_shaping`].
     pub shaping: f32,
+    /// What the shaping's distance measures.
+    #[serde(default)]
+    pub shaping_metric: ShapingMetric,
     /// Cost subtracted from the learner's reward every step (0 = the paper's reward);
     /// see [`crate::env::vecenv::VecEnv::with_step_cost`].
     pub step_cost: f32,
@@ -371,6 +387,7 @@ impl TrainConfig {
             env: EnvConfig::preset(preset, swimmers),
             curriculum: preset.curriculum_for(swimmers),
             shaping: 0.0,
+            shaping_metric: ShapingMetric::Straight,
             step_cost: 0.0,
             action_range: ActionRange::Clip,
             anysize: None,

@@ -115,6 +115,7 @@ impl Trainer {
         }
         let mut envs = VecEnv::new(config.env, ppo.num_envs(), ppo.gamma, config.curriculum)?
             .with_shaping(config.shaping)?
+            .with_shaping_metric(config.shaping_metric)?
             .with_step_cost(config.step_cost)?
             .with_action_range(config.action_range);
         if let Some(spec) = config.anysize {
@@ -670,8 +671,12 @@ pub(super) mod tests {
     /// again when the state gained the network's kind (`Net`, one byte each for actor and
     /// critic) and the any-size option of the environments (one byte): 3 bytes longer,
     /// the same training (a 2-environment env-2-omc RPO run writes byte-identical
-    /// policy.rs and episodes.csv with the binary of 1dd88d4, before the merges).
-    const GOLDEN_DIGESTS: [(u32, usize); 2] = [(3_305_005_331, 182_957), (813_231_138, 153_849)];
+    /// policy.rs and episodes.csv with the binary of 1dd88d4, before the merges). And
+    /// when the configuration gained the shaping's metric (`--shaping-metric`, one byte):
+    /// the binary of f438c91 and this one write byte-identical policy.rs, episodes.csv and
+    /// metrics.csv (but its speed column) for a 2-environment env-2-omc RPO run and an
+    /// ego-path env-4-fork one.
+    const GOLDEN_DIGESTS: [(u32, usize); 2] = [(3_157_090_283, 182_958), (2_311_452_835, 153_850)];
 
     #[test]
     fn runs_keep_their_bits_on_any_number_of_threads() {

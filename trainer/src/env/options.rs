@@ -8,7 +8,7 @@
 //! world ([`sim::World`]) on any preset, fixed or drawn per episode. The same values
 //! configure `trainer train` and every run of `trainer table`.
 
-use crate::algo::config::ActionRange;
+use crate::algo::config::{ActionRange, ShapingMetric};
 use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 use sim::obs::Encoding;
@@ -539,6 +539,12 @@ pub struct EnvOptions {
     /// swimmers to the target disc. Episodic returns stay swimmers absorbed.
     #[arg(long, value_parser = finite_f32, default_value_t = 0.0, help_heading = "Environment")]
     pub shaping: f32,
+    /// What the shaping's distance measures: straight (to the target disc) or path (along
+    /// the map's vessel, grid steps to the target's cell; needs a map: the env-4-* presets
+    /// or --map). Only with --shaping above 0.
+    #[arg(long, value_enum, default_value_t, help_heading = "Environment")]
+    #[serde(default)]
+    pub shaping_metric: ShapingMetric,
     /// Per-step cost c (0 = the paper's reward): the learner's reward is reduced by c every
     /// step until the episode ends, so a faster delivery earns more (ours, issue 13).
     /// Episodic returns stay swimmers absorbed.
@@ -641,6 +647,12 @@ pub fn env_config(
             format!("must be non-negative, got {}", options.shaping),
         ));
     }
+    if options.shaping_metric != ShapingMetric::Straight && options.shaping == 0.0 {
+        return Err(invalid(
+            "--shaping-metric",
+            "applies to the reward shaping: give --shaping a coefficient above 0".to_string(),
+        ));
+    }
     if options.step_cost.is_nan() || options.step_cost < 0.0 {
         return Err(invalid(
             "--step-cost",
@@ -661,6 +673,15 @@ pub fn env_config(
             ));
         }
         env.set_map(map);
+    }
+    if options.shaping_metric == ShapingMetric::Path && env.map.is_none() {
+        return Err(invalid(
+            "--shaping-metric",
+            format!(
+                "path measures along a map's vessel; {} is open space (use an env-4-* preset)",
+                preset.name()
+            ),
+        ));
     }
     env.params = options.physics.apply(env.params);
     let t = &options.target;

@@ -23,7 +23,7 @@ use core::f32::consts::PI;
 use serde::{Deserialize, Serialize};
 use sim::{Curriculum, EnvConfig, SimError, SwarmEnv, TargetRule};
 
-use crate::algo::config::ActionRange;
+use crate::algo::config::{ActionRange, ShapingMetric};
 use crate::algo::pool::{part, Pool, SharedSlice};
 use crate::env::anysize::{write_padded, AnySizeEnv, Tracking, ViewBuf};
 use crate::env::normalize::{RewardScaler, RunningMeanStd};
@@ -63,6 +63,8 @@ pub struct VecEnv {
     obs_len: usize,
     /// Coefficient of the distance-based shaping term (0: none).
     shaping: f32,
+    /// What the shaping's distance measures.
+    shaping_metric: ShapingMetric,
     /// Cost subtracted from the learner's reward every step (0: none).
     step_cost: f32,
     /// What of each action reaches the swarm.
@@ -88,11 +90,22 @@ pub struct VecEnv {
 /// to the target disc, absorbed swimmers counting 0. It rises as the swarm closes
 /// in and is continuous when a swimmer is absorbed.
 pub fn potential(state: &sim::State) -> f32 {
+    potential_along(state, None)
+}
+
+/// [`potential`] with each free swimmer's distance measured along the vessel of
+/// `nav`'s map ([`sim::nav::Navigator::path_length`], minus the target's radius)
+/// where the swimmer has a path, else straight; `None`: [`potential`], bit for bit.
+/// The path is grid steps, so it changes a cell side (about 3 um on the built-in
+/// maps) at a time.
+pub fn potential_along(state: &sim::State, nav: Option<&sim::nav::Navigator>) -> f32 {
     let t = state.target;
     let mut sum = 0.0f32;
     for ((&x, &y), &absorbed) in state.x().iter().zip(state.y()).zip(state.absorbed()) {
         if !absorbed {
-            let d = libm::hypotf(x - t.x, y - t.y) - t.r;
+            let straight = || libm::hypotf(x - t.x, y - t.y);
+            let along = nav.and_then(|n| n.path_length(x, y, &t));
+            let d = along.unwrap_or_else(straight) - t.r;
             sum += if d > 0.0 { d } else { 0.0 };
         }
     }
@@ -130,6 +143,7 @@ impl VecEnv {
             episodes_finished: 0,
             obs_len,
             shaping: 0.0,
+            shaping_metric: ShapingMetric::Straight,
             step_cost: 0.0,
             action_range: ActionRange::Clip,
             potential: vec![0.0; num_envs],
@@ -182,6 +196,30 @@ impl VecEnv {
         }
         self.shaping = c;
         Ok(self)
+    }
+
+    /// Measures the shaping's distance by `metric`: [`ShapingMetric::Path`] along the
+    /// map's vessel ([`potential_along`]), which needs a map.
+    pub fn with_shaping_metric(mut self, metric: ShapingMetric) -> Result<Self, SimError> {
+        if metric == ShapingMetric::Path
+            && self.envs.first().is_some_and(|e| e.navigator().is_none())
+        {
+            return Err(SimError::BadParameter {
+                name: "shaping_metric",
+                value: 0.0,
+                why: "path needs a map (an env-4-* preset)",
+            });
+        }
+        self.shaping_metric = metric;
+        Ok(self)
+    }
+
+    /// The navigator environment `i`'s shaping measures along, if any.
+    fn along(&self, i: usize) -> Option<&sim::nav::Navigator> {
+        match self.shaping_metric {
+            ShapingMetric::Path => self.envs.get(i).and_then(SwarmEnv::navigator),
+            ShapingMetric::Straight => None,
+        }
     }
 
     /// Subtracts `c` from the reward the learner sees at every step (not from the
@@ -297,7 +335,8 @@ impl VecEnv {
         }
         self.envs[i].reset(seed)?;
         if self.shaping > 0.0 {
-            self.potential[i] = potential(self.envs[i].state());
+            let nav = self.along(i);
+            self.potential[i] = potential_along(self.envs[i].state(), nav);
         }
         self.episode_return[i] = 0.0;
         self.episode_length[i] = 0;
@@ -358,7 +397,12 @@ impl VecEnv {
         if self.anysize.is_some() {
             self.view_bufs.resize_with(ne, ViewBuf::default);
         }
-        let settings = (self.action_range, self.shaping, self.step_cost);
+        let settings = (
+            self.action_range,
+            self.shaping,
+            self.shaping_metric,
+            self.step_cost,
+        );
         {
             let (spec, tracking) = match &mut self.anysize {
                 Some((spec, tracking)) => (Some(&*spec), Some(SharedSlice::new(tracking))),
@@ -446,12 +490,12 @@ struct EnvMut<'a> {
 }
 
 impl EnvMut<'_> {
-    /// One step of this environment with `action` under `(action range, shaping, step
-    /// cost)`: its normalised observation into `obs`, its outcome, and whether the
-    /// episode terminated (rather than being truncated).
+    /// One step of this environment with `action` under `(action range, shaping, its
+    /// metric, step cost)`: its normalised observation into `obs`, its outcome, and
+    /// whether the episode terminated (rather than being truncated).
     fn advance(
         mut self,
-        (action_range, shaping, step_cost): (ActionRange, f32, f32),
+        (action_range, shaping, metric, step_cost): (ActionRange, f32, ShapingMetric, f32),
         action: f32,
         raw: &mut [f32],
         obs: &mut [f32],
@@ -475,7 +519,11 @@ impl EnvMut<'_> {
         }
         let mut learner_reward = r.reward as f64;
         if shaping > 0.0 {
-            let next = potential(self.env.state());
+            let nav = match metric {
+                ShapingMetric::Path => self.env.navigator(),
+                ShapingMetric::Straight => None,
+            };
+            let next = potential_along(self.env.state(), nav);
             learner_reward += (shaping * (next - *self.potential)) as f64;
             *self.potential = next;
         }
@@ -512,6 +560,40 @@ fn observe_into(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn path_shaping_measures_along_the_vessel() {
+        // The maze's start box lies one lane (150 um straight) below the target box,
+        // four lanes (about 740 um) along the vessel: README "Maps and presets".
+        let cfg = sim::EnvConfig::preset(sim::Preset::Env4Maze, 4);
+        let mut env = SwarmEnv::new(cfg).unwrap();
+        env.reset(Some(1)).unwrap();
+        let s = env.state().clone();
+        let nav = env.navigator().unwrap();
+        let (straight, along) = (potential(&s), potential_along(&s, Some(nav)));
+        assert!(straight > -200.0 && straight < -80.0, "{straight}");
+        assert!(along < -550.0 && along > -900.0, "{along}");
+        // No navigator: the straight potential, bit for bit.
+        assert_eq!(potential_along(&s, None).to_bits(), straight.to_bits());
+        // One swimmer along the first lane, away from the target's side (+x): the
+        // straight distance grows, the path shrinks, so path shaping pays for the
+        // move and straight shaping charges for it.
+        let t = s.target;
+        let at = |x: f32| sim::State::new(&[x], &[25.0], &[0.0], t).unwrap();
+        let (near, far) = (at(30.0), at(120.0));
+        assert!(potential(&far) < potential(&near));
+        assert!(potential_along(&far, Some(nav)) > potential_along(&near, Some(nav)) + 60.0);
+    }
+
+    #[test]
+    fn path_shaping_needs_a_map() {
+        let open = sim::EnvConfig::preset(sim::Preset::Env2, 4);
+        let v = VecEnv::new(open, 2, 0.99, None).unwrap();
+        assert!(v.with_shaping_metric(ShapingMetric::Path).is_err());
+        let maze = sim::EnvConfig::preset(sim::Preset::Env4Maze, 4);
+        let v = VecEnv::new(maze, 2, 0.99, None).unwrap();
+        assert!(v.with_shaping_metric(ShapingMetric::Path).is_ok());
+    }
     use sim::Preset;
 
     /// An environment read back from a checkpoint mid-episode (postcard, as

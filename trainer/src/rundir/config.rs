@@ -225,6 +225,7 @@ impl RunConfig {
             env,
             curriculum,
             shaping: options.env.shaping,
+            shaping_metric: options.env.shaping_metric,
             step_cost: options.env.step_cost,
             action_range: options.env.action_range,
             anysize,

@@ -34,8 +34,9 @@ pub const MAGIC: [u8; 8] = *b"SWNVCKPT";
 /// 4: `num_envs` became optional (`--num-envs` unset: the preset's), and the run's
 /// preset an enum. 5: the run's `step_cost` (`--step-cost`). 6: the environment's
 /// `target_sampling` (`--target-sampling`) and the run's `action_range` (`--action-range`).
-/// 7: the networks as `Net` (`--net anysize`) and the any-size environments.
-pub const FORMAT_VERSION: u32 = 7;
+/// 7: the networks as `Net` (`--net anysize`) and the any-size environments. 8: the
+/// run's `shaping_metric` (`--shaping-metric`).
+pub const FORMAT_VERSION: u32 = 8;
 
 const HEADER: usize = 24;
 
