@@ -15,7 +15,8 @@ settings.json; the bare flag (its first spelling, before `reverse` existed) is `
 A sweep of distilled runs (scripts/distill-obstacles.sh: settings.json has
 "distill_rounds", and "rl_steps" when they were fine-tuned) is its own row, "distilled" in
 the training column; the others' training is their RL steps (and the encoding, when the
-sweep chose one: "RL, ENCODING" in runs.csv's training column).
+sweep chose one: "RL, ENCODING" in runs.csv's training column, then a step cost or a
+shaping the sweep set).
 
     python3 scripts/obstacles-table.py results/obstacles
 """
@@ -38,11 +39,21 @@ def training(sweep_dir: Path) -> str:
     settings = json.loads((sweep_dir / "settings.json").read_text())
     rounds = settings.get("distill_rounds")
     if rounds is None:
-        # An RL sweep: "-", or "RL, ENCODING" when it chose an encoding.
+        # An RL sweep: "-", or "RL, ENCODING" when it chose an encoding, then the reward's
+        # changes ("step cost C", "shaping C" with its metric when not straight).
         extra = settings.get("extra", [])
-        if "--encoding" in extra and extra.index("--encoding") + 1 < len(extra):
-            return f"RL, {extra[extra.index('--encoding') + 1]}"
-        return "-"
+
+        def value(flag: str):
+            i = extra.index(flag) if flag in extra else -1
+            return extra[i + 1] if 0 <= i < len(extra) - 1 else None
+
+        parts = [f"RL, {value('--encoding')}"] if value("--encoding") else ["RL"]
+        if value("--step-cost"):
+            parts.append(f"step cost {value('--step-cost')}")
+        if value("--shaping"):
+            metric = value("--shaping-metric")
+            parts.append(f"shaping {value('--shaping')}" + (f" ({metric})" if metric else ""))
+        return ", ".join(parts) if len(parts) > 1 or value("--encoding") else "-"
     tuned = settings.get("rl_steps")
     then = f", then {tuned / 1e6:.1f}M RL" if tuned else ""
     encoding = f", {settings['encoding']}" if settings.get("encoding") else ""

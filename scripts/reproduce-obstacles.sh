@@ -14,7 +14,10 @@
 #   - 10M steps in ego-path on posts and bend (16 and 25, 3 seeds) and one seed on
 #     the maze (posts-path-10m/, posts25-path-10m/, bend16-path-10m/,
 #     bend25-path-10m/, maze-path-10m/), and 20M steps on the maze with 3 seeds
-#     (maze-path-20m/);
+#     (maze-path-20m/); 20M steps in ego-path on bend 25 and posts 16
+#     (bend25-path-20m/, posts-path-20m/), the bend 25 with a step cost
+#     (bend25-path-cost-20m/), and the maze in ego-path-lift (maze-lift-10m/) and with
+#     the shaping along the vessel (maze-path-shaped-10m/, maze-lift-shaped-10m/);
 #   - the maze with the two map curricula, 3M steps (maze-c/, maze-r/).
 # Then results/obstacles/runs.csv (every run, the columns of results/runs.csv plus
 # sweep, the plain rule's figures and the map curriculum), table.md (per cell: policy,
@@ -75,6 +78,20 @@ sweep bend25-path-10m bend "env-2-omc n=25" --seeds 3 --steps 10000000 --encodin
 sweep maze-path-10m maze "env-2-omc n=16" --seeds 1 --steps 10000000 --encoding ego-path
 # RL learns the maze in the path's frame: 20M steps, 3 seeds.
 sweep maze-path-20m maze "env-2-omc n=16" --seeds 3 --steps 20000000 --encoding ego-path
+# 20M steps where the path's frame at 10M left the planner ahead: bend 25, posts 16;
+# and the 25-swimmer bend with a cost of 0.01 per step.
+sweep bend25-path-20m bend "env-2-omc n=25" --seeds 3 --steps 20000000 --encoding ego-path
+sweep posts-path-20m posts "env-2-omc n=16" --seeds 3 --steps 20000000 --encoding ego-path
+sweep bend25-path-cost-20m bend "env-2-omc n=25" --seeds 3 --steps 20000000 --encoding ego-path \
+    --step-cost 0.01
+# The maze in the lifted path frame (ego-path-lift: the frame does not flip at a wall's end
+# as a swimmer touches the wall), 10M steps, 3 seeds.
+sweep maze-lift-10m maze "env-2-omc n=16" --seeds 3 --steps 10000000 --encoding ego-path-lift
+# And with the shaping measured along the vessel, in ego-path and in ego-path-lift.
+sweep maze-path-shaped-10m maze "env-2-omc n=16" --seeds 3 --steps 10000000 --encoding ego-path \
+    --shaping 0.01 --shaping-metric path
+sweep maze-lift-shaped-10m maze "env-2-omc n=16" --seeds 3 --steps 10000000 --encoding ego-path-lift \
+    --shaping 0.01 --shaping-metric path
 # The maze with a map curriculum (--map-curriculum, README): targets first near the start
 # along the vessel (maze-c), or the swarm first starting near the target region (maze-r);
 # evaluated on the map's own start and targets.
