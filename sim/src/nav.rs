@@ -390,7 +390,8 @@ fn nearest_wall(map: &Map, x: f32, y: f32) -> Option<(f32, (f32, f32))> {
     walls
         .chain(sides)
         .fold(None, |best: Option<(f32, (f32, f32))>, w| match best {
-            Some(b) if !(w.0 < b.0) => Some(b),
+            // Keep the nearest so far unless `w` is nearer (a NaN distance never is).
+            Some(b) if w.0 >= b.0 || w.0.is_nan() => Some(b),
             _ => Some(w),
         })
 }

@@ -54,15 +54,13 @@ struct Row {
     edge: f32,
 }
 
+/// Every step's row of an episode, and the free swimmers' positions at its end.
+type Replay = (Vec<Row>, Vec<(f32, f32)>);
+
 /// Runs evaluation episode `episode` of `ck` with `policy` (whose frame is
 /// `ego-path-lift` if `lift`); returns every step's row and the free swimmers'
 /// positions at the end.
-fn replay(
-    ck: &Checkpoint,
-    policy: &dyn Controller,
-    episode: u32,
-    lift: bool,
-) -> Result<(Vec<Row>, Vec<(f32, f32)>)> {
+fn replay(ck: &Checkpoint, policy: &dyn Controller, episode: u32, lift: bool) -> Result<Replay> {
     let (env_cfg, half_width) = eval::eval_env(&ck.config)?;
     let mut env = SwarmEnv::new(env_cfg).context("cannot build the environment")?;
     if let Some(w) = half_width {
