@@ -128,14 +128,32 @@ impl Navigator {
     /// assert!(nav.path_length(25.0, 175.0, &t).unwrap() < 5.0);
     /// ```
     pub fn path_length(&self, x: f32, y: f32, target: &crate::Target) -> Option<f32> {
+        self.path_lengths(target)?(x, y)
+    }
+
+    /// [`Navigator::path_length`] to `target` as a function of the position, with
+    /// the check that the kept distances are `target`'s made once (`None` when
+    /// they are not): what a caller measuring many swimmers uses.
+    pub fn path_lengths(
+        &self,
+        target: &crate::Target,
+    ) -> Option<impl Fn(f32, f32) -> Option<f32> + '_> {
         let f = self.field.as_ref()?;
         if self.goal(target)? != f.goal {
             return None;
         }
-        let at = |c: (usize, usize)| f.dist.get(c.1 * GRID + c.0).copied().unwrap_or(u16::MAX);
-        let d = at(cell_for(&self.grid, &self.map, x, y, &at)?);
+        Some(move |x: f32, y: f32| {
+            let at = |c: (usize, usize)| f.dist.get(c.1 * GRID + c.0).copied().unwrap_or(u16::MAX);
+            let d = at(cell_for(&self.grid, &self.map, x, y, &at)?);
+            (d != u16::MAX).then(|| self.steps_to_um(d))
+        })
+    }
+
+    /// `steps` grid steps in um: times the mean cell side (the path lengths of
+    /// [`Navigator::path_length`] and of the `ego-path` frame's edge).
+    pub fn steps_to_um(&self, steps: u16) -> f32 {
         let (w, h) = self.grid.cell_size();
-        (d != u16::MAX).then(|| f32::from(d) * (0.5 * (w + h)))
+        f32::from(steps) * (0.5 * (w + h))
     }
 
     /// The free cell the search starts from for `target`.

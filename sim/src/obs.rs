@@ -523,7 +523,7 @@ pub fn field_angle_nav(
             crate::angle::wrap(a + frame_bearing(view))
         }
         Encoding::EgoPath | Encoding::EgoPathLift => {
-            crate::angle::wrap(a + encoding_path_frame(encoding, view, nav).bearing)
+            crate::angle::wrap(a + path_frame_of(encoding, view, nav).bearing)
         }
         Encoding::Full
         | Encoding::Positions
@@ -596,8 +596,9 @@ pub fn path_frame(view: &SwarmView<'_>, nav: Option<&Navigator>) -> PathFrame {
 }
 
 /// The frame of `encoding`, [`Encoding::EgoPath`] or [`Encoding::EgoPathLift`]
-/// (any other: `ego-path`'s).
-fn encoding_path_frame(
+/// (any other: `ego-path`'s): the one place that says which lift a path frame
+/// takes.
+pub fn path_frame_of(
     encoding: Encoding,
     view: &SwarmView<'_>,
     nav: Option<&Navigator>,
@@ -618,8 +619,7 @@ pub fn path_frame_lifted(view: &SwarmView<'_>, nav: Option<&Navigator>, lift: f3
         let aim = nav.aim_lifted(view, crate::nav::CLEARANCE, crate::nav::LOOK_AHEAD, lift);
         let at = aim.and_then(|a| Some((a, *view.x.get(a.swimmer)?, *view.y.get(a.swimmer)?)));
         if let Some((aim, x, y)) = at {
-            let (w, h) = nav.grid().cell_size();
-            let path = f32::from(aim.steps_left) * (0.5 * (w + h));
+            let path = nav.steps_to_um(aim.steps_left);
             return PathFrame {
                 // Wrapped like the other bearings: atan2 can return -pi.
                 bearing: crate::angle::wrap(libm::atan2f(aim.y - y, aim.x - x)),
@@ -814,7 +814,7 @@ fn encode_with(
             put(&mut ego.chain([view.target.r]).chain(rays))
         }
         Encoding::EgoPath | Encoding::EgoPathLift => {
-            encode_path(encoding_path_frame(encoding, view, nav), map, view, out)
+            encode_path(path_frame_of(encoding, view, nav), map, view, out)
         }
         Encoding::EgoSorted => {
             let (tx, ty) = (view.target.x, view.target.y);

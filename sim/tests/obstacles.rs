@@ -813,12 +813,9 @@ fn the_lifted_waypoint_stays_put_as_a_swimmer_touches_a_wall_near_its_end() {
         nav.aim(&s.view(), CLEARANCE, LOOK_AHEAD),
         nav.aim_lifted(&s.view(), CLEARANCE, LOOK_AHEAD, LIFT)
     );
-    // Lift 0 is the plain aim, bit for bit, touching a wall too.
-    let s = State::new(&[50.8], &[99.999], &[0.0], t).unwrap();
-    assert_eq!(
-        nav.aim(&s.view(), CLEARANCE, LOOK_AHEAD),
-        nav.aim_lifted(&s.view(), CLEARANCE, LOOK_AHEAD, 0.0)
-    );
+    // (Lift 0 is the plain aim by construction: `aim` calls `aim_lifted` with it;
+    // that the plain aim kept its bits is what the exported ego-path policies'
+    // replays and golden digests check.)
 }
 
 proptest! {

@@ -1,5 +1,6 @@
-//! What an `ego-path` policy sees and does where it fails (README "Obstacles and
-//! vessels", the RL maze policies' stall):
+//! What an `ego-path` or `ego-path-lift` policy sees and does where it fails (README
+//! "Obstacles and vessels", the RL maze policies' stall). The frame reported is the one
+//! the policy reads (`ego-path`'s for a run of another encoding):
 //!
 //!     cargo run --release -p trainer --example path_trace -- RUN_DIR --failures
 //!     cargo run --release -p trainer --example path_trace -- RUN_DIR EPISODE [FROM_STEP]
@@ -13,9 +14,8 @@
 //! - `other`: none of these.
 //!
 //! It prints one line per episode (its kind, where the origin swimmer ends and the wall's
-//! end within [`NEAR`] um of it, the
-//! swimmers left and how many distinct points they occupy) and a count per kind and
-//! place. Free swimmers at one point are coincident: pushed into a corner by the contact
+//! end within [`NEAR`] um of it, the swimmers left and how many distinct points they
+//! occupy) and a count per kind and place. Free swimmers at one point are coincident: pushed into a corner by the contact
 //! rule, they stay at one point from then on (README "Contact rule"). With `--lift` an
 //! `ego-path` policy is replayed reading its observation and action in the
 //! `ego-path-lift` frame instead (the same network), and the all-in count says what the
@@ -29,8 +29,7 @@ use std::collections::BTreeMap;
 
 use anyhow::{bail, Context, Result};
 use controller::Controller;
-use sim::nav::LIFT;
-use sim::obs::{path_frame, path_frame_lifted, Encoding};
+use sim::obs::{path_frame_of, Encoding};
 use sim::obstacles::Obstacle;
 use sim::SwarmEnv;
 use trainer::algo::policy::owned_policy;
@@ -57,10 +56,15 @@ struct Row {
 /// Every step's row of an episode, and the free swimmers' positions at its end.
 type Replay = (Vec<Row>, Vec<(f32, f32)>);
 
-/// Runs evaluation episode `episode` of `ck` with `policy` (whose frame is
-/// `ego-path-lift` if `lift`); returns every step's row and the free swimmers'
-/// positions at the end.
-fn replay(ck: &Checkpoint, policy: &dyn Controller, episode: u32, lift: bool) -> Result<Replay> {
+/// Runs evaluation episode `episode` of `ck` with `policy`, whose observation is
+/// `encoding` (the frame the rows report); returns every step's row and the free
+/// swimmers' positions at the end.
+fn replay(
+    ck: &Checkpoint,
+    policy: &dyn Controller,
+    episode: u32,
+    encoding: Encoding,
+) -> Result<Replay> {
     let (env_cfg, half_width) = eval::eval_env(&ck.config)?;
     let mut env = SwarmEnv::new(env_cfg).context("cannot build the environment")?;
     if let Some(w) = half_width {
@@ -70,11 +74,7 @@ fn replay(ck: &Checkpoint, policy: &dyn Controller, episode: u32, lift: bool) ->
     let mut rows = Vec::new();
     loop {
         let view = env.camera_view();
-        let frame = if lift {
-            path_frame_lifted(&view, env.navigator(), LIFT)
-        } else {
-            path_frame(&view, env.navigator())
-        };
+        let frame = path_frame_of(encoding, &view, env.navigator());
         let origin = view
             .x
             .iter()
@@ -136,7 +136,15 @@ fn kind(tail: &[Row]) -> &'static str {
     }
 }
 
-fn failures(ck: &Checkpoint, policy: &dyn Controller, run: &str, lift: bool) -> Result<()> {
+/// `--failures` (module docs) for `policy`, whose observation is `encoding`; `lift`:
+/// an ego-path policy read in the lifted frame (`--lift`).
+fn failures(
+    ck: &Checkpoint,
+    policy: &dyn Controller,
+    run: &str,
+    encoding: Encoding,
+    lift: bool,
+) -> Result<()> {
     let path = std::path::Path::new(run).join("eval.json");
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("cannot read {} (run `trainer eval` first)", path.display()))?;
@@ -171,7 +179,7 @@ fn failures(ck: &Checkpoint, policy: &dyn Controller, run: &str, lift: bool) -> 
     let (mut all_in, mut steps) = (0usize, 0usize);
     println!("episode,kind,origin_x,origin_y,wall_end,free,points");
     for (k, recorded) in absorbed.iter().enumerate() {
-        let (rows, free) = replay(ck, policy, k as u32, lift)?;
+        let (rows, free) = replay(ck, policy, k as u32, encoding)?;
         steps += rows.len();
         // The run's own frame must give the episode `trainer eval` recorded.
         let got = n - free.len() as u64;
@@ -238,7 +246,7 @@ fn main() -> Result<()> {
             owned.encoding = Encoding::EgoPathLift;
         }
         let policy = owned.as_ref().map_err(eval::not_a_controller_policy)?;
-        return failures(&ck, &policy, run, lift);
+        return failures(&ck, &policy, run, owned.encoding, lift);
     }
     let policy = owned.as_ref().map_err(eval::not_a_controller_policy)?;
     let episode: u32 = what.parse().context("EPISODE: a number, or --failures")?;
@@ -246,7 +254,7 @@ fn main() -> Result<()> {
         .get(2)
         .map_or(Ok(0), |s| s.parse())
         .context("FROM_STEP")?;
-    let (rows, _) = replay(&ck, &policy, episode, false)?;
+    let (rows, _) = replay(&ck, &policy, episode, owned.encoding)?;
     println!("step,theta_m,free,origin,origin_x,origin_y,waypoint_x,waypoint_y,bearing,edge");
     for (step, r) in rows.iter().enumerate().skip(from) {
         println!(

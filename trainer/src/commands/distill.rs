@@ -430,9 +430,8 @@ pub fn policy_frame_action(
         Encoding::Ego | Encoding::EgoRays | Encoding::EgoSorted => {
             sim::angle::wrap(theta_m - sim::obs::frame_bearing(view))
         }
-        Encoding::EgoPath => sim::angle::wrap(theta_m - sim::obs::path_frame(view, nav).bearing),
-        Encoding::EgoPathLift => {
-            let frame = sim::obs::path_frame_lifted(view, nav, sim::nav::LIFT);
+        Encoding::EgoPath | Encoding::EgoPathLift => {
+            let frame = sim::obs::path_frame_of(encoding, view, nav);
             sim::angle::wrap(theta_m - frame.bearing)
         }
         Encoding::Full

@@ -100,16 +100,28 @@ pub fn potential(state: &sim::State) -> f32 {
 /// maps) at a time.
 pub fn potential_along(state: &sim::State, nav: Option<&sim::nav::Navigator>) -> f32 {
     let t = state.target;
+    let along = nav.and_then(|n| n.path_lengths(&t));
     let mut sum = 0.0f32;
     for ((&x, &y), &absorbed) in state.x().iter().zip(state.y()).zip(state.absorbed()) {
         if !absorbed {
             let straight = || libm::hypotf(x - t.x, y - t.y);
-            let along = nav.and_then(|n| n.path_length(x, y, &t));
-            let d = along.unwrap_or_else(straight) - t.r;
+            let d = along
+                .as_ref()
+                .and_then(|f| f(x, y))
+                .unwrap_or_else(straight)
+                - t.r;
             sum += if d > 0.0 { d } else { 0.0 };
         }
     }
     -sum / state.len().max(1) as f32
+}
+
+/// The navigator `env`'s shaping measures along under `metric` (`None`: straight).
+fn shaping_nav(metric: ShapingMetric, env: &SwarmEnv) -> Option<&sim::nav::Navigator> {
+    match metric {
+        ShapingMetric::Path => env.navigator(),
+        ShapingMetric::Straight => None,
+    }
 }
 
 impl VecEnv {
@@ -216,10 +228,9 @@ impl VecEnv {
 
     /// The navigator environment `i`'s shaping measures along, if any.
     fn along(&self, i: usize) -> Option<&sim::nav::Navigator> {
-        match self.shaping_metric {
-            ShapingMetric::Path => self.envs.get(i).and_then(SwarmEnv::navigator),
-            ShapingMetric::Straight => None,
-        }
+        self.envs
+            .get(i)
+            .and_then(|e| shaping_nav(self.shaping_metric, e))
     }
 
     /// Subtracts `c` from the reward the learner sees at every step (not from the
@@ -519,11 +530,7 @@ impl EnvMut<'_> {
         }
         let mut learner_reward = r.reward as f64;
         if shaping > 0.0 {
-            let nav = match metric {
-                ShapingMetric::Path => self.env.navigator(),
-                ShapingMetric::Straight => None,
-            };
-            let next = potential_along(self.env.state(), nav);
+            let next = potential_along(self.env.state(), shaping_nav(metric, self.env));
             learner_reward += (shaping * (next - *self.potential)) as f64;
             *self.potential = next;
         }
