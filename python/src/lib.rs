@@ -111,7 +111,8 @@ pub fn env_options(json: &str) -> PyResult<EnvOptions> {
 /// simulator: the raw environment of `make` would take them and change nothing.
 /// Reward shaping and the step cost change what the learner is paid; the swarm-size
 /// range and the tracking dropouts belong to the any-size trainer's padded
-/// observation. Their defaults are accepted.
+/// observation, and the observation statistics to the trainer's normaliser. Their
+/// defaults are accepted.
 fn learner_side(o: &EnvOptions) -> PyResult<()> {
     let defaults = EnvOptions::default();
     let reward = "is the trainer's reward for its learner; make() is the raw environment \
@@ -121,6 +122,12 @@ fn learner_side(o: &EnvOptions) -> PyResult<()> {
     let refused = [
         ("shaping", o.shaping != defaults.shaping, reward),
         ("step_cost", o.step_cost != defaults.step_cost, reward),
+        (
+            "obs_norm",
+            o.obs_norm != defaults.obs_norm,
+            "is the trainer's observation normaliser; make() gives raw observations: \
+             normalise them with a gymnasium NormalizeObservation wrapper",
+        ),
         ("swimmers_range", o.swimmers_range.is_some(), anysize),
         ("dropout", o.dropout != defaults.dropout, anysize),
         (

@@ -24,6 +24,7 @@ import swarmnav
     ({"shaping": -0.5}, ValueError, "shaping must be non-negative"),
     ({"shaping": 0.1}, ValueError, "option shaping is the trainer's reward for its learner"),
     ({"step_cost": 0.01}, ValueError, "option step_cost is the trainer's reward"),
+    ({"obs_norm": "frozen"}, ValueError, "option obs_norm is the trainer's observation normaliser"),
     ({"swimmers_range": [4, 25]}, ValueError, "option swimmers_range belongs to the any-size trainer"),
     ({"dropout": 0.02}, ValueError, "option dropout belongs to the any-size trainer"),
     ({"dropout_return": 0.5}, ValueError, "option dropout_return belongs"),

@@ -686,6 +686,11 @@ fn bad_training_options_are_rejected_before_anything_is_written() {
         &t(&["--shaping-metric", "crow"]),
         "invalid value 'crow' for '--shaping-metric",
     );
+    fails_with(&t(&["--obs-norm", "frozen"]), "a new run starts with none");
+    fails_with(
+        &t(&["--obs-norm", "thawed"]),
+        "invalid value 'thawed' for '--obs-norm",
+    );
     assert!(
         !d.join("never").exists(),
         "nothing is written for a bad configuration"

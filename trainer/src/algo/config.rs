@@ -326,6 +326,20 @@ pub enum ActionRange {
     Wrap,
 }
 
+/// Whether the observation statistics learn from the run's own observations.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ObsNorm {
+    /// Every observation updates its environment's running mean and variance, as
+    /// cleanRL's `NormalizeObservation` wrapper does.
+    #[default]
+    Update,
+    /// The statistics the run starts with are kept: those of a distillation's dataset
+    /// (`trainer distill`), which its actor was fitted with. Updated, they drift with the
+    /// fine-tuning's own episodes, and the fitted actor reads shifted inputs (ours).
+    Frozen,
+}
+
 /// What the distance of the reward shaping ([`TrainConfig::shaping`]) measures.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
 #[serde(rename_all = "lowercase")]
@@ -364,6 +378,9 @@ pub struct TrainConfig {
     /// do (swarm sizes, tracking dropouts). `None`: the MLP on the configured swarm.
     #[serde(default)]
     pub anysize: Option<AnySizeEnv>,
+    /// Whether the observation statistics keep learning during the run.
+    #[serde(default)]
+    pub obs_norm: ObsNorm,
 }
 
 impl TrainConfig {
@@ -391,6 +408,7 @@ impl TrainConfig {
             step_cost: 0.0,
             action_range: ActionRange::Clip,
             anysize: None,
+            obs_norm: ObsNorm::Update,
         }
     }
 }

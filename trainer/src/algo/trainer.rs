@@ -117,7 +117,8 @@ impl Trainer {
             .with_shaping(config.shaping)?
             .with_shaping_metric(config.shaping_metric)?
             .with_step_cost(config.step_cost)?
-            .with_action_range(config.action_range);
+            .with_action_range(config.action_range)
+            .with_obs_norm(config.obs_norm);
         if let Some(spec) = config.anysize {
             envs = envs.with_anysize(spec)?;
         }
@@ -675,8 +676,11 @@ pub(super) mod tests {
     /// when the configuration gained the shaping's metric (`--shaping-metric`, one byte):
     /// the binary of f438c91 and this one write byte-identical policy.rs, episodes.csv and
     /// metrics.csv (but its speed column) for a 2-environment env-2-omc RPO run and an
-    /// ego-path env-4-fork one.
-    const GOLDEN_DIGESTS: [(u32, usize); 2] = [(3_157_090_283, 182_958), (2_311_452_835, 153_850)];
+    /// ego-path env-4-fork one. And when the environments gained `obs_norm`
+    /// (`--obs-norm`, one byte): the binary of 2272db5 and this one write byte-identical
+    /// policy.rs, episodes.csv and metrics.csv (but its speed column) for the same two
+    /// kinds of run.
+    const GOLDEN_DIGESTS: [(u32, usize); 2] = [(255_063_803, 182_959), (331_609_601, 153_851)];
 
     #[test]
     fn runs_keep_their_bits_on_any_number_of_threads() {

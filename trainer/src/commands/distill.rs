@@ -1092,6 +1092,45 @@ mod tests {
         let _ = std::fs::remove_dir_all(&root);
     }
 
+    /// A distilled run fine-tuned with `--obs-norm frozen` keeps the dataset's
+    /// observation statistics through `train --resume`; with `update` (the default) the
+    /// fine-tuning's observations move them.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn frozen_statistics_survive_fine_tuning() {
+        use crate::algo::config::ObsNorm;
+        use crate::commands::train::{train, Start, TrainJob};
+        use crate::env::options::{EncodingName, PresetName};
+        let root = std::env::temp_dir().join(format!("distill-frozen-{}", std::process::id()));
+        let tuned = |norm: ObsNorm| {
+            let mut spec = test_spec(PresetName::Env0, 4, crate::algo::config::Algo::Ppo);
+            spec.options.env.encoding = Some(EncodingName::Ego);
+            spec.options.env.obs_norm = norm;
+            let opts = DistillOptions::small(root.join(format!("{norm:?}")));
+            let (dir, _) = distill(&spec, &opts).unwrap();
+            let before = Checkpoint::load(&dir).unwrap().trainer.obs_mean_var();
+            train(&TrainJob {
+                start: Start::Resume(dir.clone()),
+                stop_after: Some(2),
+                progress: false,
+                critic_warmup: 1,
+                threads: 1,
+            })
+            .unwrap();
+            let ck = Checkpoint::load(&dir).unwrap();
+            assert_eq!(ck.trainer.iteration(), 2);
+            (before, ck.trainer.obs_mean_var())
+        };
+        let (before, after) = tuned(ObsNorm::Frozen);
+        assert_eq!(before, after);
+        let (before, after) = tuned(ObsNorm::Update);
+        assert_ne!(before, after);
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
     /// With `--tie-tolerance 0` the planning reference labels as without it (same
     /// episode, same labels), and every state whose candidates tie carries the other
     /// tied angles, in the policy's frame; the best candidate's cost is theirs. With a

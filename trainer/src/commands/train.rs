@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use crate::algo::config::ObsNorm;
 use crate::algo::error::TrainError;
 use crate::algo::trainer::Trainer;
 use crate::rundir::atomic::{remove_stale_temporaries, write_atomic};
@@ -124,6 +125,11 @@ pub fn train(job: &TrainJob) -> Result<TrainOutcome> {
         }
         Start::New { spec, out, force } => {
             let config = RunConfig::new(spec)?;
+            if config.train.obs_norm == ObsNorm::Frozen {
+                bail!(
+                    "--obs-norm frozen keeps the observation statistics a run starts with, and a new run starts with none (mean 0, variance 1); it is for a distilled run: `trainer distill ... --obs-norm frozen --out DIR`, then `trainer train --resume DIR`"
+                );
+            }
             let dir = out
                 .clone()
                 .unwrap_or_else(|| Path::new("runs").join(&config.name));

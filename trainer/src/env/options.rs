@@ -8,7 +8,7 @@
 //! world ([`sim::World`]) on any preset, fixed or drawn per episode. The same values
 //! configure `trainer train` and every run of `trainer table`.
 
-use crate::algo::config::{ActionRange, ShapingMetric};
+use crate::algo::config::{ActionRange, ObsNorm, ShapingMetric};
 use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 use sim::obs::Encoding;
@@ -555,6 +555,13 @@ pub struct EnvOptions {
     #[arg(long, value_enum, default_value_t, help_heading = "Environment")]
     #[serde(default)]
     pub action_range: ActionRange,
+    /// Observation statistics: update (every observation updates the running mean and
+    /// variance, cleanRL's NormalizeObservation) or frozen (kept as the run starts: for a
+    /// run that starts from a distilled actor, `trainer distill`, whose actor was fitted
+    /// with its dataset's statistics).
+    #[arg(long, value_enum, default_value_t, help_heading = "Environment")]
+    #[serde(default)]
+    pub obs_norm: ObsNorm,
     /// A map file (JSON, `sim::maps`) in place of the preset's built-in map (env-4-*
     /// presets only; the episode limit stays the preset's unless --max-steps is given).
     #[arg(long, value_parser = map_file, value_name = "FILE", help_heading = "Environment")]

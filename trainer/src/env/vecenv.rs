@@ -23,7 +23,7 @@ use core::f32::consts::PI;
 use serde::{Deserialize, Serialize};
 use sim::{Curriculum, EnvConfig, SimError, SwarmEnv, TargetRule};
 
-use crate::algo::config::{ActionRange, ShapingMetric};
+use crate::algo::config::{ActionRange, ObsNorm, ShapingMetric};
 use crate::algo::pool::{part, Pool, SharedSlice};
 use crate::env::anysize::{write_padded, AnySizeEnv, Tracking, ViewBuf};
 use crate::env::normalize::{RewardScaler, RunningMeanStd};
@@ -69,6 +69,8 @@ pub struct VecEnv {
     step_cost: f32,
     /// What of each action reaches the swarm.
     action_range: ActionRange,
+    /// Whether the observations update `obs_rms`.
+    obs_norm: ObsNorm,
     /// Shaping potential of each environment's current state.
     potential: Vec<f32>,
     /// An any-size run's swarm sizes and tracking ([`VecEnv::with_anysize`]): one
@@ -158,6 +160,7 @@ impl VecEnv {
             shaping_metric: ShapingMetric::Straight,
             step_cost: 0.0,
             action_range: ActionRange::Clip,
+            obs_norm: ObsNorm::Update,
             potential: vec![0.0; num_envs],
             anysize: None,
             raw: vec![0.0; num_envs * obs_len],
@@ -254,6 +257,14 @@ impl VecEnv {
     /// Sets what of each action reaches the swarm (clipped by default).
     pub fn with_action_range(mut self, range: ActionRange) -> Self {
         self.action_range = range;
+        self
+    }
+
+    /// Keeps the observation statistics as they are ([`ObsNorm::Frozen`]: those a
+    /// distilled actor was fitted with, set by [`VecEnv::set_obs_rms`]) or lets every
+    /// observation update them ([`ObsNorm::Update`], cleanRL's wrapper).
+    pub fn with_obs_norm(mut self, norm: ObsNorm) -> Self {
+        self.obs_norm = norm;
         self
     }
 
@@ -366,6 +377,7 @@ impl VecEnv {
         observe_into(
             &self.envs[i],
             &mut self.obs_rms[i],
+            self.obs_norm,
             &mut self.raw[i * n..(i + 1) * n],
             &mut obs[i * n..(i + 1) * n],
         )
@@ -408,12 +420,13 @@ impl VecEnv {
         if self.anysize.is_some() {
             self.view_bufs.resize_with(ne, ViewBuf::default);
         }
-        let settings = (
-            self.action_range,
-            self.shaping,
-            self.shaping_metric,
-            self.step_cost,
-        );
+        let settings = StepSettings {
+            action_range: self.action_range,
+            shaping: self.shaping,
+            metric: self.shaping_metric,
+            step_cost: self.step_cost,
+            obs_norm: self.obs_norm,
+        };
         {
             let (spec, tracking) = match &mut self.anysize {
                 Some((spec, tracking)) => (Some(&*spec), Some(SharedSlice::new(tracking))),
@@ -488,6 +501,16 @@ impl VecEnv {
     }
 }
 
+/// The run's settings every environment's step applies.
+#[derive(Clone, Copy)]
+struct StepSettings {
+    action_range: ActionRange,
+    shaping: f32,
+    metric: ShapingMetric,
+    step_cost: f32,
+    obs_norm: ObsNorm,
+}
+
 /// One environment's own state, borrowed for one step.
 struct EnvMut<'a> {
     env: &'a mut SwarmEnv,
@@ -501,16 +524,23 @@ struct EnvMut<'a> {
 }
 
 impl EnvMut<'_> {
-    /// One step of this environment with `action` under `(action range, shaping, its
-    /// metric, step cost)`: its normalised observation into `obs`, its outcome, and
-    /// whether the episode terminated (rather than being truncated).
+    /// One step of this environment with `action` under the run's `settings`: its
+    /// normalised observation into `obs`, its outcome, and whether the episode
+    /// terminated (rather than being truncated).
     fn advance(
         mut self,
-        (action_range, shaping, metric, step_cost): (ActionRange, f32, ShapingMetric, f32),
+        settings: StepSettings,
         action: f32,
         raw: &mut [f32],
         obs: &mut [f32],
     ) -> Result<(StepOutcome, bool), SimError> {
+        let StepSettings {
+            action_range,
+            shaping,
+            metric,
+            step_cost,
+            ..
+        } = settings;
         let a = match action_range {
             ActionRange::Clip => action.clamp(-PI, PI),
             ActionRange::Wrap => sim::angle::wrap(action),
@@ -543,7 +573,7 @@ impl EnvMut<'_> {
             Some((_, tracking, buf)) => {
                 write_padded(&tracking.view(&self.env.camera_view(), buf), obs)?
             }
-            None => observe_into(self.env, self.rms, raw, obs)?,
+            None => observe_into(self.env, self.rms, settings.obs_norm, raw, obs)?,
         }
         let reward = self.scaler.scale(learner_reward, r.terminated);
         let done = r.terminated || r.truncated;
@@ -555,11 +585,14 @@ impl EnvMut<'_> {
 fn observe_into(
     env: &SwarmEnv,
     rms: &mut RunningMeanStd,
+    norm: ObsNorm,
     raw: &mut [f32],
     obs: &mut [f32],
 ) -> Result<(), SimError> {
     env.observe(raw)?;
-    rms.update_one(raw);
+    if norm == ObsNorm::Update {
+        rms.update_one(raw);
+    }
     rms.normalize(raw, obs);
     Ok(())
 }
@@ -706,6 +739,53 @@ mod tests {
             assert_eq!(t, trace, "{threads} threads");
             assert_eq!(r, records, "{threads} threads");
         }
+    }
+
+    #[test]
+    fn frozen_statistics_stay_as_set_and_normalise_every_observation() {
+        let cfg = EnvConfig::preset(Preset::Env2, 4);
+        let n = cfg.obs_len();
+        // Statistics a distillation would set: mean 1, variance 4 in every input.
+        let mut set = RunningMeanStd::new(n);
+        set.mean.iter_mut().for_each(|m| *m = 1.0);
+        set.var.iter_mut().for_each(|v| *v = 4.0);
+        set.count = 1000.0;
+        let run = |norm: ObsNorm| {
+            let mut v = VecEnv::new(cfg, 2, 0.99, None).unwrap().with_obs_norm(norm);
+            v.set_obs_rms(&set);
+            let mut obs = vec![0.0; 2 * n];
+            v.reset(3, &mut obs).unwrap();
+            let mut out = [StepOutcome {
+                reward: 0.0,
+                done: false,
+            }; 2];
+            for k in 0..30 {
+                v.step(&[0.1 * k as f32, -0.2], &mut obs, &mut out, |_| {})
+                    .unwrap();
+            }
+            (v, obs)
+        };
+        let (frozen, obs) = run(ObsNorm::Frozen);
+        assert!(
+            frozen.obs_rms.iter().all(|r| *r == set),
+            "frozen statistics moved"
+        );
+        // Each observation is (raw - 1) / sqrt(4 + 1e-8), clipped to +-10, as set.
+        let mut raw = vec![0.0; n];
+        frozen.envs[1].observe(&mut raw).unwrap();
+        for (o, r) in obs[n..].iter().zip(&raw) {
+            let want = ((r - 1.0) / (4.0f64 + 1e-8).sqrt() as f32).clamp(-10.0, 10.0);
+            assert!(
+                (o - want).abs() <= 1e-6 * want.abs().max(1.0),
+                "{o} vs {want}"
+            );
+        }
+        // Updating statistics learn from the 2 x 31 observations.
+        let (updated, _) = run(ObsNorm::Update);
+        assert!(updated
+            .obs_rms
+            .iter()
+            .all(|r| (r.count - 1031.0).abs() < 1e-9 && r.mean != set.mean));
     }
 
     #[test]

@@ -229,6 +229,7 @@ impl RunConfig {
             step_cost: options.env.step_cost,
             action_range: options.env.action_range,
             anysize,
+            obs_norm: options.env.obs_norm,
         };
         // The trainer's own checks (hyperparameter ranges, a fixed target over a swimmer,
         // the width of the networks).

@@ -35,8 +35,9 @@ pub const MAGIC: [u8; 8] = *b"SWNVCKPT";
 /// preset an enum. 5: the run's `step_cost` (`--step-cost`). 6: the environment's
 /// `target_sampling` (`--target-sampling`) and the run's `action_range` (`--action-range`).
 /// 7: the networks as `Net` (`--net anysize`) and the any-size environments. 8: the
-/// run's `shaping_metric` (`--shaping-metric`).
-pub const FORMAT_VERSION: u32 = 8;
+/// run's `shaping_metric` (`--shaping-metric`). 9: the run's and the environments'
+/// `obs_norm` (`--obs-norm`).
+pub const FORMAT_VERSION: u32 = 9;
 
 const HEADER: usize = 24;
 
