@@ -15,7 +15,10 @@
 #     (maze-path/, maze25-path/, fork25-path/), and the maze runs with 8 rounds
 #     (maze-path8/, maze25-path8/: the 4-round runs' labels, then 4 more rounds);
 #   - the ego-path fork runs fine-tuned by RPO for 3M steps as above
-#     (fork25-path-tuned/, from fork25-path's labels).
+#     (fork25-path-tuned/, from fork25-path's labels);
+#   - the 16-swimmer maze in ego-path with 8 rounds whose training episodes are steered
+#     with 0.2 rad of noise, the labels the planner's noiseless actions
+#     (maze-path8-noise/, `trainer distill --steer-noise 0.2`).
 # (The maze in ego-rays and in the world frame is not here: README "Distilling the map
 # planner" says why and gives the commands of the two runs tried.)
 # Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
@@ -36,16 +39,23 @@ if [ -z "$trainer" ]; then
 fi
 jobs="${JOBS:-1}"
 out=results/obstacles
+# Further `trainer distill` options of the next sweep (set around a `sweep` call);
+# settings.json lists them.
+extra=()
 settings() { # DIR ROUNDS RL_STEPS(empty: none) PRESET SWIMMERS [ENCODING]: DIR/settings.json
-    local rl="" enc=""
+    local rl="" enc="" opts=""
     [ -n "$3" ] && rl="$(printf '\n  "rl_steps": %s,' "$3")"
     [ -n "${6:-}" ] && enc="$(printf '\n  "encoding": "%s",' "$6")"
+    if [ ${#extra[@]} -gt 0 ]; then
+        opts="$(printf '"%s", ' "${extra[@]}")"
+        opts="$(printf '\n  "options": [%s],' "${opts%, }")"
+    fi
     mkdir -p "$1/runs"
-    printf '{\n  "distill_rounds": %s,%s%s\n  "preset": "%s",\n  "swimmers": "%s",\n  "seeds": 3\n}\n' \
-        "$2" "$rl" "$enc" "$4" "$5" >"$1/settings.json.tmp"
+    printf '{\n  "distill_rounds": %s,%s%s%s\n  "preset": "%s",\n  "swimmers": "%s",\n  "seeds": 3\n}\n' \
+        "$2" "$rl" "$enc" "$opts" "$4" "$5" >"$1/settings.json.tmp"
     mv "$1/settings.json.tmp" "$1/settings.json"
 }
-sweep() { # SWEEP ROUNDS ENCODING(-: the preset's) PRESET SWIMMERS...
+sweep() { # SWEEP ROUNDS ENCODING(-: the preset's) PRESET SWIMMERS... (with the options in `extra`)
     local name="$1" rounds="$2" encoding="$3" preset="$4"
     shift 4
     local dir="$out/$name" enc=()
@@ -57,7 +67,8 @@ sweep() { # SWEEP ROUNDS ENCODING(-: the preset's) PRESET SWIMMERS...
             [ -f "$run/eval.json" ] && continue
             echo "distill-obstacles: $run ($rounds rounds)" >&2
             "$trainer" distill --preset "$preset" --swimmers "$n" --algo rpo --seed "$seed" \
-                --rounds "$rounds" --distill-jobs "$jobs" --out "$run" --force "${enc[@]}"
+                --rounds "$rounds" --distill-jobs "$jobs" --out "$run" --force "${enc[@]}" \
+                "${extra[@]}"
             "$trainer" eval --run "$run" >/dev/null
         done
     done
@@ -111,6 +122,11 @@ want fork25-tuned-6m && tuned fork25-tuned-6m fork25-distill 10 6000000 - env-4-
 want fork25-path-tuned && tuned fork25-path-tuned fork25-path 4 3000000 ego-path env-4-fork 25
 want maze-path8 && longer maze-path8 maze-path 8 ego-path env-4-maze 16
 want maze25-path8 && longer maze25-path8 maze25-path 8 ego-path env-4-maze 25
+if want maze-path8-noise; then
+    extra=(--steer-noise 0.2)
+    sweep maze-path8-noise 8 ego-path env-4-maze 16
+    extra=()
+fi
 python3 scripts/obstacles-table.py "$out"
 # A figure-9 render of seed 1 of the distilled 16-swimmer posts policy, walls drawn.
 run="$out/posts-distill/runs/env-4-posts-n16-rpo-s1"

@@ -48,6 +48,10 @@ def training(sweep_dir: Path) -> str:
             return extra[i + 1] if 0 <= i < len(extra) - 1 else None
 
         parts = [f"RL, {value('--encoding')}"] if value("--encoding") else ["RL"]
+        if value("--rpo-alpha"):
+            parts.append(f"RPO alpha {value('--rpo-alpha')}")
+        if value("--gamma"):
+            parts.append(f"gamma {value('--gamma')}")
         if value("--step-cost"):
             parts.append(f"step cost {value('--step-cost')}")
         if value("--shaping"):
@@ -57,7 +61,10 @@ def training(sweep_dir: Path) -> str:
     tuned = settings.get("rl_steps")
     then = f", then {tuned / 1e6:.1f}M RL" if tuned else ""
     encoding = f", {settings['encoding']}" if settings.get("encoding") else ""
-    return f"distilled, {rounds} rounds{encoding}{then}"
+    options = settings.get("options", [])
+    noise = options[options.index("--steer-noise") + 1] if "--steer-noise" in options[:-1] else None
+    noisy = f", steering noise {noise} rad" if noise else ""
+    return f"distilled, {rounds} rounds{encoding}{noisy}{then}"
 
 
 def main(out: Path) -> None:

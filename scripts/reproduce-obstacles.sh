@@ -18,13 +18,17 @@
 #     (bend25-path-20m/, posts-path-20m/), the bend 25 with a step cost
 #     (bend25-path-cost-20m/), and the maze in ego-path-lift (maze-lift-10m/) and with
 #     the shaping along the vessel (maze-path-shaped-10m/, maze-lift-shaped-10m/);
+#   - RPO's perturbation at 0.1 instead of 0.5 on the maze (10M steps) and the
+#     25-swimmer bend (20M) (maze-path-a01-10m/, bend25-path-a01-20m/), and gamma 0.995
+#     on the 25-swimmer bend, one seed (bend25-path-g995-20m/);
 #   - the maze with the two map curricula, 3M steps (maze-c/, maze-r/).
 # Then results/obstacles/runs.csv (every run, the columns of results/runs.csv plus
 # sweep, the plain rule's figures and the map curriculum), table.md (per cell: policy,
 # planner and plain rule), and a figure-9 render of seed 1 of each map's 16-swimmer cell
 # (its longest training), of the 25-swimmer bend at 3M steps and of the 25-swimmer fork
-# at 20M steps, of the 16-swimmer bend at 10M steps in ego-path, and an RL maze
-# policy's stall, with the walls drawn.
+# at 20M steps, of the 16-swimmer bend at 10M steps in ego-path, of the 25-swimmer bend
+# at 20M steps in ego-path with RPO's alpha at 0.1, and an RL maze policy's stall, with
+# the walls drawn.
 #
 #   scripts/reproduce-obstacles.sh [JOBS]
 #
@@ -92,6 +96,16 @@ sweep maze-path-shaped-10m maze "env-2-omc n=16" --seeds 3 --steps 10000000 --en
     --shaping 0.01 --shaping-metric path
 sweep maze-lift-shaped-10m maze "env-2-omc n=16" --seeds 3 --steps 10000000 --encoding ego-path-lift \
     --shaping 0.01 --shaping-metric path
+# RPO perturbs the action mean by U(-alpha, alpha) in every update; at the preset's 0.5 the
+# policy's own noise stays large (0.5 rad on the bend). A smaller perturbation, 0.1: the
+# maze (10M steps) and the 25-swimmer bend (20M).
+sweep maze-path-a01-10m maze "env-2-omc n=16" --seeds 3 --steps 10000000 --encoding ego-path \
+    --rpo-alpha 0.1
+sweep bend25-path-a01-20m bend "env-2-omc n=25" --seeds 3 --steps 20000000 --encoding ego-path \
+    --rpo-alpha 0.1
+# A longer horizon on the 25-swimmer bend, one seed (it was slower, so no more were made).
+sweep bend25-path-g995-20m bend "env-2-omc n=25" --seeds 1 --steps 20000000 --encoding ego-path \
+    --gamma 0.995
 # The maze with a map curriculum (--map-curriculum, README): targets first near the start
 # along the vessel (maze-c), or the swarm first starting near the target region (maze-r);
 # evaluated on the map's own start and targets.
@@ -108,6 +122,8 @@ done
 "$trainer" render --run "$out/bend-3m/runs/env-4-bend-n25-rpo-s1" --out "$out/fig9_bend_n25.png"
 # And the 25-swimmer fork after 20M steps in the path's frame.
 "$trainer" render --run "$out/fork25-path-20m/runs/env-4-fork-n25-rpo-s1" --out "$out/fig9_fork_n25.png"
+# And the 25-swimmer bend after 20M steps in the path's frame with RPO's alpha at 0.1.
+"$trainer" render --run "$out/bend25-path-a01-20m/runs/env-4-bend-n25-rpo-s1" --out "$out/fig9_bend_n25_a01.png"
 # And the 16-swimmer bend after 10M steps in the path's frame.
 "$trainer" render --run "$out/bend16-path-10m/runs/env-4-bend-n16-rpo-s1" --out "$out/fig9_bend_path.png"
 # And an RL maze policy's stall (seed 2 of the 20M-step ego-path runs, its first
