@@ -20,27 +20,28 @@ if [ -z "$trainer" ]; then
 fi
 out=results/obstacles/fine-tune
 mkdir -p "$out/runs"
-# NAME|PRESET|SWIMMERS|ROUNDS|OPTIONS (every one PPO; learning rate 1e-12: no learning)
+# NAME|PRESET|SWIMMERS|ROUNDS|ALGO|OPTIONS (learning rate 1e-12: no learning)
 probes=(
-    "maze-still-update|env-4-maze|16|8|--learning-rate 1e-12"
-    "maze-still-frozen|env-4-maze|16|8|--learning-rate 1e-12 --obs-norm frozen"
-    "maze-update|env-4-maze|16|8|--learning-rate 0.00003"
-    "maze-frozen|env-4-maze|16|8|--learning-rate 0.00003 --obs-norm frozen"
-    "maze-frozen-shaped|env-4-maze|16|8|--learning-rate 0.00003 --obs-norm frozen --shaping 0.01 --shaping-metric path"
-    "maze-frozen-g999|env-4-maze|16|8|--learning-rate 0.00003 --obs-norm frozen --gamma 0.999"
-    "maze-frozen-g999-cost|env-4-maze|16|8|--learning-rate 0.00003 --obs-norm frozen --gamma 0.999 --step-cost 0.01"
-    "bend25-frozen|env-4-bend|25|4|--learning-rate 0.00003 --obs-norm frozen"
-    "bend25-frozen-g999-cost|env-4-bend|25|4|--learning-rate 0.00003 --obs-norm frozen --gamma 0.999 --step-cost 0.05"
+    "maze-still-update|env-4-maze|16|8|ppo|--learning-rate 1e-12"
+    "maze-still-frozen|env-4-maze|16|8|ppo|--learning-rate 1e-12 --obs-norm frozen"
+    "maze-update|env-4-maze|16|8|ppo|--learning-rate 0.00003"
+    "maze-frozen|env-4-maze|16|8|ppo|--learning-rate 0.00003 --obs-norm frozen"
+    "maze-frozen-shaped|env-4-maze|16|8|ppo|--learning-rate 0.00003 --obs-norm frozen --shaping 0.01 --shaping-metric path"
+    "maze-frozen-g999|env-4-maze|16|8|ppo|--learning-rate 0.00003 --obs-norm frozen --gamma 0.999"
+    "maze-frozen-g999-cost|env-4-maze|16|8|ppo|--learning-rate 0.00003 --obs-norm frozen --gamma 0.999 --step-cost 0.01"
+    "maze-rpo-a01|env-4-maze|16|8|rpo|--learning-rate 0.00003 --rpo-alpha 0.1"
+    "bend25-frozen|env-4-bend|25|4|ppo|--learning-rate 0.00003 --obs-norm frozen"
+    "bend25-frozen-g999-cost|env-4-bend|25|4|ppo|--learning-rate 0.00003 --obs-norm frozen --gamma 0.999 --step-cost 0.05"
 )
 selected=" $* "
 for line in "${probes[@]}"; do
-    IFS='|' read -r name preset n rounds options <<<"$line"
+    IFS='|' read -r name preset n rounds algo options <<<"$line"
     [ "$selected" = "  " ] || [[ "$selected" == *" $name "* ]] || continue
     run="$out/runs/$name"
     read -r -a opts <<<"$options"
     if [ ! -f "$run/eval-distilled.json" ]; then
         echo "fine-tune-probes: $name: distilling" >&2
-        "$trainer" distill --preset "$preset" --swimmers "$n" --algo ppo --seed 1 \
+        "$trainer" distill --preset "$preset" --swimmers "$n" --algo "$algo" --seed 1 \
             --encoding ego-path --rounds "$rounds" --steps 2000000 --init-log-std -2.5 \
             --distill-jobs 1 --force --out "$run" "${opts[@]}"
         "$trainer" eval --run "$run" >/dev/null
@@ -58,7 +59,7 @@ from pathlib import Path
 out = Path(sys.argv[1])
 rows = []
 for line in sys.argv[2:]:
-    name, preset, n, rounds, options = line.split("|")
+    name, preset, n, rounds, algo, options = line.split("|")
     run = out / "runs" / name
     if not (run / "eval.json").exists():
         continue
@@ -68,7 +69,7 @@ for line in sys.argv[2:]:
         last = list(csv.DictReader(f))[-1]
     rows.append({
         "probe": name, "preset": preset, "swimmers": n, "seed": 1, "rounds": rounds,
-        "options": options, "rl_steps": last["global_step"],
+        "algo": algo, "options": options, "rl_steps": last["global_step"],
         "return_last100": last["return_last100"],
         "distilled_all_in": d["policy"]["success_rate"],
         "distilled_steps": d["policy"]["mean_steps"],
