@@ -100,6 +100,14 @@ pub const DISTILL_FILE: &str = "distill.json";
 /// The file of every round's labels in the run directory.
 pub const LABELS_FILE: &str = "labels.bin";
 
+/// Version of `labels.bin`'s layout ([`LabelFile`] in the checkpoint container), apart
+/// from the checkpoint's: a change to the run's or the trainer's serialised types leaves
+/// earlier labels readable by `--labels-from`. Bump it whenever [`LabelFile`] or a type
+/// it holds ([`EnvConfig`], [`PlannerConfig`]) changes shape; a test's digest of a fixed
+/// file says when. It starts at 9, the checkpoint version labels were written with
+/// until then, so those stay readable.
+pub const LABELS_FORMAT_VERSION: u32 = 9;
+
 /// `labels.bin`: what the labels were collected in, and each round's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct LabelFile {
@@ -819,7 +827,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
     };
     let json = serde_json::to_string_pretty(&report).context("cannot encode distill.json")?;
     write_atomic(&dir.join(DISTILL_FILE), json.as_bytes())?;
-    container::save(&dir.join(LABELS_FILE), &file)?;
+    container::save_version(&dir.join(LABELS_FILE), &file, LABELS_FORMAT_VERSION)?;
     Ok((dir, report))
 }
 
@@ -843,7 +851,7 @@ fn load_labels(
     opts: &DistillOptions,
 ) -> Result<LabelFile> {
     let path = dir.join(LABELS_FILE);
-    let f: LabelFile = container::load(&path)
+    let f: LabelFile = container::load_version(&path, LABELS_FORMAT_VERSION)
         .with_context(|| format!("--labels-from: cannot read {}", path.display()))?;
     let differs = |what: &str| {
         Err(anyhow!(
@@ -948,6 +956,44 @@ mod tests {
         let got = permute_swimmers(Encoding::Ego, &encode(&x, &y, &ab), &perm).unwrap();
         assert_eq!(got, want);
         assert!(permute_swimmers(Encoding::Full, &want, &perm).is_none());
+    }
+
+    /// `labels.bin`'s layout: a fixed file (a map preset's environment, the planner's
+    /// defaults, one round) encodes to the digest recorded with
+    /// [`LABELS_FORMAT_VERSION`], and decodes back to itself. When the digest changes,
+    /// the layout or a preset's values did: bump the version if the shape changed, and
+    /// record the new digest either way.
+    #[test]
+    fn the_label_files_layout_is_that_of_its_version() {
+        let file = LabelFile {
+            env: EnvConfig::preset(sim::Preset::Env4Maze, 4),
+            seed: 7,
+            planner: PlannerConfig::DEFAULT,
+            augment: 1,
+            round_episodes: 2,
+            rounds: vec![StoredRound {
+                obs: vec![0.5; 2 * Encoding::EgoPath.len(4)],
+                actions: vec![-0.25, 1.0],
+                mean_steps: 12.5,
+                all_in: 1.0,
+                labels: 2,
+                ms_per_label: 0.125,
+            }],
+        };
+        let bytes = container::encode_version(&file, LABELS_FORMAT_VERSION).unwrap();
+        assert_eq!(
+            bytes[8..12],
+            LABELS_FORMAT_VERSION.to_le_bytes(),
+            "the header's version"
+        );
+        let back: LabelFile = container::decode_version(&bytes, LABELS_FORMAT_VERSION).unwrap();
+        assert_eq!(back, file);
+        let digest = crc32fast::hash(&bytes);
+        assert_eq!(
+            digest, 0xd863_7263,
+            "labels.bin's encoding changed ({digest:#010x}): bump LABELS_FORMAT_VERSION if \
+             its shape did, and record the digest"
+        );
     }
 
     /// `distill` refuses `o` for `spec` with an error that says `what`.
@@ -1359,7 +1405,8 @@ mod tests {
         };
         let (dir, report) = distill(&spec, &opts).unwrap();
         assert_eq!(report.planner, Some(only_baseline));
-        let labels: LabelFile = container::load(&dir.join(LABELS_FILE)).unwrap();
+        let labels: LabelFile =
+            container::load_version(&dir.join(LABELS_FILE), LABELS_FORMAT_VERSION).unwrap();
         assert_eq!(labels.planner, only_baseline);
         let (_, _, steps) = baseline_episode(&spec, report.rounds[0].first_seed, None);
         assert_eq!(report.rounds[0].mean_steps, steps as f64);
@@ -1416,7 +1463,8 @@ mod tests {
         assert_eq!(report.steer_noise, sigma);
         let json = std::fs::read_to_string(dir.join(DISTILL_FILE)).unwrap();
         assert!(json.contains("\"steer_noise\": 0.3"), "{json}");
-        let labels: LabelFile = container::load(&dir.join(LABELS_FILE)).unwrap();
+        let labels: LabelFile =
+            container::load_version(&dir.join(LABELS_FILE), LABELS_FORMAT_VERSION).unwrap();
         let round = &labels.rounds[0];
         let seed = report.rounds[0].first_seed;
         let (obs, actions, steps) = baseline_episode(&spec, seed, Some(sigma));

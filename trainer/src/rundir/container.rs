@@ -7,7 +7,9 @@
 //! ```text
 //! offset  size  what
 //! 0       8     magic b"SWNVCKPT"
-//! 8       4     format version, u32 little-endian (FORMAT_VERSION)
+//! 8       4     format version, u32 little-endian (FORMAT_VERSION for a checkpoint;
+//!               a file of another layout in the same container, such as a
+//!               distillation's labels, carries its own)
 //! 12      8     payload length in bytes, u64 little-endian
 //! 20      4     CRC-32 (IEEE) of the payload, u32 little-endian
 //! 24      ...   payload: postcard encoding of the checkpoint value
@@ -55,11 +57,13 @@ pub enum CheckpointError {
     /// The magic bytes are wrong: not a checkpoint of this trainer.
     #[error("not a swarmnav checkpoint (bad magic bytes)")]
     BadMagic,
-    /// Written by a trainer with another checkpoint layout.
-    #[error("checkpoint format version {found} cannot be read: this trainer reads version {FORMAT_VERSION}")]
+    /// Written by a trainer with another layout.
+    #[error("format version {found} cannot be read: this trainer reads version {expected}")]
     Version {
         /// The version in the file.
         found: u32,
+        /// The version this trainer reads.
+        expected: u32,
     },
     /// Longer than the header says.
     #[error("checkpoint has {extra} unexpected trailing bytes")]
@@ -82,10 +86,15 @@ pub enum CheckpointError {
 
 /// The bytes of a checkpoint holding `value`.
 pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, RunDirError> {
+    encode_version(value, FORMAT_VERSION)
+}
+
+/// The bytes of a container of layout `version` holding `value`.
+pub fn encode_version<T: Serialize>(value: &T, version: u32) -> Result<Vec<u8>, RunDirError> {
     let payload = postcard::to_stdvec(value).map_err(RunDirError::Encode)?;
     let mut out = Vec::with_capacity(HEADER + payload.len());
     out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&version.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
     out.extend_from_slice(&payload);
@@ -94,6 +103,14 @@ pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, RunDirError> {
 
 /// The value of a checkpoint, checked against magic, version, length and checksum.
 pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CheckpointError> {
+    decode_version(bytes, FORMAT_VERSION)
+}
+
+/// The value of a container of layout `expected`, checked as [`decode`] checks it.
+pub fn decode_version<T: DeserializeOwned>(
+    bytes: &[u8],
+    expected: u32,
+) -> Result<T, CheckpointError> {
     let got = bytes.len() as u64;
     if bytes.len() < 8 || bytes[..8] != MAGIC {
         if bytes.len() < 8 && MAGIC.starts_with(bytes) {
@@ -113,8 +130,11 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CheckpointError> {
     let word =
         |at: usize| u32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
     let version = word(8);
-    if version != FORMAT_VERSION {
-        return Err(CheckpointError::Version { found: version });
+    if version != expected {
+        return Err(CheckpointError::Version {
+            found: version,
+            expected,
+        });
     }
     let mut len = [0u8; 8];
     len.copy_from_slice(&bytes[12..20]);
@@ -141,16 +161,26 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CheckpointError> {
 
 /// Writes a checkpoint holding `value` to `path` atomically.
 pub fn save<T: Serialize>(path: &Path, value: &T) -> Result<(), RunDirError> {
-    write_atomic(path, &encode(value)?)
+    save_version(path, value, FORMAT_VERSION)
+}
+
+/// Writes a container of layout `version` holding `value` to `path` atomically.
+pub fn save_version<T: Serialize>(path: &Path, value: &T, version: u32) -> Result<(), RunDirError> {
+    write_atomic(path, &encode_version(value, version)?)
 }
 
 /// Reads the checkpoint at `path`.
 pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, RunDirError> {
+    load_version(path, FORMAT_VERSION)
+}
+
+/// Reads the container of layout `expected` at `path`.
+pub fn load_version<T: DeserializeOwned>(path: &Path, expected: u32) -> Result<T, RunDirError> {
     let bytes = std::fs::read(path).map_err(|source| RunDirError::Read {
         path: path.to_path_buf(),
         source,
     })?;
-    decode(&bytes).map_err(|source| RunDirError::Container {
+    decode_version(&bytes, expected).map_err(|source| RunDirError::Container {
         path: path.to_path_buf(),
         source,
     })
@@ -230,12 +260,23 @@ mod tests {
         assert_eq!(
             e,
             CheckpointError::Version {
-                found: FORMAT_VERSION + 1
+                found: FORMAT_VERSION + 1,
+                expected: FORMAT_VERSION
             }
         );
         assert!(e
             .to_string()
             .contains(&format!("version {}", FORMAT_VERSION + 1)));
+        // A container of another layout keeps its own version, apart from a checkpoint's.
+        let labels = encode_version(&sample(), 3).unwrap();
+        assert_eq!(decode_version::<Sample>(&labels, 3).unwrap(), sample());
+        assert_eq!(
+            decode::<Sample>(&labels).unwrap_err(),
+            CheckpointError::Version {
+                found: 3,
+                expected: FORMAT_VERSION
+            }
+        );
         assert_eq!(
             decode::<Sample>(b"{\"json\": true}xxxxxxxxxxxxxxxxxx"),
             Err(CheckpointError::BadMagic)
