@@ -18,7 +18,10 @@
 #     (fork25-path-tuned/, from fork25-path's labels);
 #   - the 16-swimmer maze in ego-path with 8 rounds whose training episodes are steered
 #     with 0.2 rad of noise, the labels the planner's noiseless actions
-#     (maze-path8-noise/, `trainer distill --steer-noise 0.2`).
+#     (maze-path8-noise/, `trainer distill --steer-noise 0.2`), and with 12 rounds
+#     (maze-path12-noise/: the 8-round runs' labels, then 4 more rounds);
+#   - 16-swimmer posts in ego-path with 10 rounds and the same noise
+#     (posts-path10-noise/).
 # (The maze in ego-rays and in the world frame is not here: README "Distilling the map
 # planner" says why and gives the commands of the two runs tried.)
 # Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
@@ -95,7 +98,8 @@ tuned() { # SWEEP FROM_SWEEP ROUNDS STEPS ENCODING(-: the preset's) PRESET SWIMM
 }
 longer() { # SWEEP FROM_SWEEP ROUNDS ENCODING PRESET SWIMMERS: FROM_SWEEP's runs with more
     # rounds (their rounds' labels taken, the rest labelled: the run a fresh distillation
-    # with ROUNDS would write, bit for bit, for less compute)
+    # with ROUNDS would write, bit for bit, for less compute); the options in `extra` must
+    # be FROM_SWEEP's (`--labels-from` refuses labels made otherwise)
     local name="$1" from="$2" rounds="$3" encoding="$4" preset="$5" n="$6"
     local dir="$out/$name"
     settings "$dir" "$rounds" "" "$preset" "$n" "$encoding"
@@ -105,7 +109,7 @@ longer() { # SWEEP FROM_SWEEP ROUNDS ENCODING PRESET SWIMMERS: FROM_SWEEP's runs
         echo "distill-obstacles: $run ($rounds rounds)" >&2
         "$trainer" distill --preset "$preset" --swimmers "$n" --algo rpo --seed "$seed" \
             --encoding "$encoding" --rounds "$rounds" --distill-jobs "$jobs" --force --out "$run" \
-            --labels-from "$out/$from/runs/$preset-n$n-rpo-s$seed"
+            --labels-from "$out/$from/runs/$preset-n$n-rpo-s$seed" "${extra[@]}"
         "$trainer" eval --run "$run" >/dev/null
     done
     python3 scripts/distilled-runs.py "$dir"
@@ -125,6 +129,16 @@ want maze25-path8 && longer maze25-path8 maze25-path 8 ego-path env-4-maze 25
 if want maze-path8-noise; then
     extra=(--steer-noise 0.2)
     sweep maze-path8-noise 8 ego-path env-4-maze 16
+    extra=()
+fi
+if want maze-path12-noise; then
+    extra=(--steer-noise 0.2)
+    longer maze-path12-noise maze-path8-noise 12 ego-path env-4-maze 16
+    extra=()
+fi
+if want posts-path10-noise; then
+    extra=(--steer-noise 0.2)
+    sweep posts-path10-noise 10 ego-path env-4-posts 16
     extra=()
 fi
 python3 scripts/obstacles-table.py "$out"

@@ -22,6 +22,7 @@ shaping the sweep set).
 """
 import csv
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -137,12 +138,15 @@ def main(out: Path) -> None:
     ]
     order = ["env-4-bend", "env-4-fork", "env-4-posts", "env-4-maze"]
     def training_order(t):
-        # RL rows by their steps (3.0M before 10.0M), then the distilled ones.
+        # RL rows by their steps (3.0M before 10.0M), then the distilled ones by their
+        # rounds (4 before 12).
         head = t.split("M", 1)[0]
         try:
             return (0, float(head), t)
         except ValueError:
-            return (1, 0.0, t)
+            pass
+        m = re.match(r"distilled, (\d+) rounds", t)
+        return (1, float(m.group(1)) if m else 0.0, t)
 
     for key in sorted(
         cells,

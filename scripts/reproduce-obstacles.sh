@@ -18,9 +18,9 @@
 #     (bend25-path-20m/, posts-path-20m/), the bend 25 with a step cost
 #     (bend25-path-cost-20m/), and the maze in ego-path-lift (maze-lift-10m/) and with
 #     the shaping along the vessel (maze-path-shaped-10m/, maze-lift-shaped-10m/);
-#   - RPO's perturbation at 0.1 instead of 0.5 on the maze (10M steps), the 25-swimmer
-#     bend (20M) and 16-swimmer posts (10M) (maze-path-a01-10m/, bend25-path-a01-20m/,
-#     posts-path-a01-10m/), and gamma 0.995 on the 25-swimmer bend, one seed
+#   - RPO's perturbation at 0.1 instead of 0.5 on the maze (10M and 20M steps), the
+#     25-swimmer bend (20M) and 16-swimmer posts (10M) (maze-path-a01-10m/,
+#     maze-path-a01-20m/, bend25-path-a01-20m/, posts-path-a01-10m/), and gamma 0.995 on the 25-swimmer bend, one seed
 #     (bend25-path-g995-20m/);
 #   - the maze with the two map curricula, 3M steps (maze-c/, maze-r/).
 # Then results/obstacles/runs.csv (every run, the columns of results/runs.csv plus
@@ -99,8 +99,10 @@ sweep maze-lift-shaped-10m maze "env-2-omc n=16" --seeds 3 --steps 10000000 --en
     --shaping 0.01 --shaping-metric path
 # RPO perturbs the action mean by U(-alpha, alpha) in every update; at the preset's 0.5 the
 # policy's own noise stays large (0.5 rad on the bend). A smaller perturbation, 0.1: the
-# maze (10M steps), the 25-swimmer bend (20M) and 16-swimmer posts (10M).
+# maze (10M and 20M steps), the 25-swimmer bend (20M) and 16-swimmer posts (10M).
 sweep maze-path-a01-10m maze "env-2-omc n=16" --seeds 3 --steps 10000000 --encoding ego-path \
+    --rpo-alpha 0.1
+sweep maze-path-a01-20m maze "env-2-omc n=16" --seeds 3 --steps 20000000 --encoding ego-path \
     --rpo-alpha 0.1
 sweep bend25-path-a01-20m bend "env-2-omc n=25" --seeds 3 --steps 20000000 --encoding ego-path \
     --rpo-alpha 0.1
