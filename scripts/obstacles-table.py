@@ -16,7 +16,9 @@ A sweep of distilled runs (scripts/distill-obstacles.sh: settings.json has
 "distill_rounds", and "rl_steps" when they were fine-tuned) is its own row, "distilled" in
 the training column; the others' training is their RL steps (and the encoding, when the
 sweep chose one: "RL, ENCODING" in runs.csv's training column, then a step cost or a
-shaping the sweep set).
+shaping the sweep set). Sweeps of the same map, swarm size, training and curriculum
+share a row (more seeds of a cell in a sweep of their own); a seed in two of them is an
+error.
 
     python3 scripts/obstacles-table.py results/obstacles
 """
@@ -153,6 +155,10 @@ def main(out: Path) -> None:
         key=lambda k: (order.index(k[0]) if k[0] in order else 9, k[1], training_order(k[2]), k[3]),
     ):
         rs = sorted(cells[key], key=lambda r: int(r["seed"]))
+        seeds = [(r["algo"], r["seed"]) for r in rs]
+        if len(set(seeds)) != len(seeds):
+            sweeps = sorted({r["sweep"] for r in rs})
+            sys.exit(f"{', '.join(sweeps)}: the same seed in two sweeps of one row ({key})")
         per_seed = ", ".join(pct(float(r["eval_success"])) for r in rs)
         lines.append(
             f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(rs)} "

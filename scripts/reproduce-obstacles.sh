@@ -20,7 +20,8 @@
 #     the shaping along the vessel (maze-path-shaped-10m/, maze-lift-shaped-10m/);
 #   - RPO's perturbation at 0.1 instead of 0.5 on the maze (10M and 20M steps), the
 #     25-swimmer bend (20M) and 16-swimmer posts (10M) (maze-path-a01-10m/,
-#     maze-path-a01-20m/, bend25-path-a01-20m/, posts-path-a01-10m/), and gamma 0.995 on the 25-swimmer bend, one seed
+#     maze-path-a01-20m/, bend25-path-a01-20m/, posts-path-a01-10m/; seeds 4 and 5 of
+#     the bend in bend25-path-a01-20m-s45/), and gamma 0.995 on the 25-swimmer bend, one seed
 #     (bend25-path-g995-20m/);
 #   - the maze with the two map curricula, 3M steps (maze-c/, maze-r/).
 # Then results/obstacles/runs.csv (every run, the columns of results/runs.csv plus
@@ -106,6 +107,9 @@ sweep maze-path-a01-20m maze "env-2-omc n=16" --seeds 3 --steps 20000000 --encod
     --rpo-alpha 0.1
 sweep bend25-path-a01-20m bend "env-2-omc n=25" --seeds 3 --steps 20000000 --encoding ego-path \
     --rpo-alpha 0.1
+# Two more seeds of that bend cell (seeds 4 and 5; the table merges them into its row).
+sweep bend25-path-a01-20m-s45 bend "env-2-omc n=25" --seed 4 --seeds 2 --steps 20000000 \
+    --encoding ego-path --rpo-alpha 0.1
 sweep posts-path-a01-10m posts "env-2-omc n=16" --seeds 3 --steps 10000000 --encoding ego-path \
     --rpo-alpha 0.1
 # A longer horizon on the 25-swimmer bend, one seed (it was slower, so no more were made).
