@@ -18,10 +18,11 @@
 #     (fork25-path-tuned/, from fork25-path's labels);
 #   - the 16-swimmer maze in ego-path with 8 rounds whose training episodes are steered
 #     with 0.2 rad of noise, the labels the planner's noiseless actions
-#     (maze-path8-noise/, `trainer distill --steer-noise 0.2`), and with 12 rounds
+#     (maze-path8-noise/, `trainer distill --steer-noise 0.2`), the same with 25 swimmers
+#     (maze25-path8-noise/), and the 16-swimmer runs with 12 rounds
 #     (maze-path12-noise/: the 8-round runs' labels, then 4 more rounds);
-#   - 16-swimmer posts in ego-path with 10 rounds and the same noise
-#     (posts-path10-noise/).
+#   - posts in ego-path with 10 rounds and the same noise, 16 and 25 swimmers
+#     (posts-path10-noise/, posts25-path10-noise/).
 # (The maze in ego-rays and in the world frame is not here: README "Distilling the map
 # planner" says why and gives the commands of the two runs tried.)
 # Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
@@ -131,6 +132,11 @@ if want maze-path8-noise; then
     sweep maze-path8-noise 8 ego-path env-4-maze 16
     extra=()
 fi
+if want maze25-path8-noise; then
+    extra=(--steer-noise 0.2)
+    sweep maze25-path8-noise 8 ego-path env-4-maze 25
+    extra=()
+fi
 if want maze-path12-noise; then
     extra=(--steer-noise 0.2)
     longer maze-path12-noise maze-path8-noise 12 ego-path env-4-maze 16
@@ -139,6 +145,11 @@ fi
 if want posts-path10-noise; then
     extra=(--steer-noise 0.2)
     sweep posts-path10-noise 10 ego-path env-4-posts 16
+    extra=()
+fi
+if want posts25-path10-noise; then
+    extra=(--steer-noise 0.2)
+    sweep posts25-path10-noise 10 ego-path env-4-posts 25
     extra=()
 fi
 python3 scripts/obstacles-table.py "$out"
