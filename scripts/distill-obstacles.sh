@@ -127,31 +127,17 @@ want fork25-tuned-6m && tuned fork25-tuned-6m fork25-distill 10 6000000 - env-4-
 want fork25-path-tuned && tuned fork25-path-tuned fork25-path 4 3000000 ego-path env-4-fork 25
 want maze-path8 && longer maze-path8 maze-path 8 ego-path env-4-maze 16
 want maze25-path8 && longer maze25-path8 maze25-path 8 ego-path env-4-maze 25
-if want maze-path8-noise; then
+# The sweeps whose training episodes are steered with 0.2 rad of noise.
+noisy() { # FUNCTION ARGS...: FUNCTION ARGS with --steer-noise 0.2 in `extra`
     extra=(--steer-noise 0.2)
-    sweep maze-path8-noise 8 ego-path env-4-maze 16
+    "$@"
     extra=()
-fi
-if want maze25-path8-noise; then
-    extra=(--steer-noise 0.2)
-    sweep maze25-path8-noise 8 ego-path env-4-maze 25
-    extra=()
-fi
-if want maze-path12-noise; then
-    extra=(--steer-noise 0.2)
-    longer maze-path12-noise maze-path8-noise 12 ego-path env-4-maze 16
-    extra=()
-fi
-if want posts-path10-noise; then
-    extra=(--steer-noise 0.2)
-    sweep posts-path10-noise 10 ego-path env-4-posts 16
-    extra=()
-fi
-if want posts25-path10-noise; then
-    extra=(--steer-noise 0.2)
-    sweep posts25-path10-noise 10 ego-path env-4-posts 25
-    extra=()
-fi
+}
+want maze-path8-noise && noisy sweep maze-path8-noise 8 ego-path env-4-maze 16
+want maze25-path8-noise && noisy sweep maze25-path8-noise 8 ego-path env-4-maze 25
+want maze-path12-noise && noisy longer maze-path12-noise maze-path8-noise 12 ego-path env-4-maze 16
+want posts-path10-noise && noisy sweep posts-path10-noise 10 ego-path env-4-posts 16
+want posts25-path10-noise && noisy sweep posts25-path10-noise 10 ego-path env-4-posts 25
 python3 scripts/obstacles-table.py "$out"
 # A figure-9 render of seed 1 of the distilled 16-swimmer posts policy, walls drawn.
 run="$out/posts-distill/runs/env-4-posts-n16-rpo-s1"
