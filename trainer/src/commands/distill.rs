@@ -965,14 +965,15 @@ mod tests {
     /// record the new digest either way.
     #[test]
     fn the_label_files_layout_is_that_of_its_version() {
+        let env = EnvConfig::preset(sim::Preset::Env4Maze, 4);
         let file = LabelFile {
-            env: EnvConfig::preset(sim::Preset::Env4Maze, 4),
+            env,
             seed: 7,
             planner: PlannerConfig::DEFAULT,
             augment: 1,
             round_episodes: 2,
             rounds: vec![StoredRound {
-                obs: vec![0.5; 2 * Encoding::EgoPath.len(4)],
+                obs: vec![0.5; 2 * env.obs_len()],
                 actions: vec![-0.25, 1.0],
                 mean_steps: 12.5,
                 all_in: 1.0,
