@@ -123,6 +123,18 @@ struct LabelFile {
     rounds: Vec<StoredRound>,
 }
 
+impl LabelFile {
+    /// Writes `dir/labels.bin` (atomically) in its own format version.
+    fn save(&self, dir: &Path) -> Result<(), crate::rundir::RunDirError> {
+        container::save_version(&dir.join(LABELS_FILE), self, LABELS_FORMAT_VERSION)
+    }
+
+    /// Reads `dir/labels.bin`, refusing another format version.
+    fn load(dir: &Path) -> Result<LabelFile, crate::rundir::RunDirError> {
+        container::load_version(&dir.join(LABELS_FILE), LABELS_FORMAT_VERSION)
+    }
+}
+
 /// One round's labels and the figures of its episodes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct StoredRound {
@@ -827,7 +839,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
     };
     let json = serde_json::to_string_pretty(&report).context("cannot encode distill.json")?;
     write_atomic(&dir.join(DISTILL_FILE), json.as_bytes())?;
-    container::save_version(&dir.join(LABELS_FILE), &file, LABELS_FORMAT_VERSION)?;
+    file.save(&dir)?;
     Ok((dir, report))
 }
 
@@ -851,7 +863,7 @@ fn load_labels(
     opts: &DistillOptions,
 ) -> Result<LabelFile> {
     let path = dir.join(LABELS_FILE);
-    let f: LabelFile = container::load_version(&path, LABELS_FORMAT_VERSION)
+    let f = LabelFile::load(dir)
         .with_context(|| format!("--labels-from: cannot read {}", path.display()))?;
     let differs = |what: &str| {
         Err(anyhow!(
@@ -1406,8 +1418,7 @@ mod tests {
         };
         let (dir, report) = distill(&spec, &opts).unwrap();
         assert_eq!(report.planner, Some(only_baseline));
-        let labels: LabelFile =
-            container::load_version(&dir.join(LABELS_FILE), LABELS_FORMAT_VERSION).unwrap();
+        let labels = LabelFile::load(&dir).unwrap();
         assert_eq!(labels.planner, only_baseline);
         let (_, _, steps) = baseline_episode(&spec, report.rounds[0].first_seed, None);
         assert_eq!(report.rounds[0].mean_steps, steps as f64);
@@ -1464,8 +1475,7 @@ mod tests {
         assert_eq!(report.steer_noise, sigma);
         let json = std::fs::read_to_string(dir.join(DISTILL_FILE)).unwrap();
         assert!(json.contains("\"steer_noise\": 0.3"), "{json}");
-        let labels: LabelFile =
-            container::load_version(&dir.join(LABELS_FILE), LABELS_FORMAT_VERSION).unwrap();
+        let labels = LabelFile::load(&dir).unwrap();
         let round = &labels.rounds[0];
         let seed = report.rounds[0].first_seed;
         let (obs, actions, steps) = baseline_episode(&spec, seed, Some(sigma));
