@@ -57,6 +57,7 @@ extern "C" {
 #define SWARMNAV_ENCODING_EGO_SORTED 8   /* 3N+1, ego with the rows sorted (free nearest the target first) */
 #define SWARMNAV_ENCODING_EGO_PATH 9   /* 3N+1+8, ego-rays in the frame of the map planner's path */
 #define SWARMNAV_ENCODING_EGO_PATH_LIFT 10 /* 3N+1+8, ego-path with sight lines lifted off the walls */
+#define SWARMNAV_ENCODING_EGO_PATH_SORTED 11 /* 3N+1+8, ego-path with the rows sorted (free nearest the origin swimmer first) */
 
 /* A swarm: n entries behind each pointer. */
 typedef struct swarmnav_state {

@@ -141,6 +141,7 @@ fn encoding_path(e: sim::obs::Encoding) -> &'static str {
         EgoSorted => "EgoSorted",
         EgoPath => "EgoPath",
         EgoPathLift => "EgoPathLift",
+        EgoPathSorted => "EgoPathSorted",
     }
 }
 

@@ -45,7 +45,8 @@ pub struct SwarmnavState {
 pub struct SwarmnavPolicy {
     /// Index into `sim::obs::Encoding::ALL`: 0 full, 1 positions, 2 mean,
     /// 3 mean-free, 4 full-bearing, 5 relative, 6 ego, 7 ego-rays, 8 ego-sorted,
-    /// 9 ego-path (without a map here: the `ego-rays` frame in open space).
+    /// 9 ego-path, 10 ego-path-lift, 11 ego-path-sorted (the three without a map
+    /// here: the `ego-rays` frame in open space).
     pub encoding: u32,
     /// Swarm size trained for.
     pub swimmers: u32,

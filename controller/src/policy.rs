@@ -509,7 +509,8 @@ fn act_view_with<W: Weight, const FAST: bool>(
     // else one built for this call (same bits, slower). The other encodings need
     // none.
     let nav = match (p.parts.encoding, map) {
-        (Encoding::EgoPath | Encoding::EgoPathLift, Some(m)) => match nav {
+        (Encoding::EgoPath | Encoding::EgoPathLift | Encoding::EgoPathSorted, Some(m)) => match nav
+        {
             Some(nav) if nav.map() == m => Some(nav),
             _ => return act_view_built::<W, FAST>(p, view, m, obs, h1, h2),
         },

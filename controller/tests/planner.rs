@@ -72,6 +72,11 @@ fn an_ego_path_lift_policy_acts_in_the_lifted_path_frame() {
     acts_in_the_path_frame(Encoding::EgoPathLift);
 }
 
+#[test]
+fn an_ego_path_sorted_policy_acts_in_the_path_frame() {
+    acts_in_the_path_frame(Encoding::EgoPathSorted);
+}
+
 fn acts_in_the_path_frame(encoding: Encoding) {
     // A network of zero weights answers its output bias b3 whatever it sees: the
     // field angle is then b3 turned by the frame's bearing, along the vessel in a

@@ -280,7 +280,7 @@ fn check_obs_values(enc: Encoding, view: &SwarmView<'_>, obs: &[f32]) {
             assert!(flags.windows(2).all(|w| w[0] <= w[1]), "free rows first: {flags:?}");
             assert!(same(&obs[3 * n..3 * n + 1], &t[2..]));
         }
-        Encoding::EgoPath | Encoding::EgoPathLift => {
+        Encoding::EgoPath | Encoding::EgoPathLift | Encoding::EgoPathSorted => {
             // No map through `encode`: the ego-rays frame, the waypoint the target
             // centre, then minus the radius and every ray at its range.
             check_turned_rows(view, obs);

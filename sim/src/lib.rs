@@ -23,9 +23,10 @@
 //! # Layout
 //!
 //! - [`State`]: the swimmers and the target, and one physics step ([`State::step`]).
-//! - [`obs`]: the ten observation encodings ([`obs::Encoding::ALL`]: the five
-//!   of SPEC section 2, and `relative`, `ego`, `ego-rays`, `ego-sorted` and
-//!   `ego-path`) shared by training and deployment, and the fixed-capacity
+//! - [`obs`]: the twelve observation encodings ([`obs::Encoding::ALL`]: the
+//!   five of SPEC section 2, and `relative`, `ego`, `ego-rays`, `ego-sorted`,
+//!   `ego-path`, `ego-path-lift` and `ego-path-sorted`) shared by training and
+//!   deployment, and the fixed-capacity
 //!   [`Observation`].
 //! - [`SwarmEnv`], [`EnvConfig`], [`Preset`], [`Curriculum`]: the paper's
 //!   environments with Gymnasium's API: [`SwarmEnv::reset`] returns the first

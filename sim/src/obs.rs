@@ -98,6 +98,16 @@ pub enum Encoding {
     /// the paper (issue 12). Cost over `ego-path`: a distance to every obstacle,
     /// twice, per lifted aim.
     EgoPathLift,
+    /// [`Encoding::EgoPath`] with the swimmers' rows in the order of
+    /// [`path_order`]: the free swimmers first, nearest to the frame's origin
+    /// swimmer `k` first (so row 0 is `k` itself, and the rows after it its
+    /// neighbours, whose coupling bends `k`'s heading), then the absorbed ones, ties
+    /// in index order. The same values as `ego-path` otherwise, the same frame and
+    /// actions; the observation no longer depends on how the swimmers are
+    /// numbered, as with [`Encoding::EgoSorted`] in open space. Not in the paper
+    /// (issue 12). Cost over `ego-path`: `N` squared distances and an insertion
+    /// sort of `N` entries.
+    EgoPathSorted,
 }
 
 /// Number of wall rays of [`Encoding::EgoRays`].
@@ -108,7 +118,7 @@ pub const RAY_RANGE: f32 = 50.0;
 
 impl Encoding {
     /// Every encoding, in the order of SPEC section 2.
-    pub const ALL: [Encoding; 11] = [
+    pub const ALL: [Encoding; 12] = [
         Encoding::Full,
         Encoding::Positions,
         Encoding::Mean,
@@ -120,6 +130,7 @@ impl Encoding {
         Encoding::EgoSorted,
         Encoding::EgoPath,
         Encoding::EgoPathLift,
+        Encoding::EgoPathSorted,
     ];
 
     /// Length of the observation vector for `n` swimmers.
@@ -136,7 +147,10 @@ impl Encoding {
             Encoding::Mean | Encoding::MeanFree => 6,
             Encoding::FullBearing => 3 * n + 4,
             Encoding::Relative | Encoding::Ego | Encoding::EgoSorted => 3 * n + 1,
-            Encoding::EgoRays | Encoding::EgoPath | Encoding::EgoPathLift => 3 * n + 1 + RAYS,
+            Encoding::EgoRays
+            | Encoding::EgoPath
+            | Encoding::EgoPathLift
+            | Encoding::EgoPathSorted => 3 * n + 1 + RAYS,
         }
     }
 
@@ -172,6 +186,7 @@ impl Encoding {
             Encoding::EgoSorted => "ego-sorted",
             Encoding::EgoPath => "ego-path",
             Encoding::EgoPathLift => "ego-path-lift",
+            Encoding::EgoPathSorted => "ego-path-sorted",
         }
     }
 
@@ -432,11 +447,40 @@ fn frame(view: &SwarmView<'_>) -> (f32, (f32, f32)) {
 /// assert_eq!(order, [1, 3, 0, 2]);
 /// ```
 pub fn canonical_order(view: &SwarmView<'_>, order: &mut [u8]) {
-    let (tx, ty) = (view.target.x, view.target.y);
+    order_from(view, (view.target.x, view.target.y), order);
+}
+
+/// The row order of [`Encoding::EgoPathSorted`] for `view` in its path frame
+/// `frame` ([`path_frame`]) into `order` (`order.len() == view.len()`): free
+/// swimmers first by squared distance to the frame's origin (the free swimmer
+/// nearest to the target along the vessel, so `order[0]` is that swimmer when
+/// any is free), then the absorbed ones, each group in index order on ties;
+/// [`canonical_order`]'s sort about another point.
+///
+/// ```
+/// use sim::obs::{path_order, PathFrame, SwarmView};
+/// use sim::Target;
+/// let view = SwarmView {
+///     x: &[30.0, 10.0, 0.0, 12.0], y: &[0.0; 4], phi: &[0.0; 4],
+///     absorbed: &[false, false, true, false],
+///     target: Target { x: 0.0, y: 0.0, r: 2.0 },
+/// };
+/// let frame = PathFrame { bearing: 0.0, origin: (12.0, 0.0), waypoint: (0.0, 0.0), edge: -2.0 };
+/// let mut order = [0u8; 4];
+/// path_order(&view, &frame, &mut order);
+/// assert_eq!(order, [3, 1, 0, 2]);
+/// ```
+pub fn path_order(view: &SwarmView<'_>, frame: &PathFrame, order: &mut [u8]) {
+    order_from(view, frame.origin, order);
+}
+
+/// The free swimmers by squared distance to `(cx, cy)`, then the absorbed ones by
+/// the same, ties in index order: a stable insertion sort on `f32::total_cmp`.
+fn order_from(view: &SwarmView<'_>, (cx, cy): (f32, f32), order: &mut [u8]) {
     let key = |i: u8| {
         let i = usize::from(i);
         match (view.x.get(i), view.y.get(i), view.absorbed.get(i)) {
-            (Some(&x), Some(&y), Some(&a)) => (a, (x - tx) * (x - tx) + (y - ty) * (y - ty)),
+            (Some(&x), Some(&y), Some(&a)) => (a, (x - cx) * (x - cx) + (y - cy) * (y - cy)),
             _ => (true, f32::INFINITY),
         }
     };
@@ -496,7 +540,7 @@ pub fn field_angle_in(
     a: f32,
 ) -> f32 {
     match (encoding, map) {
-        (Encoding::EgoPath | Encoding::EgoPathLift, Some(map)) => {
+        (Encoding::EgoPath | Encoding::EgoPathLift | Encoding::EgoPathSorted, Some(map)) => {
             field_angle_built(encoding, view, map, a)
         }
         _ => field_angle_nav(encoding, view, None, a),
@@ -522,7 +566,7 @@ pub fn field_angle_nav(
         Encoding::Ego | Encoding::EgoRays | Encoding::EgoSorted => {
             crate::angle::wrap(a + frame_bearing(view))
         }
-        Encoding::EgoPath | Encoding::EgoPathLift => {
+        Encoding::EgoPath | Encoding::EgoPathLift | Encoding::EgoPathSorted => {
             crate::angle::wrap(a + path_frame_of(encoding, view, nav).bearing)
         }
         Encoding::Full
@@ -705,7 +749,7 @@ pub fn encode_in(
     out: &mut [f32],
 ) -> Result<usize, ObsError> {
     match (encoding, map) {
-        (Encoding::EgoPath | Encoding::EgoPathLift, Some(m)) => {
+        (Encoding::EgoPath | Encoding::EgoPathLift | Encoding::EgoPathSorted, Some(m)) => {
             encode_built(encoding, view, m, out)
         }
         _ => encode_with(encoding, view, map, None, out),
@@ -739,12 +783,33 @@ pub fn encode_nav(
 /// The `ego-path` part of [`encode_with`] into `out` (exactly its length), in
 /// its own frame: the path search's buffers are not on the stack of the other
 /// encodings.
+/// The rows in index order, or in [`path_order`]'s when `sorted`.
 #[inline(never)]
-fn encode_path(f: PathFrame, map: Option<&crate::Map>, view: &SwarmView<'_>, out: &mut [f32]) {
+fn encode_path(
+    f: PathFrame,
+    map: Option<&crate::Map>,
+    view: &SwarmView<'_>,
+    sorted: bool,
+    out: &mut [f32],
+) {
     let (wx, wy) = f.waypoint;
     let (s, c) = libm::sincosf(f.bearing);
-    let rows = view.x.iter().zip(view.y).zip(view.absorbed);
-    let ego = rows.flat_map(|((&x, &y), &a)| {
+    let mut order = [0u8; crate::MAX_SWIMMERS];
+    let order = order.get_mut(..view.x.len()).unwrap_or(&mut []);
+    if sorted {
+        path_order(view, &f, order);
+    } else {
+        for (k, slot) in order.iter_mut().enumerate() {
+            // Fewer than 256 swimmers (MAX_SWIMMERS = 64), so k fits.
+            *slot = k as u8;
+        }
+    }
+    let ego = order.iter().flat_map(|&i| {
+        let i = usize::from(i);
+        let (x, y, a) = match (view.x.get(i), view.y.get(i), view.absorbed.get(i)) {
+            (Some(&x), Some(&y), Some(&a)) => (x, y, a),
+            _ => (wx, wy, true),
+        };
         let (dx, dy) = (x - wx, y - wy);
         [c * dx + s * dy, c * dy - s * dx, if a { 1.0 } else { 0.0 }]
     });
@@ -813,8 +878,9 @@ fn encode_with(
             };
             put(&mut ego.chain([view.target.r]).chain(rays))
         }
-        Encoding::EgoPath | Encoding::EgoPathLift => {
-            encode_path(path_frame_of(encoding, view, nav), map, view, out)
+        Encoding::EgoPath | Encoding::EgoPathLift | Encoding::EgoPathSorted => {
+            let sorted = encoding == Encoding::EgoPathSorted;
+            encode_path(path_frame_of(encoding, view, nav), map, view, sorted, out)
         }
         Encoding::EgoSorted => {
             let (tx, ty) = (view.target.x, view.target.y);
@@ -899,6 +965,7 @@ mod tests {
             Encoding::EgoSorted,
             Encoding::EgoPath,
             Encoding::EgoPathLift,
+            Encoding::EgoPathSorted,
         ];
         for e in Encoding::ALL.into_iter().filter(|e| !ego_frame.contains(e)) {
             assert_eq!(field_angle(e, &v, -PI).to_bits(), (-PI).to_bits());
@@ -1095,6 +1162,67 @@ mod tests {
             let bits = out.map(f32::to_bits);
             assert_eq!(*first.get_or_insert(bits), bits);
         }
+    }
+
+    #[test]
+    fn ego_path_sorted_is_ego_path_with_the_rows_nearest_the_origin_first() {
+        // The bend: the target up the vertical arm, the swarm in the horizontal one.
+        // Swimmer 2 is nearest along the vessel (the frame's origin); 0 is 4 um from
+        // it, 3 is 9 um, 1 is absorbed (it lies far out; absorbed rows come last).
+        let nav = Navigator::new(&crate::Map::BEND);
+        let (x, y) = ([-14.0, 60.0, -10.0, -19.0], [0.0, 0.0, 0.0, 0.0]);
+        let v = SwarmView {
+            x: &x,
+            y: &y,
+            phi: &[0.0; 4],
+            absorbed: &[false, true, false, false],
+            target: Target {
+                x: 105.0,
+                y: 150.0,
+                r: 5.0,
+            },
+        };
+        let len = Encoding::EgoPathSorted.len(4);
+        let (mut plain, mut sorted) = ([0.0f32; 21], [0.0f32; 21]);
+        assert_eq!(
+            encode_nav(Encoding::EgoPath, &v, Some(&nav), &mut plain),
+            Ok(len)
+        );
+        assert_eq!(
+            encode_nav(Encoding::EgoPathSorted, &v, Some(&nav), &mut sorted),
+            Ok(len)
+        );
+        let frame = path_frame(&v, Some(&nav));
+        assert_eq!(frame.origin, (-10.0, 0.0));
+        let order = [2usize, 0, 3, 1];
+        let mut got = [0u8; 4];
+        path_order(&v, &frame, &mut got);
+        assert_eq!(got.map(usize::from), order);
+        for (row, &i) in order.iter().enumerate() {
+            assert_eq!(
+                sorted[3 * row..3 * row + 3],
+                plain[3 * i..3 * i + 3],
+                "row {row}"
+            );
+        }
+        // The edge and the rays are `ego-path`'s, and so are the frame and actions.
+        assert_eq!(sorted[12..len], plain[12..len]);
+        assert_eq!(
+            field_angle_nav(Encoding::EgoPathSorted, &v, Some(&nav), 0.3),
+            field_angle_nav(Encoding::EgoPath, &v, Some(&nav), 0.3)
+        );
+        // Renumbering the swimmers changes nothing.
+        let p = [3usize, 1, 0, 2];
+        let px: [f32; 4] = core::array::from_fn(|k| x[p[k]]);
+        let pa: [bool; 4] = core::array::from_fn(|k| v.absorbed[p[k]]);
+        let w = SwarmView {
+            x: &px,
+            absorbed: &pa,
+            ..v
+        };
+        let mut again = [0.0f32; 21];
+        encode_nav(Encoding::EgoPathSorted, &w, Some(&nav), &mut again).unwrap();
+        assert_eq!(again.map(f32::to_bits), sorted.map(f32::to_bits));
     }
 
     #[test]

@@ -731,6 +731,11 @@ fn an_ego_path_lift_env_observes_and_turns_as_the_slow_path() {
     an_env_observes_and_turns_as_the_slow_path(Encoding::EgoPathLift);
 }
 
+#[test]
+fn an_ego_path_sorted_env_observes_and_turns_as_the_slow_path() {
+    an_env_observes_and_turns_as_the_slow_path(Encoding::EgoPathSorted);
+}
+
 fn an_env_observes_and_turns_as_the_slow_path(encoding: Encoding) {
     // The environment keeps the map's grid; encode_in and field_angle_in build
     // one per call. Same bits along a maze episode.

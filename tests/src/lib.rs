@@ -219,6 +219,7 @@ pub fn parse_exported(src: &str) -> Result<ParsedPolicy, String> {
         "EgoSorted" => Encoding::EgoSorted,
         "EgoPath" => Encoding::EgoPath,
         "EgoPathLift" => Encoding::EgoPathLift,
+        "EgoPathSorted" => Encoding::EgoPathSorted,
         other => return Err(format!("unknown encoding `{other}`")),
     };
     let unquote = |s: &str| s.trim().trim_matches('"').to_string();

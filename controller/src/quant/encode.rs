@@ -137,7 +137,8 @@ pub fn encode(encoding: Encoding, view: &FixedView<'_>, out: &mut [i32]) -> Opti
         | Encoding::EgoRays
         | Encoding::EgoSorted
         | Encoding::EgoPath
-        | Encoding::EgoPathLift => return None,
+        | Encoding::EgoPathLift
+        | Encoding::EgoPathSorted => return None,
     }
     Some((needed, turn))
 }

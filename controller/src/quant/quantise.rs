@@ -84,7 +84,8 @@ impl Quantum {
             | Encoding::EgoRays
             | Encoding::EgoSorted
             | Encoding::EgoPath
-            | Encoding::EgoPathLift => return None,
+            | Encoding::EgoPathLift
+            | Encoding::EgoPathSorted => return None,
         })
     }
 }
@@ -575,6 +576,7 @@ fn encoding_path(e: Encoding) -> &'static str {
         Encoding::EgoSorted => "EgoSorted",
         Encoding::EgoPath => "EgoPath",
         Encoding::EgoPathLift => "EgoPathLift",
+        Encoding::EgoPathSorted => "EgoPathSorted",
     }
 }
 

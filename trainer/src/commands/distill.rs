@@ -450,7 +450,7 @@ pub fn policy_frame_action(
         Encoding::Ego | Encoding::EgoRays | Encoding::EgoSorted => {
             sim::angle::wrap(theta_m - sim::obs::frame_bearing(view))
         }
-        Encoding::EgoPath | Encoding::EgoPathLift => {
+        Encoding::EgoPath | Encoding::EgoPathLift | Encoding::EgoPathSorted => {
             let frame = sim::obs::path_frame_of(encoding, view, nav);
             sim::angle::wrap(theta_m - frame.bearing)
         }

@@ -194,6 +194,9 @@ pub enum EncodingName {
     /// 2 um off the walls it touches, so that the frame does not flip at a wall's end
     /// as the swimmer touches the wall and leaves it (obstacle maps; ours).
     EgoPathLift,
+    /// ego-path with the swimmers' rows sorted: free ones nearest to the frame's origin
+    /// swimmer first, then the absorbed (obstacle maps; ours).
+    EgoPathSorted,
 }
 
 impl From<EncodingName> for Encoding {
@@ -210,6 +213,7 @@ impl From<EncodingName> for Encoding {
             EncodingName::EgoSorted => Encoding::EgoSorted,
             EncodingName::EgoPath => Encoding::EgoPath,
             EncodingName::EgoPathLift => Encoding::EgoPathLift,
+            EncodingName::EgoPathSorted => Encoding::EgoPathSorted,
         }
     }
 }
