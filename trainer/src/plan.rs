@@ -36,6 +36,21 @@
 //! baseline's place (`trainer distill --rollout-base policy`: the policy being
 //! distilled).
 //!
+//! # Among walls
+//!
+//! [`Planner::on_map`] runs the same search on a map (issue 12; `trainer distill
+//! --map-teacher search`): the map planner ([`controller::Planner`]) takes the
+//! baseline's place as base policy and centre of the fan, the copies step by the
+//! contact rule ([`State::step_in`], the environment's own bits), and the terminal
+//! cost measures each free swimmer's distance along the vessel (the grid's path,
+//! [`Navigator::path_length`]) instead of the straight line. Its straight-in
+//! candidates aim through walls; the runs here turn them off (`--straight-in 0`).
+//! Tuning episodes (`cargo run --release -p trainer --example map_plan_tune --
+//! env-4-posts 16 10`, evaluation seed 7), 16 swimmers, mean steps: on `env-4-posts`
+//! the map planner 557.8, the search 372.2 (horizon 500) and 364.5 (horizon 120, 2.8
+//! ms per control step); on `env-4-maze` the map planner 1929.1 (100% all in), the
+//! search at horizon 120 1841.7 but 90% all in, at horizon 60 2161.8 (80%).
+//!
 //! This is the rollout algorithm of approximate dynamic programming with the baseline
 //! as base policy: with the horizon reaching the episode's end a candidate's cost is
 //! exactly what it would take, and the baseline's own continuation is always among the
@@ -65,6 +80,9 @@ use core::f32::consts::FRAC_PI_2;
 use clap::Args;
 use controller::{Baseline, Controller};
 use serde::{Deserialize, Serialize};
+use sim::maps::Map;
+use sim::nav::Navigator;
+use sim::obs::SwarmView;
 use sim::{Params, SimError, State};
 
 use crate::env::options::finite_f32;
@@ -260,11 +278,34 @@ pub fn choose(candidates: &[Candidate]) -> Candidate {
 }
 
 /// The planner (see the [module docs](self)).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Planner {
     config: PlannerConfig,
     params: Params,
     baseline: Baseline,
+    /// Among walls ([`Planner::on_map`]): the map planner that steers the copies,
+    /// and its navigator (the grid, built once).
+    map: Option<Box<MapBase>>,
+}
+
+/// The base policy of a search among walls: the map planner, planning on `nav`.
+#[derive(Debug, Clone)]
+struct MapBase {
+    planner: controller::Planner,
+    nav: Navigator,
+}
+
+/// [`controller::Planner`] on a navigator that keeps one target's distances (the
+/// same angles, bit for bit, without a breadth-first search per call).
+struct OnNav<'a> {
+    planner: &'a controller::Planner,
+    nav: &'a Navigator,
+}
+
+impl Controller for OnNav<'_> {
+    fn act_view(&self, view: &SwarmView<'_>) -> controller::Action {
+        self.planner.act_nav(view, self.nav)
+    }
 }
 
 impl Planner {
@@ -276,7 +317,32 @@ impl Planner {
             config,
             params,
             baseline: Baseline::from_params(&params),
+            map: None,
         })
+    }
+
+    /// The search among the walls of `map` (issue 12): the copies step by the
+    /// contact rule ([`State::step_in`]), the map planner ([`controller::Planner`])
+    /// is the base policy in the baseline's place, and the terminal cost measures
+    /// each free swimmer's distance along the vessel ([`Navigator::path_length`])
+    /// instead of the straight line. The farthest-first rollouts are refused: a
+    /// swimmer sent straight at the target among walls meets them.
+    pub fn on_map(config: PlannerConfig, params: Params, map: &Map) -> Result<Planner, String> {
+        if config.farthest_base {
+            return Err("--farthest-base cannot be used on a map".into());
+        }
+        map.validate().map_err(|e| format!("bad map: {e}"))?;
+        let mut planner = Planner::new(config, params)?;
+        planner.map = Some(Box::new(MapBase {
+            planner: controller::Planner::new(map, &params),
+            nav: Navigator::new(map),
+        }));
+        Ok(planner)
+    }
+
+    /// The map the search steps among, if any.
+    pub fn map(&self) -> Option<&Map> {
+        self.map.as_ref().map(|m| m.nav.map())
     }
 
     /// The search's settings.
@@ -294,7 +360,17 @@ impl Planner {
     /// Every candidate of the search in `state` with its cost, the baseline's angle
     /// first (what [`Planner::plan`] chooses from), and the simulator steps taken.
     pub fn candidates(&self, state: &State) -> Result<(Vec<Candidate>, u64), SimError> {
-        self.candidates_under(state, &self.baseline)
+        match &self.map {
+            None => self.candidates_under(state, &self.baseline),
+            Some(m) => {
+                let nav = m.target_nav(state);
+                let base = OnNav {
+                    planner: &m.planner,
+                    nav: &nav,
+                };
+                self.search(state, &base, Some(&nav))
+            }
+        }
     }
 
     /// [`Planner::candidates`] with another base policy in the baseline's place: its
@@ -309,14 +385,26 @@ impl Planner {
         state: &State,
         base: &dyn Controller,
     ) -> Result<(Vec<Candidate>, u64), SimError> {
+        let nav = self.map.as_ref().map(|m| m.target_nav(state));
+        self.search(state, base, nav.as_ref())
+    }
+
+    /// [`Planner::candidates_under`], the terminal cost measured along `nav`'s
+    /// vessel when there is one.
+    fn search(
+        &self,
+        state: &State,
+        base: &dyn Controller,
+        nav: Option<&Navigator>,
+    ) -> Result<(Vec<Candidate>, u64), SimError> {
         let candidates = self.candidate_angles(state, base);
         let mut sim_steps = 0u64;
         let mut costed = Vec::with_capacity(candidates.len());
         for &(angle, hold) in &candidates {
-            let (mut cost, steps) = self.cost(state, angle, hold, false, base)?;
+            let (mut cost, steps) = self.cost(state, angle, hold, false, base, nav)?;
             sim_steps += steps;
             if self.config.farthest_base {
-                let (c, steps) = self.cost(state, angle, hold, true, base)?;
+                let (c, steps) = self.cost(state, angle, hold, true, base, nav)?;
                 sim_steps += steps;
                 cost = cost.min(c);
             }
@@ -411,7 +499,8 @@ impl Planner {
 
     /// Cost of applying `a` in `state` (see the module docs), `base` steering after
     /// the hold (the farthest-first rule instead when `farthest`), and the steps
-    /// simulated.
+    /// simulated; among the walls of the search's map, with `nav`'s distances for the
+    /// terminal cost.
     fn cost(
         &self,
         state: &State,
@@ -419,7 +508,9 @@ impl Planner {
         hold: u32,
         farthest: bool,
         base: &dyn Controller,
+        nav: Option<&Navigator>,
     ) -> Result<(f64, u64), SimError> {
+        let map = self.map();
         let mut s = state.clone();
         let start = s.steps;
         let mut taken = 0u64;
@@ -432,7 +523,10 @@ impl Planner {
             } else {
                 base.act_view(&s.view()).theta_m
             };
-            let r = s.step(&self.params, theta)?;
+            let r = match map {
+                Some(map) => s.step_in(&self.params, map, theta)?,
+                None => s.step(&self.params, theta)?,
+            };
             taken += 1;
             if r.terminated || r.truncated {
                 // Terminated with swimmers left: the swarm's mean went out of range.
@@ -450,6 +544,7 @@ impl Planner {
         }
         let step = self.params.speed as f64 * self.params.dt as f64;
         let t = s.target;
+        let along = nav.and_then(|n| n.path_lengths(&t));
         let (mut max, mut sum) = (0.0f64, 0.0f64);
         for ((&x, &y), _) in s
             .x()
@@ -458,13 +553,27 @@ impl Planner {
             .zip(s.absorbed())
             .filter(|(_, &a)| !a)
         {
-            let d =
-                ((x as f64 - t.x as f64).hypot(y as f64 - t.y as f64) - t.r as f64).max(0.0) / step;
+            // Along the vessel where the grid has a path from the swimmer's cell, else
+            // the straight line.
+            let length = match along.as_ref().and_then(|f| f(x, y)) {
+                Some(l) => l as f64,
+                None => (x as f64 - t.x as f64).hypot(y as f64 - t.y as f64),
+            };
+            let d = (length - t.r as f64).max(0.0) / step;
             max = max.max(d);
             sum += d;
         }
         let mean = sum / free as f64;
         Ok((elapsed + max + self.config.sum_weight as f64 * mean, taken))
+    }
+}
+
+impl MapBase {
+    /// The navigator with `state`'s target's distances kept.
+    fn target_nav(&self, state: &State) -> Navigator {
+        let mut nav = self.nav.clone();
+        nav.set_target(&state.target);
+        nav
     }
 }
 
@@ -597,6 +706,101 @@ mod tests {
             );
         }
         assert_ne!(cu, c);
+    }
+
+    /// Among walls the search's copies step by the contact rule and roll out under the
+    /// map planner: the map planner's own continuation (the first candidate) costs
+    /// exactly the steps the map planner takes to finish the episode from there in the
+    /// environment, and the chosen angle is never dearer. The terminal cost measures
+    /// along the vessel (a copy cut off at the horizon costs more than its steps).
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn among_walls_the_first_candidate_is_the_map_planners_own_episode() {
+        let env = EnvConfig::preset(Preset::Env4Bend, 4);
+        let map = env.map.unwrap();
+        let d = PlannerConfig {
+            straight_in: 0,
+            ..PlannerConfig::DEFAULT
+        };
+        let planner = Planner::on_map(d, env.params, &map).unwrap();
+        assert_eq!(planner.map(), Some(&map));
+        let map_planner = controller::Planner::new(&map, &env.params);
+        let mut e = SwarmEnv::new(env).unwrap();
+        e.reset(Some(3)).unwrap();
+        // Some steps in, so that the state is not a reset's.
+        for _ in 0..40 {
+            let a = map_planner
+                .act_view_in(&e.state().view(), Some(&map))
+                .theta_m;
+            e.step_state(a).unwrap();
+        }
+        let state = e.state().clone();
+        let (c, n) = planner.candidates(&state).unwrap();
+        assert_eq!(c.len(), 2 + 2 * d.fan as usize);
+        assert!(n > 0);
+        let first = map_planner.act_view_in(&state.view(), Some(&map)).theta_m;
+        assert_eq!(c[0].angle.to_bits(), first.to_bits());
+        let done = state.steps;
+        let r = rollout(&map_planner, &mut e, 3, &mut []).unwrap();
+        assert!(r.all_absorbed);
+        assert!(
+            r.steps - done < d.horizon,
+            "the bend finishes within the horizon"
+        );
+        assert_eq!(c[0].cost, f64::from(r.steps - done));
+        assert!(choose(&c).cost <= c[0].cost);
+        // Cut off after 10 steps (held 1, then 9 more), the copy costs its 10 steps
+        // plus the terminal cost along the vessel, computed here by hand from the
+        // environment's state 10 steps on.
+        let short = Planner::on_map(PlannerConfig { horizon: 9, ..d }, env.params, &map).unwrap();
+        let (cut, _) = short.candidates(&state).unwrap();
+        let mut e = SwarmEnv::new(env).unwrap();
+        e.reset(Some(3)).unwrap();
+        for _ in 0..(done + 10) {
+            let a = map_planner
+                .act_view_in(&e.state().view(), Some(&map))
+                .theta_m;
+            e.step_state(a).unwrap();
+        }
+        let later = e.state();
+        let mut nav = Navigator::new(&map);
+        nav.set_target(&later.target);
+        let step = f64::from(env.params.speed) * f64::from(env.params.dt);
+        let (mut max, mut sum, mut free, mut straight_max) = (0.0f64, 0.0f64, 0, 0.0f64);
+        for i in (0..later.len()).filter(|&i| !later.absorbed()[i]) {
+            let (x, y, t) = (later.x()[i], later.y()[i], later.target);
+            let along = nav.path_length(x, y, &t).unwrap() as f64;
+            let d = (along - f64::from(t.r)).max(0.0) / step;
+            let line = (f64::from(x) - f64::from(t.x)).hypot(f64::from(y) - f64::from(t.y));
+            straight_max = straight_max.max((line - f64::from(t.r)).max(0.0) / step);
+            max = max.max(d);
+            sum += d;
+            free += 1;
+        }
+        assert!(free > 0, "swimmers still out after 10 more steps");
+        let by_hand = 10.0 + max + f64::from(d.sum_weight) * sum / free as f64;
+        assert_eq!(cut[0].cost, by_hand);
+        // Round the bend's corner the vessel is longer than the straight line.
+        assert!(max > straight_max, "{max} {straight_max}");
+        // Bad settings and maps are errors.
+        assert!(Planner::on_map(
+            PlannerConfig {
+                farthest_base: true,
+                ..d
+            },
+            env.params,
+            &map
+        )
+        .unwrap_err()
+        .contains("--farthest-base"));
+        let mut bad = map;
+        bad.bounds[0] = f32::NAN;
+        assert!(Planner::on_map(d, env.params, &bad)
+            .unwrap_err()
+            .contains("bad map"));
     }
 
     #[test]

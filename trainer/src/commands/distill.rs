@@ -1,10 +1,12 @@
 //! `trainer distill`: a teacher distilled into the actor by behaviour cloning with
 //! DAgger, written as a run that `trainer eval` evaluates and `trainer train --resume`
 //! fine-tunes with PPO/RPO. The teacher is the planning reference
-//! ([`crate::plan::Planner`], issue 13) in open space, and the map planner
-//! ([`controller::Planner`]: a path on the map's grid, the baseline's rule toward the
-//! farthest waypoint in sight) on a map (`env-4-*`, `--map`; issue 12): the search
-//! planner's copies of the sim know no walls.
+//! ([`crate::plan::Planner`], issue 13) in open space, and on a map (`env-4-*`, `--map`;
+//! issue 12) the map planner ([`controller::Planner`]: a path on the map's grid, the
+//! baseline's rule toward the farthest waypoint in sight) or, with `--map-teacher
+//! search`, the planning reference's search among the walls
+//! ([`crate::plan::Planner::on_map`]: its candidates rolled out under the map planner,
+//! the copies stepping by the contact rule).
 //!
 //! # What it does
 //!
@@ -111,8 +113,9 @@ pub const LABELS_FORMAT_VERSION: u32 = 9;
 /// `labels.bin`: what the labels were collected in, and each round's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct LabelFile {
-    /// The episodes' environment ([`labelling_env`]); its map, if any, says that the map
-    /// planner labelled them ([`Teacher::for_env`]).
+    /// The episodes' environment ([`labelling_env`]); with a map, the map planner or the
+    /// search among its walls labelled them ([`Teacher::for_env`]; `distill.json` says
+    /// which).
     env: EnvConfig,
     seed: u64,
     /// The planning reference's settings (also written on a map, where it is unused, so
@@ -211,10 +214,29 @@ pub struct DistillOptions {
     #[arg(long = "steer-noise", value_name = "RAD", default_value_t = 0.0,
           value_parser = crate::env::options::finite_f32)]
     pub steer_noise: f32,
-    /// The planning reference's search (the speed table's by default). Open space only;
-    /// `--labels-from` takes only labels of the same search.
+    /// Who labels the states on a map: the map planner (`controller::Planner`, the
+    /// baseline the runs are measured against), or the planning reference's search
+    /// among the walls (`trainer::plan::Planner::on_map`: candidates held on copies of
+    /// the state, rolled out under the map planner; its options below). In open space
+    /// the teacher is always the search.
+    #[arg(long = "map-teacher", value_enum, default_value_t = MapTeacher::Planner)]
+    pub map_teacher: MapTeacher,
+    /// The planning reference's search (the speed table's by default). In open space,
+    /// or on a map with `--map-teacher search`; `--labels-from` takes only labels of the
+    /// same search.
     #[command(flatten)]
     pub planner: PlannerConfig,
+}
+
+/// `--map-teacher`: who labels the states on a map.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MapTeacher {
+    /// The map planner (`controller::Planner`).
+    #[default]
+    Planner,
+    /// The planning reference's search among the walls, under the map planner.
+    Search,
 }
 
 /// `--rollout-base`: the base policy of the planning reference's rollouts.
@@ -248,38 +270,57 @@ impl DistillOptions {
             tie_tolerance: None,
             rollout_base: RolloutBase::Baseline,
             steer_noise: 0.0,
+            map_teacher: MapTeacher::Planner,
             planner: PlannerConfig::DEFAULT,
         }
     }
 }
 
-/// Who labels the visited states: the search planner in open space, the map planner
-/// on a map (module docs). Chosen by the environment, so that a `labels.bin` (which
-/// records the environment, map included) also says which teacher labelled it.
+/// Who labels the visited states: the search planner in open space, on a map the map
+/// planner or, with `--map-teacher search`, the search among its walls (module docs).
+/// `labels.bin` records the environment, map included, and the search's settings;
+/// `distill.json` names the teacher, which `--labels-from` checks.
 enum Teacher {
-    /// The planning reference.
+    /// The planning reference (among the walls of its map, if it has one).
     Search(Box<Planner>),
     /// The classical controller for maps (it holds its map).
     Map(Box<controller::Planner>),
 }
 
 impl Teacher {
-    fn for_env(env: &EnvConfig, planner: PlannerConfig) -> Result<Teacher> {
-        Ok(match env.map {
-            Some(map) => Teacher::Map(Box::new(controller::Planner::new(&map, &env.params))),
-            None => Teacher::Search(Box::new(
+    fn for_env(env: &EnvConfig, planner: PlannerConfig, on_map: MapTeacher) -> Result<Teacher> {
+        Ok(match (env.map, on_map) {
+            (Some(map), MapTeacher::Planner) => {
+                Teacher::Map(Box::new(controller::Planner::new(&map, &env.params)))
+            }
+            (Some(map), MapTeacher::Search) => Teacher::Search(Box::new(
+                Planner::on_map(planner, env.params, &map).map_err(|e| anyhow!("planner: {e}"))?,
+            )),
+            (None, MapTeacher::Planner) => Teacher::Search(Box::new(
                 Planner::new(planner, env.params).map_err(|e| anyhow!("planner: {e}"))?,
             )),
+            (None, MapTeacher::Search) => {
+                bail!("--map-teacher search applies to the env-4-* presets; in open space the teacher is always the search")
+            }
         })
     }
 
     /// `distill.json`'s name of the teacher.
     fn name(&self) -> &'static str {
         match self {
-            Teacher::Search(_) => "planning reference (trainer::plan::Planner)",
-            Teacher::Map(_) => "map planner (controller::Planner)",
+            Teacher::Search(p) if p.map().is_some() => Teacher::MAP_SEARCH,
+            Teacher::Search(_) => Teacher::SEARCH,
+            Teacher::Map(_) => Teacher::MAP_PLANNER,
         }
     }
+
+    /// [`Teacher::name`] of the search in open space.
+    const SEARCH: &'static str = "planning reference (trainer::plan::Planner)";
+    /// [`Teacher::name`] of the search among a map's walls.
+    const MAP_SEARCH: &'static str =
+        "planning reference among the walls (trainer::plan::Planner::on_map)";
+    /// [`Teacher::name`] of the map planner.
+    const MAP_PLANNER: &'static str = "map planner (controller::Planner)";
 
     /// The teacher's field angle: the search planner's in the true `state`, the map
     /// planner's in the camera's `view` of it; and, with a `tie_tolerance`, the search
@@ -664,9 +705,9 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
             dir.display()
         );
     }
-    let teacher = Teacher::for_env(&env, opts.planner)?;
+    let teacher = Teacher::for_env(&env, opts.planner, opts.map_teacher)?;
     if opts.planner != PlannerConfig::DEFAULT && matches!(teacher, Teacher::Map(_)) {
-        bail!("the planner's search options (--hold, --fan, --straight-in, ...) set the planning reference: open space only, a map's teacher is the map planner");
+        bail!("the planner's search options (--hold, --fan, --straight-in, ...) set the planning reference: open space or --map-teacher search; a map's default teacher is the map planner");
     }
     if opts.tie_tolerance.is_some() && matches!(teacher, Teacher::Map(_)) {
         bail!(
@@ -674,7 +715,9 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         );
     }
     if opts.rollout_base == RolloutBase::Policy {
-        if matches!(teacher, Teacher::Map(_)) {
+        // A map's policy acts in the map's frame, which the search's base policy
+        // (a plain `Controller`) is not given.
+        if env.map.is_some() {
             bail!("--rollout-base policy needs the planning reference's rollouts: open space only, not a map");
         }
         if opts.labels_from.is_some() {
@@ -702,7 +745,14 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         .build()
         .context("cannot start the threads")?;
     let source = match &opts.labels_from {
-        Some(d) => Some(load_labels(d, &env, half_width, seed, opts)?),
+        Some(d) => Some(load_labels(
+            d,
+            &env,
+            half_width,
+            seed,
+            opts,
+            teacher.name(),
+        )?),
         None => None,
     };
     let mut file = LabelFile {
@@ -861,6 +911,7 @@ fn load_labels(
     half_width: Option<f32>,
     seed: u64,
     opts: &DistillOptions,
+    teacher: &str,
 ) -> Result<LabelFile> {
     let path = dir.join(LABELS_FILE);
     let f = LabelFile::load(dir)
@@ -888,6 +939,15 @@ fn load_labels(
     // not the plain planner's, a noisy run's states not a noiseless one's).
     if dir.join(DISTILL_FILE).exists() {
         let report = DistillReport::read(dir).context("--labels-from")?;
+        // Reports from before the teacher was kept name none: the map planner on a map.
+        let source = match (report.teacher.is_empty(), env.map.is_some()) {
+            (false, _) => report.teacher.as_str(),
+            (true, true) => Teacher::MAP_PLANNER,
+            (true, false) => Teacher::SEARCH,
+        };
+        if source != teacher {
+            return differs(&format!("teacher ({source}, this run {teacher})"));
+        }
         if report.rollout_base == RolloutBase::Policy {
             return differs("rollout base (--rollout-base policy: the policy of each round)");
         }
@@ -1053,7 +1113,7 @@ mod tests {
         .unwrap();
         let (env, half_width) = eval_env(&config).unwrap();
         let map = env.map.expect("env-4-bend has a map");
-        let teacher = Teacher::for_env(&env, PlannerConfig::DEFAULT).unwrap();
+        let teacher = Teacher::for_env(&env, PlannerConfig::DEFAULT, MapTeacher::Planner).unwrap();
         assert!(matches!(teacher, Teacher::Map(_)));
         let seed = distill_seed(1, 0, 0);
         let got = label_episode(env, half_width, &teacher, None, seed, LabelRule::PLAIN).unwrap();
@@ -1097,6 +1157,89 @@ mod tests {
         assert_eq!(report.rounds[0].all_in, 1.0);
         assert!(report.rounds[1].labels > 0);
         assert!(Checkpoint::load(&dir).is_ok());
+        // The map planner's labels are not the search's.
+        let bend = test_spec(PresetName::Env4Bend, 4, crate::algo::config::Algo::Rpo);
+        refused(
+            DistillOptions {
+                labels_from: Some(dir.clone()),
+                map_teacher: MapTeacher::Search,
+                ..DistillOptions::small(root.join("search-from"))
+            },
+            &bend,
+            "another teacher",
+        );
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// With `--map-teacher search` the search among the walls labels: round 0's
+    /// episode is the search's own, each label its angle in the policy's frame; the
+    /// run says so, and the option is refused where it has no meaning.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn the_search_among_walls_can_teach_a_map_run() {
+        use crate::env::options::{EncodingName, PresetName};
+        let mut bend = test_spec(PresetName::Env4Bend, 4, crate::algo::config::Algo::Rpo);
+        bend.options.env.encoding = Some(EncodingName::EgoPath);
+        let search = PlannerConfig {
+            horizon: 30,
+            fan: 1,
+            straight_in: 0,
+            ..PlannerConfig::DEFAULT
+        };
+        let config = RunConfig::new(&bend).unwrap();
+        let (env, half_width) = eval_env(&config).unwrap();
+        let map = env.map.unwrap();
+        let teacher = Teacher::for_env(&env, search, MapTeacher::Search).unwrap();
+        assert_eq!(teacher.name(), Teacher::MAP_SEARCH);
+        let seed = distill_seed(1, 0, 0);
+        let got = label_episode(env, half_width, &teacher, None, seed, LabelRule::PLAIN).unwrap();
+        let planner = Planner::on_map(search, env.params, &map).unwrap();
+        let map_planner = controller::Planner::new(&map, &env.params);
+        let mut e = SwarmEnv::new(env).unwrap();
+        e.reset(Some(seed)).unwrap();
+        let mut turned = 0;
+        for &label in &got.data.actions {
+            let (theta_m, _) = planner.plan(e.state()).unwrap();
+            let view = e.camera_view();
+            let in_frame = policy_frame_action(env.encoding, &view, e.navigator(), theta_m);
+            assert_eq!(label.to_bits(), in_frame.to_bits());
+            // Not the map planner's episode: the search turns where it would not.
+            let own = map_planner.act_view_in(&view, Some(&map)).theta_m;
+            turned += usize::from(own.to_bits() != theta_m.to_bits());
+            e.step_state(theta_m).unwrap();
+        }
+        assert_eq!(got.steps, e.state().steps);
+        assert_eq!(got.data.len(), got.steps as usize);
+        assert!(turned > 0);
+        let root = std::env::temp_dir().join(format!("distill-search-test-{}", std::process::id()));
+        let opts = DistillOptions {
+            map_teacher: MapTeacher::Search,
+            planner: search,
+            ..DistillOptions::small(root.join("bend"))
+        };
+        let (_, report) = distill(&bend, &opts).unwrap();
+        assert_eq!(report.teacher, Teacher::MAP_SEARCH);
+        assert_eq!(report.planner, Some(search));
+        assert_eq!(report.rounds[0].mean_steps, f64::from(got.steps));
+        refused(
+            DistillOptions {
+                rollout_base: RolloutBase::Policy,
+                ..opts.clone()
+            },
+            &bend,
+            "open space only",
+        );
+        refused(
+            DistillOptions {
+                map_teacher: MapTeacher::Search,
+                ..DistillOptions::small(root.join("open"))
+            },
+            &test_spec(PresetName::Env0, 4, crate::algo::config::Algo::Ppo),
+            "applies to the env-4-* presets",
+        );
         let _ = std::fs::remove_dir_all(&root);
     }
 
@@ -1205,7 +1348,7 @@ mod tests {
         spec.options.env.encoding = Some(EncodingName::EgoSorted);
         let config = RunConfig::new(&spec).unwrap();
         let (env, half_width) = eval_env(&config).unwrap();
-        let teacher = Teacher::for_env(&env, PlannerConfig::DEFAULT).unwrap();
+        let teacher = Teacher::for_env(&env, PlannerConfig::DEFAULT, MapTeacher::Planner).unwrap();
         let Teacher::Search(planner) = &teacher else {
             panic!("open space has the search planner");
         };
@@ -1435,7 +1578,7 @@ mod tests {
                 ..opts.clone()
             },
             &bend,
-            "open space only",
+            "a map's default teacher is the map planner",
         );
         refused(
             DistillOptions {
