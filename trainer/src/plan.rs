@@ -46,10 +46,19 @@
 //! [`Navigator::path_length`]) instead of the straight line. Its straight-in
 //! candidates aim through walls; the runs here turn them off (`--straight-in 0`).
 //! Tuning episodes (`cargo run --release -p trainer --example map_plan_tune --
-//! env-4-posts 16 10`, evaluation seed 7), 16 swimmers, mean steps: on `env-4-posts`
-//! the map planner 557.8, the search 372.2 (horizon 500) and 364.5 (horizon 120, 2.8
-//! ms per control step); on `env-4-maze` the map planner 1929.1 (100% all in), the
-//! search at horizon 120 1841.7 but 90% all in, at horizon 60 2161.8 (80%).
+//! MAP N 10`, evaluation seed 7, not the reported seed 1; `--straight-in 0`), mean
+//! steps, every swimmer in unless said:
+//!
+//! | map, N | map planner | horizon 120 | horizon 250 | horizon 500 |
+//! | --- | --- | --- | --- | --- |
+//! | `env-4-posts`, 16 | 557.8 | 364.5 (2.8 ms) | | 372.2 (5.3 ms) |
+//! | `env-4-posts`, 25 | 598.8 | 566.8 (7.5 ms) | 456.8 (11.2 ms) | 438.4 (14.8 ms) |
+//! | `env-4-bend`, 25 | 474.6 | 470.9 (4.2 ms) | | |
+//! | `env-4-maze`, 16 | 1929.1 | 1841.7, 90% all in (3.0 ms) | | |
+//!
+//! (wall time per control step on one of 2 threads of the loaded machine). On the maze
+//! a horizon of 60 steps gives 2161.8 steps, 80% all in: cut off short of the target,
+//! the terminal cost misleads the search.
 //!
 //! This is the rollout algorithm of approximate dynamic programming with the baseline
 //! as base policy: with the horizon reaching the episode's end a candidate's cost is

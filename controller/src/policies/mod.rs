@@ -281,6 +281,13 @@ pub mod env_4_fork_n25_rpo_ego_path_s1;
 #[rustfmt::skip]
 #[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub mod env_4_bend_n16_rpo_ego_path_s2;
+/// `env-4-posts`, 16 swimmers, seed 1, `--encoding ego-path-sorted`: the search among the walls
+/// distilled (`trainer distill --map-teacher search --horizon 120 --straight-in 0 --steer-noise 0.2
+/// --rounds 4`: behaviour cloning and 4 DAgger rounds; no RL step, so no training return), eval
+/// mean absorbed 16.00 over 100 episodes, all of them all-in.
+#[rustfmt::skip]
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+pub mod env_4_posts_n16_rpo_ego_path_sorted_distilled_s1;
 // END EXPORTED MODULES
 
 /// Every exported policy, in the order they were registered.
@@ -300,6 +307,7 @@ pub static ALL: &[ExportedPolicy] = &[
     exported!(env_4_maze_n16_rpo_ego_path_distilled_s1),
     exported!(env_4_fork_n25_rpo_ego_path_s1),
     exported!(env_4_bend_n16_rpo_ego_path_s2),
+    exported!(env_4_posts_n16_rpo_ego_path_sorted_distilled_s1),
     // END EXPORTED ENTRIES
 ];
 
