@@ -22,7 +22,12 @@
 #     (maze25-path8-noise/), and the 16-swimmer runs with 12 rounds
 #     (maze-path12-noise/: the 8-round runs' labels, then 4 more rounds);
 #   - posts in ego-path with 10 rounds and the same noise, 16 and 25 swimmers
-#     (posts-path10-noise/, posts25-path10-noise/).
+#     (posts-path10-noise/, posts25-path10-noise/);
+#   - posts taught by the search among the walls instead of the map planner
+#     (`--map-teacher search`), in the sorted path frame (`--encoding ego-path-sorted`),
+#     4 rounds with the same noise, 16 and 25 swimmers (posts-search4/, posts25-search4/),
+#     and the 16-swimmer runs with 8 rounds (posts-search8/: the 4-round runs' labels,
+#     then 4 more rounds).
 # (The maze in ego-rays and in the world frame is not here: README "Distilling the map
 # planner" says why and gives the commands of the two runs tried.)
 # Then each sweep's runs.csv (scripts/distilled-runs.py) and results/obstacles/runs.csv and
@@ -138,6 +143,20 @@ want maze25-path8-noise && noisy sweep maze25-path8-noise 8 ego-path env-4-maze 
 want maze-path12-noise && noisy longer maze-path12-noise maze-path8-noise 12 ego-path env-4-maze 16
 want posts-path10-noise && noisy sweep posts-path10-noise 10 ego-path env-4-posts 16
 want posts25-path10-noise && noisy sweep posts25-path10-noise 10 ego-path env-4-posts 25
+# The sweeps taught by the search among the walls (trainer::plan::Planner::on_map: each
+# candidate held on copies of the state, then rolled out under the map planner for up
+# to HORIZON steps), its straight-in candidates off, the training episodes steered with
+# 0.2 rad of noise, in the sorted path frame. With 16 swimmers a horizon of 120 steps
+# searches as well as 500 on tuning episodes, with 25 it does not (README).
+searched() { # HORIZON FUNCTION ARGS...: FUNCTION ARGS taught by the search
+    extra=(--steer-noise 0.2 --map-teacher search --horizon "$1" --straight-in 0)
+    shift
+    "$@"
+    extra=()
+}
+want posts-search4 && searched 120 sweep posts-search4 4 ego-path-sorted env-4-posts 16
+want posts25-search4 && searched 500 sweep posts25-search4 4 ego-path-sorted env-4-posts 25
+want posts-search8 && searched 120 longer posts-search8 posts-search4 8 ego-path-sorted env-4-posts 16
 python3 scripts/obstacles-table.py "$out"
 # A figure-9 render of seed 1 of the distilled 16-swimmer posts policy, walls drawn.
 run="$out/posts-distill/runs/env-4-posts-n16-rpo-s1"

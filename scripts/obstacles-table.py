@@ -65,9 +65,17 @@ def training(sweep_dir: Path) -> str:
     then = f", then {tuned / 1e6:.1f}M RL" if tuned else ""
     encoding = f", {settings['encoding']}" if settings.get("encoding") else ""
     options = settings.get("options", [])
-    noise = options[options.index("--steer-noise") + 1] if "--steer-noise" in options[:-1] else None
+
+    def option(flag):
+        return options[options.index(flag) + 1] if flag in options[:-1] else None
+
+    noise = option("--steer-noise")
     noisy = f", steering noise {noise} rad" if noise else ""
-    return f"distilled, {rounds} rounds{encoding}{noisy}{then}"
+    # The search among the walls as teacher (`--map-teacher search`), with its horizon.
+    teacher = ""
+    if option("--map-teacher") == "search":
+        teacher = f", taught by the search (horizon {option('--horizon') or 500})"
+    return f"distilled, {rounds} rounds{encoding}{noisy}{teacher}{then}"
 
 
 def main(out: Path) -> None:
