@@ -186,18 +186,8 @@ fn main() -> anyhow::Result<()> {
                 .map(|k| {
                     let mut e = make().unwrap();
                     e.reset(Some(episode_seed(seed, k))).unwrap();
-                    let (mut c, mut s) = (0u64, 0u64);
-                    loop {
-                        let (a, n) = planner.plan(e.state()).unwrap();
-                        c += 1;
-                        s += n;
-                        let r = e.step_state(a).unwrap();
-                        if r.terminated || r.truncated {
-                            break;
-                        }
-                    }
-                    let st = e.state();
-                    (st.steps, st.absorbed_count() == st.len(), c, s)
+                    let p = planner.steer(&mut e).unwrap();
+                    (p.steps, p.all_in, p.control_steps, p.sim_steps)
                 })
                 .collect()
         });

@@ -577,6 +577,51 @@ impl Planner {
     }
 }
 
+/// One episode the planner steered ([`Planner::steer`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Planned {
+    /// Steps until the episode ended.
+    pub steps: u32,
+    /// Swimmers absorbed at the end.
+    pub absorbed: u32,
+    /// Every swimmer absorbed.
+    pub all_in: bool,
+    /// Control steps planned (one search each).
+    pub control_steps: u64,
+    /// Simulator steps the searches took, in all.
+    pub sim_steps: u64,
+    /// Simulator steps of the dearest search.
+    pub max_sim_steps: u64,
+}
+
+impl Planner {
+    /// Steers `env`'s episode, reset by the caller, to its end: every step the
+    /// planner's angle in the true state (the presets it runs on have an ideal
+    /// camera).
+    pub fn steer(&self, env: &mut sim::SwarmEnv) -> Result<Planned, SimError> {
+        let (mut control_steps, mut sim_steps, mut max_sim_steps) = (0u64, 0u64, 0u64);
+        loop {
+            let (theta_m, n) = self.plan(env.state())?;
+            control_steps += 1;
+            sim_steps += n;
+            max_sim_steps = max_sim_steps.max(n);
+            let r = env.step_state(theta_m)?;
+            if r.terminated || r.truncated {
+                break;
+            }
+        }
+        let s = env.state();
+        Ok(Planned {
+            steps: s.steps,
+            absorbed: s.absorbed_count() as u32,
+            all_in: s.absorbed_count() == s.len(),
+            control_steps,
+            sim_steps,
+            max_sim_steps,
+        })
+    }
+}
+
 impl MapBase {
     /// The navigator with `state`'s target's distances kept.
     fn target_nav(&self, state: &State) -> Navigator {

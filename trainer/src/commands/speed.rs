@@ -476,23 +476,17 @@ fn run_episode(
     let bound = lower_bound(e.state(), &env.params);
     // The planner steers the true state; the environment's camera is ideal in these presets.
     let start = Instant::now();
-    let (mut control, mut sim_steps, mut max_sim) = (0u64, 0u64, 0u64);
-    loop {
-        let (theta_m, n) = planner.plan(e.state())?;
-        control += 1;
-        sim_steps += n;
-        max_sim = max_sim.max(n);
-        let r = e.step_state(theta_m)?;
-        if r.terminated || r.truncated {
-            break;
-        }
-    }
+    let steered = planner.steer(&mut e)?;
     let planner_seconds = start.elapsed().as_secs_f64();
-    let s = e.state();
+    let (control, sim_steps, max_sim) = (
+        steered.control_steps,
+        steered.sim_steps,
+        steered.max_sim_steps,
+    );
     let planned = Outcome {
-        steps: s.steps,
-        absorbed: s.absorbed_count() as u32,
-        all_in: s.absorbed_count() == s.len(),
+        steps: steered.steps,
+        absorbed: steered.absorbed,
+        all_in: steered.all_in,
     };
     let baseline = run_controller(&Baseline::from_params(&env.params), env, half_width, seed)?;
     let policy = |p: &(OwnedPolicy, EnvConfig, Option<f32>)| -> Result<Outcome> {
