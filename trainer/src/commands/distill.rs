@@ -118,8 +118,9 @@ struct LabelFile {
     /// which).
     env: EnvConfig,
     seed: u64,
-    /// The planning reference's settings (also written on a map, where it is unused, so
-    /// that the file's layout does not depend on the teacher).
+    /// The planning reference's settings (also written on a map, where only
+    /// `--map-teacher search` uses them, so that the file's layout does not depend on
+    /// the teacher).
     planner: PlannerConfig,
     augment: u32,
     round_episodes: u32,
