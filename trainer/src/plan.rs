@@ -57,8 +57,8 @@
 //! | `env-4-maze`, 16 | 1929.1 | 1841.7, 90% all in (3.0 ms) | | |
 //!
 //! (wall time per control step on one of 2 threads of the loaded machine). On the maze
-//! a horizon of 60 steps gives 2161.8 steps, 80% all in: cut off short of the target,
-//! the terminal cost misleads the search.
+//! a horizon of 60 steps gives 2161.8 steps, 80% all in. Our reading (not tested):
+//! cut off far from the target, the terminal cost misleads the search.
 //!
 //! This is the rollout algorithm of approximate dynamic programming with the baseline
 //! as base policy: with the horizon reaching the episode's end a candidate's cost is
