@@ -120,6 +120,11 @@ impl Planner {
         self.nav.map()
     }
 
+    /// The navigator this planner plans on (its map and grid, built once).
+    pub fn navigator(&self) -> &Navigator {
+        &self.nav
+    }
+
     /// `theta_m` for the swarm in `view` among the walls of `map` (`None`:
     /// [`Baseline`]). A map other than the planner's own is planned on a grid
     /// built for this call (slower, same rule).

@@ -292,16 +292,9 @@ pub struct Planner {
     config: PlannerConfig,
     params: Params,
     baseline: Baseline,
-    /// Among walls ([`Planner::on_map`]): the map planner that steers the copies,
-    /// and its navigator (the grid, built once).
-    map: Option<Box<MapBase>>,
-}
-
-/// The base policy of a search among walls: the map planner, planning on `nav`.
-#[derive(Debug, Clone)]
-struct MapBase {
-    planner: controller::Planner,
-    nav: Navigator,
+    /// Among walls ([`Planner::on_map`]): the map planner that steers the copies (it
+    /// holds the map's grid, built once).
+    map: Option<Box<controller::Planner>>,
 }
 
 /// [`controller::Planner`] on a navigator that keeps one target's distances (the
@@ -342,16 +335,13 @@ impl Planner {
         }
         map.validate().map_err(|e| format!("bad map: {e}"))?;
         let mut planner = Planner::new(config, params)?;
-        planner.map = Some(Box::new(MapBase {
-            planner: controller::Planner::new(map, &params),
-            nav: Navigator::new(map),
-        }));
+        planner.map = Some(Box::new(controller::Planner::new(map, &params)));
         Ok(planner)
     }
 
     /// The map the search steps among, if any.
     pub fn map(&self) -> Option<&Map> {
-        self.map.as_ref().map(|m| m.nav.map())
+        self.map.as_ref().map(|m| m.map())
     }
 
     /// The search's settings.
@@ -372,9 +362,9 @@ impl Planner {
         match &self.map {
             None => self.candidates_under(state, &self.baseline),
             Some(m) => {
-                let nav = m.target_nav(state);
+                let nav = target_nav(m, state);
                 let base = OnNav {
-                    planner: &m.planner,
+                    planner: m,
                     nav: &nav,
                 };
                 self.search(state, &base, Some(&nav))
@@ -394,7 +384,7 @@ impl Planner {
         state: &State,
         base: &dyn Controller,
     ) -> Result<(Vec<Candidate>, u64), SimError> {
-        let nav = self.map.as_ref().map(|m| m.target_nav(state));
+        let nav = self.map.as_ref().map(|m| target_nav(m, state));
         self.search(state, base, nav.as_ref())
     }
 
@@ -622,13 +612,11 @@ impl Planner {
     }
 }
 
-impl MapBase {
-    /// The navigator with `state`'s target's distances kept.
-    fn target_nav(&self, state: &State) -> Navigator {
-        let mut nav = self.nav.clone();
-        nav.set_target(&state.target);
-        nav
-    }
+/// `planner`'s navigator with `state`'s target's distances kept.
+fn target_nav(planner: &controller::Planner, state: &State) -> Navigator {
+    let mut nav = planner.navigator().clone();
+    nav.set_target(&state.target);
+    nav
 }
 
 #[cfg(test)]

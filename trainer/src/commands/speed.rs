@@ -478,11 +478,6 @@ fn run_episode(
     let start = Instant::now();
     let steered = planner.steer(&mut e)?;
     let planner_seconds = start.elapsed().as_secs_f64();
-    let (control, sim_steps, max_sim) = (
-        steered.control_steps,
-        steered.sim_steps,
-        steered.max_sim_steps,
-    );
     let planned = Outcome {
         steps: steered.steps,
         absorbed: steered.absorbed,
@@ -505,9 +500,9 @@ fn run_episode(
             policy(&policies.paper)?,
             policy(&policies.best)?,
         ],
-        planner_control_steps: control,
-        planner_sim_steps: sim_steps,
-        planner_max_sim_steps: max_sim,
+        planner_control_steps: steered.control_steps,
+        planner_sim_steps: steered.sim_steps,
+        planner_max_sim_steps: steered.max_sim_steps,
         planner_seconds,
     })
 }
