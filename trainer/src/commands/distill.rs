@@ -45,6 +45,12 @@
 //!   if that policy steers on, so the rounds are approximate policy iteration rather
 //!   than the imitation of a fixed teacher. A label then costs a rollout of the
 //!   policy per candidate (tens of ms with 16 swimmers).
+//! - `--rollout-under RUN`: in every round, the policy of an earlier run (fixed)
+//!   rolls the planning reference's candidates out instead of the baseline. Each label
+//!   is the rollout algorithm's improvement of that policy, so a distillation taught
+//!   so is one step of approximate policy iteration, and its run the base of the next
+//!   (`scripts/rollout-iterations.sh`). `distill.json` names the run and the FNV-1a
+//!   digest of its `checkpoint.bin`; `--labels-from` refuses labels made so.
 //! - `--steer-noise RAD`: every field angle applied in the training episodes (the
 //!   teacher's in round 0, the policy's from round 1) gets Gaussian noise of `RAD`
 //!   standard deviation added; the labels stay the teacher's noiseless action in the
@@ -209,6 +215,14 @@ pub struct DistillOptions {
     /// not with --labels-from.
     #[arg(long = "rollout-base", value_enum, default_value_t = RolloutBase::Baseline)]
     pub rollout_base: RolloutBase,
+    /// The policy of this earlier run (same environment and swarm size; any encoding)
+    /// steers the planning reference's copies after each candidate's hold, in every
+    /// round, in the baseline's place: each label is the rollout algorithm's improvement
+    /// of that fixed policy (one step of approximate policy iteration; a distilled run
+    /// taught so is a base for the next). Open space only; not with --rollout-base
+    /// policy nor --labels-from.
+    #[arg(long = "rollout-under", value_name = "RUN_DIR")]
+    pub rollout_under: Option<PathBuf>,
     /// Gaussian noise (standard deviation, rad) added to every field angle applied in
     /// the training episodes, the teacher's and the policy's; the labels stay the
     /// teacher's noiseless actions (module docs). 0, the default: none.
@@ -270,6 +284,7 @@ impl DistillOptions {
             jobs: 1,
             tie_tolerance: None,
             rollout_base: RolloutBase::Baseline,
+            rollout_under: None,
             steer_noise: 0.0,
             map_teacher: MapTeacher::Planner,
             planner: PlannerConfig::DEFAULT,
@@ -426,6 +441,10 @@ pub struct DistillReport {
     /// `--rollout-base` (not written for the baseline).
     #[serde(default, skip_serializing_if = "is_baseline")]
     pub rollout_base: RolloutBase,
+    /// `--rollout-under`: the run whose policy steered the search's copies (not written
+    /// without it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rollout_under: Option<UnderRecord>,
     /// `--steer-noise` (rad; not written when 0).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub steer_noise: f32,
@@ -450,6 +469,81 @@ impl DistillReport {
         serde_json::from_str(&text)
             .with_context(|| format!("{} is not a distillation report", path.display()))
     }
+}
+
+/// `--rollout-under`'s run as `distill.json` records it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct UnderRecord {
+    /// The run directory as given.
+    pub run: PathBuf,
+    /// The run's name (`config.json`).
+    pub name: String,
+    /// FNV-1a (64 bits) of its `checkpoint.bin`, so that the labels can be tied to the
+    /// very policy that steered the copies.
+    pub checkpoint_fnv1a: String,
+}
+
+/// `--rollout-under`'s policy, loaded and checked.
+struct RolloutUnder {
+    policy: controller::OwnedPolicy,
+    record: UnderRecord,
+}
+
+impl RolloutUnder {
+    /// The policy of the run in `dir`, refused unless it acts in `env`'s physics with
+    /// its swarm size, in open space.
+    fn load(dir: &Path, env: &EnvConfig, opts: &DistillOptions) -> Result<RolloutUnder> {
+        if env.map.is_some() {
+            bail!("--rollout-under needs the planning reference's rollouts: open space only, not a map");
+        }
+        if opts.rollout_base == RolloutBase::Policy {
+            bail!(
+                "--rollout-under and --rollout-base policy both name the copies' policy: give one"
+            );
+        }
+        if opts.labels_from.is_some() {
+            bail!("--rollout-under cannot take --labels-from: labels.bin does not say which policy steered the copies");
+        }
+        let ck = Checkpoint::load(dir)
+            .with_context(|| format!("--rollout-under {}: not a run", dir.display()))?;
+        let theirs = &ck.config.train.env;
+        if theirs.map.is_some() {
+            bail!(
+                "--rollout-under {}: its run acts on a map; the search here is in open space",
+                dir.display()
+            );
+        }
+        if theirs.params != env.params || theirs.swimmers != env.swimmers {
+            bail!(
+                "--rollout-under {}: its run ({}) has other physics or another swarm size than this one",
+                dir.display(),
+                ck.config.name
+            );
+        }
+        let bytes = std::fs::read(dir.join(crate::rundir::CHECKPOINT_FILE)).with_context(|| {
+            format!(
+                "--rollout-under {}: cannot read its checkpoint",
+                dir.display()
+            )
+        })?;
+        let policy = owned_policy(&ck.trainer)
+            .with_context(|| format!("--rollout-under {}", dir.display()))?;
+        Ok(RolloutUnder {
+            policy,
+            record: UnderRecord {
+                run: dir.to_path_buf(),
+                name: ck.config.name.clone(),
+                checkpoint_fnv1a: format!("{:016x}", fnv1a(&bytes)),
+            },
+        })
+    }
+}
+
+/// FNV-1a, 64 bits.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
 }
 
 /// `--rollout-base baseline`, the default.
@@ -550,30 +644,34 @@ fn augmented(
 }
 
 /// How the episodes are steered and their states labelled: `--augment`,
-/// `--tie-tolerance`, `--rollout-base` and `--steer-noise`.
-#[derive(Debug, Clone, Copy)]
-struct LabelRule {
+/// `--tie-tolerance`, `--rollout-base`, `--rollout-under` and `--steer-noise`.
+#[derive(Clone, Copy)]
+struct LabelRule<'a> {
     augment: u32,
     tie_tolerance: Option<f64>,
     rollout_base: RolloutBase,
+    /// `--rollout-under`'s policy.
+    under: Option<&'a PolicyRef<'a>>,
     steer_noise: f32,
 }
 
-impl LabelRule {
+impl<'a> LabelRule<'a> {
     /// One label per state from the baseline's rollouts, no copies.
     #[cfg(test)]
-    const PLAIN: LabelRule = LabelRule {
+    const PLAIN: LabelRule<'static> = LabelRule {
         augment: 0,
         tie_tolerance: None,
         rollout_base: RolloutBase::Baseline,
+        under: None,
         steer_noise: 0.0,
     };
 
-    fn of(opts: &DistillOptions) -> LabelRule {
+    fn of(opts: &DistillOptions, under: Option<&'a PolicyRef<'a>>) -> LabelRule<'a> {
         LabelRule {
             augment: opts.augment,
             tie_tolerance: opts.tie_tolerance,
             rollout_base: opts.rollout_base,
+            under,
             steer_noise: opts.steer_noise,
         }
     }
@@ -591,16 +689,17 @@ fn label_episode(
     teacher: &Teacher,
     policy: Option<&PolicyRef<'_>>,
     seed: u64,
-    rule: LabelRule,
+    rule: LabelRule<'_>,
 ) -> Result<Labelled> {
     let LabelRule {
         augment,
         tie_tolerance,
         rollout_base,
+        under,
         steer_noise,
     } = rule;
     let base = match rollout_base {
-        RolloutBase::Baseline => None,
+        RolloutBase::Baseline => under,
         RolloutBase::Policy => policy,
     };
     let mut e = SwarmEnv::new(env)?;
@@ -725,6 +824,15 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
             bail!("--rollout-base policy cannot take --labels-from: its labels depend on the policy of each round");
         }
     }
+    let under = match &opts.rollout_under {
+        Some(d) => Some(RolloutUnder::load(d, &env, opts)?),
+        None => None,
+    };
+    let under_policy = match &under {
+        Some(u) => Some(u.policy.as_ref().map_err(not_a_controller_policy)?),
+        None => None,
+    };
+    let rule = LabelRule::of(opts, under_policy.as_ref());
     let mut trainer = Trainer::with_hidden(config.train.clone(), spec.options.hidden)
         .context("cannot start the trainer")?;
     let Some(actor) = trainer.actor().as_mlp() else {
@@ -787,7 +895,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
                         .into_par_iter()
                         .map(|k| {
                             let s = distill_seed(seed, round, k);
-                            label_episode(env, half_width, &teacher, steer, s, LabelRule::of(opts))
+                            label_episode(env, half_width, &teacher, steer, s, rule)
                                 .with_context(|| format!("round {round}, episode {k} (seed {s})"))
                         })
                         .collect()
@@ -879,6 +987,7 @@ pub fn distill(spec: &RunSpec, opts: &DistillOptions) -> Result<(PathBuf, Distil
         hidden: spec.options.hidden,
         tie_tolerance: opts.tie_tolerance,
         rollout_base: opts.rollout_base,
+        rollout_under: under.map(|u| u.record),
         steer_noise: opts.steer_noise,
         init_log_std: opts.init_log_std,
         labels_from: opts.labels_from.clone(),
@@ -951,6 +1060,12 @@ fn load_labels(
         }
         if report.rollout_base == RolloutBase::Policy {
             return differs("rollout base (--rollout-base policy: the policy of each round)");
+        }
+        if let Some(u) = &report.rollout_under {
+            return differs(&format!(
+                "rollout base (--rollout-under {}: that run's policy)",
+                u.run.display()
+            ));
         }
         if report.steer_noise != opts.steer_noise {
             return differs(&format!(
@@ -1490,6 +1605,123 @@ mod tests {
             ..DistillOptions::small(root.join("from-plain"))
         };
         refused(from_plain, &spec, "another rollout base");
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// `--rollout-under RUN`: round 0's labels are the search's picks with that run's
+    /// policy steering the copies (by hand, through `Planner::candidates_under`), not
+    /// the plain search's everywhere; `distill.json` names the run and its checkpoint's
+    /// digest; the run is refused with another swarm size, on a map, beside
+    /// `--rollout-base policy` or `--labels-from`, and its labels pass for no other
+    /// teacher's.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn a_fixed_policy_can_steer_the_searchs_copies() {
+        use crate::env::options::{EncodingName, PresetName};
+        let root = std::env::temp_dir().join(format!("distill-under-{}", std::process::id()));
+        let mut spec = test_spec(PresetName::Env2, 4, crate::algo::config::Algo::Ppo);
+        spec.options.env.encoding = Some(EncodingName::EgoSorted);
+        // The base: a distilled run (one fit on one episode), any policy will do.
+        let (base_dir, _) = distill(&spec, &DistillOptions::small(root.join("base"))).unwrap();
+        let opts = DistillOptions {
+            rollout_under: Some(base_dir.clone()),
+            ..DistillOptions::small(root.join("under"))
+        };
+        let (dir, report) = distill(&spec, &opts).unwrap();
+        let bytes = std::fs::read(base_dir.join(crate::rundir::CHECKPOINT_FILE)).unwrap();
+        let record = report.rollout_under.clone().unwrap();
+        assert_eq!(record.name, "env-2-n4-ppo-s1");
+        assert_eq!(record.checkpoint_fnv1a, format!("{:016x}", fnv1a(&bytes)));
+        let json = std::fs::read_to_string(dir.join(DISTILL_FILE)).unwrap();
+        assert!(json.contains("\"checkpoint_fnv1a\""), "{json}");
+        // Round 0 by hand.
+        let base_ck = Checkpoint::load(&base_dir).unwrap();
+        let owned = owned_policy(&base_ck.trainer).unwrap();
+        let base = owned.as_ref().unwrap();
+        let config = RunConfig::new(&spec).unwrap();
+        let (env, half_width) = eval_env(&config).unwrap();
+        let planner = Planner::new(PlannerConfig::DEFAULT, env.params).unwrap();
+        let mut e = SwarmEnv::new(env).unwrap();
+        if let Some(w) = half_width {
+            e.set_target_half_width(w).unwrap();
+        }
+        e.reset(Some(distill_seed(1, 0, 0))).unwrap();
+        let labels = LabelFile::load(&dir).unwrap();
+        let round0 = &labels.rounds[0].actions;
+        let mut other = 0;
+        for &label in round0 {
+            let (cands, _) = planner.candidates_under(e.state(), &base).unwrap();
+            let theta_m = crate::plan::choose(&cands).angle;
+            let view = e.camera_view();
+            assert_eq!(
+                label.to_bits(),
+                policy_frame_action(env.encoding, &view, None, theta_m).to_bits()
+            );
+            other += usize::from(planner.plan(e.state()).unwrap().0.to_bits() != theta_m.to_bits());
+            e.step_state(theta_m).unwrap();
+        }
+        assert_eq!(round0.len(), e.state().steps as usize);
+        assert!(
+            other > 0,
+            "the search under the policy chose as the plain one everywhere"
+        );
+        // Refusals.
+        let nine = test_spec(PresetName::Env2, 9, crate::algo::config::Algo::Ppo);
+        refused(
+            DistillOptions {
+                out: root.join("nine"),
+                ..opts.clone()
+            },
+            &nine,
+            "another swarm size",
+        );
+        let bend = test_spec(PresetName::Env4Bend, 4, crate::algo::config::Algo::Rpo);
+        refused(
+            DistillOptions {
+                out: root.join("map"),
+                ..opts.clone()
+            },
+            &bend,
+            "open space only",
+        );
+        refused(
+            DistillOptions {
+                out: root.join("both"),
+                rollout_base: RolloutBase::Policy,
+                ..opts.clone()
+            },
+            &spec,
+            "give one",
+        );
+        refused(
+            DistillOptions {
+                out: root.join("from"),
+                labels_from: Some(base_dir.clone()),
+                ..opts.clone()
+            },
+            &spec,
+            "cannot take --labels-from",
+        );
+        refused(
+            DistillOptions {
+                out: root.join("missing"),
+                rollout_under: Some(root.join("no-such-run")),
+                ..opts.clone()
+            },
+            &spec,
+            "not a run",
+        );
+        refused(
+            DistillOptions {
+                labels_from: Some(dir.clone()),
+                ..DistillOptions::small(root.join("from-plain"))
+            },
+            &spec,
+            "--rollout-under",
+        );
         let _ = std::fs::remove_dir_all(&root);
     }
 

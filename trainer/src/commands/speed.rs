@@ -254,6 +254,9 @@ struct DistilledFamily {
     rounds: usize,
     planner: Option<PlannerConfig>,
     steer_noise: f32,
+    /// What rolled the search's copies out, as an option (empty: the baseline); a
+    /// `--rollout-under` run's own base differs from cell to cell, so it is not named.
+    rollout: &'static str,
 }
 
 impl DistilledFamily {
@@ -263,6 +266,9 @@ impl DistilledFamily {
         o.extend(self.planner.map(|p| p.flags()).unwrap_or_default());
         if self.steer_noise != 0.0 {
             o.push(format!("--steer-noise {}", self.steer_noise));
+        }
+        if !self.rollout.is_empty() {
+            o.push(self.rollout.into());
         }
         o.join(" ")
     }
@@ -325,6 +331,11 @@ fn distilled_run(root: &Path, cell: &SpeedCell) -> Result<(Checkpoint, Distilled
         rounds,
         planner: distilled.planner,
         steer_noise: distilled.steer_noise,
+        rollout: match (&distilled.rollout_under, distilled.rollout_base) {
+            (Some(_), _) => "--rollout-under RUN",
+            (None, super::distill::RolloutBase::Policy) => "--rollout-base policy",
+            (None, super::distill::RolloutBase::Baseline) => "",
+        },
     };
     Ok((ck, family))
 }
@@ -868,6 +879,7 @@ mod tests {
                 rounds: 1,
                 planner: Some(PlannerConfig::DEFAULT),
                 steer_noise: 0.0,
+                rollout: "",
             }
         );
         assert_eq!(family.options(), "--rounds 1");
@@ -879,11 +891,12 @@ mod tests {
                 ..PlannerConfig::DEFAULT
             }),
             steer_noise: 0.2,
+            rollout: "--rollout-under RUN",
             ..family
         };
         assert_eq!(
             other.options(),
-            "--rounds 10 --hold 3 --straight-in 0 --steer-noise 0.2"
+            "--rounds 10 --hold 3 --straight-in 0 --steer-noise 0.2 --rollout-under RUN"
         );
         let c9 = cell(PresetName::Env0, 9);
         let missing = distilled_run(&root, &c9).unwrap_err().to_string();
