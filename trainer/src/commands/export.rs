@@ -29,6 +29,7 @@ use anyhow::{bail, Context, Result};
 use controller::{rollout, Algorithm, Controller, EvalSummary, PolicyMeta, ReferenceRollout};
 use sim::{EnvConfig, SwarmEnv};
 
+use super::distill::DistillReport;
 use super::eval::{episode_seed, evaluate_checkpoint, not_a_controller_policy, EvalReport};
 use crate::algo::config::Algo;
 use crate::algo::policy::owned_actor;
@@ -80,6 +81,20 @@ pub fn export_checkpoint(
     name: &str,
     eval_episodes: u32,
     seed: Option<u64>,
+) -> Result<ExportSummary> {
+    export_checkpoint_of(ck, out, name, eval_episodes, seed, None)
+}
+
+/// [`export_checkpoint`], with the `distill.json` of a distilled run: a run with no RL
+/// step is then registered as distilled (its rounds, its teacher's rollout base and its
+/// mean steps), not with a training return it does not have.
+pub fn export_checkpoint_of(
+    ck: &Checkpoint,
+    out: &Path,
+    name: &str,
+    eval_episodes: u32,
+    seed: Option<u64>,
+    distilled: Option<&DistillReport>,
 ) -> Result<ExportSummary> {
     controller::export::check_name(name).map_err(|e| anyhow::anyhow!("{e}"))?;
     ck.check_shapes()?;
@@ -179,7 +194,8 @@ pub fn export_checkpoint(
     }
     .map_err(|e| anyhow::anyhow!("{e}"))?;
     write_atomic(out, source.as_bytes())?;
-    let registered_in = register(out, &meta, anysize)?;
+    let doc = wrap(&registry_doc(&meta, &eval, distilled), 96);
+    let registered_in = register(out, &meta, &doc, anysize)?;
     Ok(ExportSummary {
         file: out.to_path_buf(),
         registered_in,
@@ -193,7 +209,12 @@ pub fn export_checkpoint(
 }
 
 /// Registers the policy in the `mod.rs` beside `out`, if there is one; idempotent.
-fn register(out: &Path, meta: &PolicyMeta<'_>, anysize: bool) -> Result<Option<PathBuf>> {
+fn register(
+    out: &Path,
+    meta: &PolicyMeta<'_>,
+    doc: &str,
+    anysize: bool,
+) -> Result<Option<PathBuf>> {
     let dir = out
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -217,25 +238,75 @@ fn register(out: &Path, meta: &PolicyMeta<'_>, anysize: bool) -> Result<Option<P
     if text.contains(&format!("pub mod {};", meta.name)) {
         return Ok(Some(mod_path));
     }
-    let doc = format!(
-        "`{}` on `{}`, {} swimmers, seed {}, {} steps (training return {:.2}, eval mean absorbed {:.2} over {} episodes).",
-        meta.algorithm.name(),
-        meta.preset,
-        meta.swimmers,
-        meta.seed,
-        meta.total_steps,
-        meta.train_return,
-        meta.eval.mean_absorbed,
-        meta.eval.episodes
-    );
     let new = if anysize {
-        controller::export::register_anysize(&text, meta.name, &doc)
+        controller::export::register_anysize(&text, meta.name, doc)
     } else {
-        controller::export::register_policy(&text, meta.name, &doc)
+        controller::export::register_policy(&text, meta.name, doc)
     }
     .map_err(|e| anyhow::anyhow!("cannot register the policy in {}: {e}", mod_path.display()))?;
     write_atomic(&mod_path, new.as_bytes())?;
     Ok(Some(mod_path))
+}
+
+/// The policy's line in `mod.rs`: the run's training, or, for a distilled run with no RL
+/// step, its distillation.
+fn registry_doc(
+    meta: &PolicyMeta<'_>,
+    eval: &EvalReport,
+    distilled: Option<&DistillReport>,
+) -> String {
+    let evaluated = format!(
+        "eval mean absorbed {:.2} over {} episodes",
+        meta.eval.mean_absorbed, meta.eval.episodes
+    );
+    match distilled {
+        Some(d) if meta.total_steps == 0 => {
+            let rounds = d.rounds.len().saturating_sub(1);
+            let under = match &d.rollout_under {
+                Some(u) => format!(
+                    ", the search's copies rolled out under the policy of run `{}` (checkpoint FNV-1a {})",
+                    u.name, u.checkpoint_fnv1a
+                ),
+                None => String::new(),
+            };
+            format!(
+                "`{}`, {} swimmers, seed {}, `{}` observations: distilled (`trainer distill`, {rounds} \
+                 DAgger rounds{under}; no RL step, so no training return), {evaluated}, {:.0}% of them \
+                 all-in, {:.1} mean steps.",
+                meta.preset,
+                meta.swimmers,
+                meta.seed,
+                meta.encoding.name(),
+                100.0 * eval.policy.success_rate,
+                eval.policy.mean_steps
+            )
+        }
+        _ => format!(
+            "`{}` on `{}`, {} swimmers, seed {}, {} steps (training return {:.2}, {evaluated}).",
+            meta.algorithm.name(),
+            meta.preset,
+            meta.swimmers,
+            meta.seed,
+            meta.total_steps,
+            meta.train_return,
+        ),
+    }
+}
+
+/// `text` broken into lines of at most `width` characters at spaces (a longer word
+/// stays whole on its own line).
+fn wrap(text: &str, width: usize) -> String {
+    let mut lines: Vec<String> = Vec::new();
+    for word in text.split_whitespace() {
+        match lines.last_mut() {
+            Some(l) if l.chars().count() + 1 + word.chars().count() <= width => {
+                l.push(' ');
+                l.push_str(word);
+            }
+            _ => lines.push(word.to_string()),
+        }
+    }
+    lines.join("\n")
 }
 
 /// `trainer export --run DIR --out FILE`: the module name is FILE's stem.
@@ -262,5 +333,75 @@ pub fn export_run(
         bail!("--eval-episodes must be at least 1");
     }
     let ck = Checkpoint::load(run)?;
-    export_checkpoint(&ck, out, &name, eval_episodes, seed)
+    let distilled = if run.join(super::distill::DISTILL_FILE).exists() {
+        Some(DistillReport::read(run)?)
+    } else {
+        None
+    };
+    export_checkpoint_of(&ck, out, &name, eval_episodes, seed, distilled.as_ref())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::commands::distill::{distill, DistillOptions};
+
+    /// A distilled run (no RL step) is registered as distilled, with its rounds and
+    /// mean steps, not with a training return; the line is wrapped.
+    #[test]
+    #[cfg_attr(
+        debug_assertions,
+        ignore = "slow in a debug build; run cargo test --release"
+    )]
+    fn a_distilled_run_is_registered_as_distilled() {
+        use crate::env::options::{EncodingName, PresetName};
+        let root = tempfile::tempdir().unwrap();
+        let mut spec = crate::rundir::config::RunSpec {
+            preset: PresetName::Env0,
+            swimmers: 4,
+            algo: Algo::Ppo,
+            options: crate::rundir::config::RunOptions {
+                hyper: Default::default(),
+                env: Default::default(),
+                net: Default::default(),
+                hidden: crate::algo::nn::HIDDEN,
+                checkpoint_every: 50,
+                eval_episodes: 2,
+            },
+        };
+        spec.options.env.encoding = Some(EncodingName::EgoSorted);
+        let (run, _) = distill(&spec, &DistillOptions::small(root.path().join("run"))).unwrap();
+        let policies = root.path().join("policies");
+        std::fs::create_dir_all(&policies).unwrap();
+        std::fs::write(
+            policies.join("mod.rs"),
+            "// BEGIN EXPORTED MODULES\n// END EXPORTED MODULES\n// BEGIN EXPORTED ENTRIES\n    // END EXPORTED ENTRIES\n",
+        )
+        .unwrap();
+        let summary = export_run(&run, &policies.join("distilled_p.rs"), 3, None).unwrap();
+        let text = std::fs::read_to_string(policies.join("mod.rs")).unwrap();
+        let doc: String = text
+            .lines()
+            .filter_map(|l| l.strip_prefix("/// "))
+            .collect::<Vec<_>>()
+            .join(" ");
+        let want = format!(
+            "`env-0`, 4 swimmers, seed 1, `ego-sorted` observations: distilled (`trainer distill`, 1 \
+             DAgger rounds; no RL step, so no training return), eval mean absorbed {:.2} over 3 \
+             episodes, {:.0}% of them all-in, {:.1} mean steps.",
+            summary.eval.policy.mean_absorbed,
+            100.0 * summary.eval.policy.success_rate,
+            summary.eval.policy.mean_steps
+        );
+        assert_eq!(doc, want, "{text}");
+        assert!(text.lines().all(|l| l.chars().count() <= 100), "{text}");
+        assert!(!text.contains("NaN"), "{text}");
+    }
+
+    #[test]
+    fn wrap_breaks_at_spaces_within_the_width() {
+        assert_eq!(wrap("aa bb cc", 5), "aa bb\ncc");
+        assert_eq!(wrap("a  verylongword b", 4), "a\nverylongword\nb");
+        assert_eq!(wrap("", 4), "");
+    }
 }
