@@ -1110,7 +1110,7 @@ fn write_run(dir: &Path, ck: &Checkpoint, force: bool) -> Result<()> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use sim::obs::field_angle;
 
@@ -1192,7 +1192,7 @@ mod tests {
     }
 
     /// The run spec of `preset` with `swimmers` and `algo`, defaults otherwise.
-    fn test_spec(
+    pub(crate) fn test_spec(
         preset: crate::env::options::PresetName,
         swimmers: usize,
         algo: crate::algo::config::Algo,

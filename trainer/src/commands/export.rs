@@ -356,19 +356,8 @@ mod tests {
     fn a_distilled_run_is_registered_as_distilled() {
         use crate::env::options::{EncodingName, PresetName};
         let root = tempfile::tempdir().unwrap();
-        let mut spec = crate::rundir::config::RunSpec {
-            preset: PresetName::Env0,
-            swimmers: 4,
-            algo: Algo::Ppo,
-            options: crate::rundir::config::RunOptions {
-                hyper: Default::default(),
-                env: Default::default(),
-                net: Default::default(),
-                hidden: crate::algo::nn::HIDDEN,
-                checkpoint_every: 50,
-                eval_episodes: 2,
-            },
-        };
+        let mut spec = crate::commands::distill::tests::test_spec(PresetName::Env0, 4, Algo::Ppo);
+        spec.options.eval_episodes = 2;
         spec.options.env.encoding = Some(EncodingName::EgoSorted);
         let (run, _) = distill(&spec, &DistillOptions::small(root.path().join("run"))).unwrap();
         let policies = root.path().join("policies");
