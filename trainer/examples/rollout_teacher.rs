@@ -12,7 +12,7 @@
 use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
-use controller::{Baseline, PolicyRef};
+use controller::{rollout, Baseline, PolicyRef};
 use rayon::prelude::*;
 use sim::{EnvConfig, SwarmEnv};
 use trainer::commands::eval::{episode_seed, eval_env};
@@ -96,25 +96,29 @@ fn episode(
     if let Some(w) = half_width {
         e.set_target_half_width(w)?;
     }
-    e.reset(Some(seed))?;
     let baseline = Baseline::from_params(&env.params);
     let planner = |c: PlannerConfig| Planner::new(c, env.params).map_err(|e| anyhow!(e));
-    let planner = match steer {
-        Steer::Planner(c) | Steer::Under(c) => Some(planner(c)?),
-        _ => None,
-    };
-    loop {
-        let a = match (steer, &planner) {
-            (Steer::Baseline, _) => baseline.act_view(&e.camera_view()).theta_m,
-            (Steer::Policy, _) => policy.act_view(&e.camera_view()).theta_m,
-            (Steer::Planner(_), Some(p)) => p.plan(e.state())?.0,
-            (Steer::Under(_), Some(p)) => choose(&p.candidates_under(e.state(), policy)?.0).angle,
-            _ => unreachable!("a planner is made for the search's variants"),
-        };
-        let r = e.step_state(a)?;
-        if r.terminated || r.truncated {
-            let s = e.state();
-            return Ok((s.steps, s.absorbed_count() == s.len()));
+    let r = match steer {
+        Steer::Baseline => rollout(&baseline, &mut e, seed, &mut [])?,
+        Steer::Policy => rollout(policy, &mut e, seed, &mut [])?,
+        Steer::Planner(c) => {
+            e.reset(Some(seed))?;
+            let p = planner(c)?.steer(&mut e)?;
+            return Ok((p.steps, p.all_in));
         }
-    }
+        Steer::Under(c) => {
+            // `Planner::steer` with the policy under the search.
+            let p = planner(c)?;
+            e.reset(Some(seed))?;
+            loop {
+                let a = choose(&p.candidates_under(e.state(), policy)?.0).angle;
+                let r = e.step_state(a)?;
+                if r.terminated || r.truncated {
+                    let s = e.state();
+                    return Ok((s.steps, s.absorbed_count() == s.len()));
+                }
+            }
+        }
+    };
+    Ok((r.steps, r.all_absorbed))
 }
