@@ -114,7 +114,11 @@ pub(crate) const COLOURS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) -> Result<()>
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &Panel,
+    from_zero: bool,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -132,7 +136,12 @@ where
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
     }
     let pad = ((y1 - y0) * 0.05).max(0.1);
-    let (y0, y1) = ((y0 - pad).min(0.0), y1 + pad);
+    let y0 = if from_zero {
+        (y0 - pad).min(0.0)
+    } else {
+        y0 - pad
+    };
+    let y1 = y1 + pad;
     let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, (FONT, 18))
@@ -177,7 +186,13 @@ where
             .label_font((FONT, 13))
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerRight)
+            // Fitted axes hold falling lines (steps per iteration): their upper right
+            // is free.
+            .position(if from_zero {
+                SeriesLabelPosition::LowerRight
+            } else {
+                SeriesLabelPosition::UpperRight
+            })
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
     }
@@ -189,6 +204,7 @@ fn draw_panels<DB: DrawingBackend>(
     title: &str,
     panels: &[Panel],
     cols: usize,
+    from_zero: bool,
 ) -> Result<()>
 where
     DB::ErrorType: 'static,
@@ -198,21 +214,38 @@ where
     let rows = panels.len().div_ceil(cols.max(1)).max(1);
     let areas = root.split_evenly((rows, cols.max(1)));
     for (area, panel) in areas.iter().zip(panels) {
-        draw_panel(area, panel)?;
+        draw_panel(area, panel, from_zero)?;
     }
     Ok(())
 }
 
-/// A figure of `panels` in a grid of `cols` columns, written to `path`.
+/// A figure of `panels` in a grid of `cols` columns, written to `path`; every y axis
+/// starts at 0 or below.
 pub fn figure(path: &Path, title: &str, panels: &[Panel], cols: usize) -> Result<()> {
+    figure_of(path, title, panels, cols, true)
+}
+
+/// As [`figure`], with each y axis fitted to its panel's data instead of starting at 0:
+/// for differences of a few percent between lines.
+pub fn figure_fitted(path: &Path, title: &str, panels: &[Panel], cols: usize) -> Result<()> {
+    figure_of(path, title, panels, cols, false)
+}
+
+fn figure_of(
+    path: &Path,
+    title: &str,
+    panels: &[Panel],
+    cols: usize,
+    from_zero: bool,
+) -> Result<()> {
     let cols = cols.clamp(1, panels.len().max(1));
     let rows = panels.len().div_ceil(cols).max(1) as u32;
     let size = (520 * cols as u32, 380 * rows + 40);
     draw_file(
         path,
         size,
-        |r| draw_panels(r, title, panels, cols),
-        |r| draw_panels(r, title, panels, cols),
+        |r| draw_panels(r, title, panels, cols, from_zero),
+        |r| draw_panels(r, title, panels, cols, from_zero),
     )
 }
 
