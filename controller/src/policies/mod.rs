@@ -295,6 +295,13 @@ pub mod env_4_posts_n16_rpo_ego_path_sorted_distilled_s1;
 #[rustfmt::skip]
 #[allow(clippy::approx_constant, clippy::excessive_precision)]
 pub mod env_2_n16_ppo_ego_sorted_rollout2_s1;
+/// `env-2`, 25 swimmers, seed 1, `ego-sorted` observations: distilled (`trainer distill`, 10 DAgger
+/// rounds, the search's copies rolled out under the policy of run `env-2-n25-ppo-s1` (checkpoint
+/// FNV-1a bf97934b7c47b945); no RL step, so no training return), eval mean absorbed 25.00 over 100
+/// episodes, 100% of them all-in, 187.8 mean steps.
+#[rustfmt::skip]
+#[allow(clippy::approx_constant, clippy::excessive_precision)]
+pub mod env_2_n25_ppo_ego_sorted_rollout3_s1;
 // END EXPORTED MODULES
 
 /// Every exported policy, in the order they were registered.
@@ -316,6 +323,7 @@ pub static ALL: &[ExportedPolicy] = &[
     exported!(env_4_bend_n16_rpo_ego_path_s2),
     exported!(env_4_posts_n16_rpo_ego_path_sorted_distilled_s1),
     exported!(env_2_n16_ppo_ego_sorted_rollout2_s1),
+    exported!(env_2_n25_ppo_ego_sorted_rollout3_s1),
     // END EXPORTED ENTRIES
 ];
 
