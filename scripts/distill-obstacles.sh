@@ -23,8 +23,8 @@
 #     (maze-path12-noise/: the 8-round runs' labels, then 4 more rounds);
 #   - posts in ego-path with 10 rounds and the same noise, 16 and 25 swimmers
 #     (posts-path10-noise/, posts25-path10-noise/);
-#   - the 16-swimmer maze as maze-path8-noise/ but in the sorted path frame
-#     (`--encoding ego-path-sorted`; maze-sorted8-noise/);
+#   - the maze as maze-path8-noise/ and maze25-path8-noise/ but in the sorted path frame
+#     (`--encoding ego-path-sorted`; maze-sorted8-noise/, maze25-sorted8-noise/);
 #   - posts taught by the search among the walls instead of the map planner
 #     (`--map-teacher search`), in the sorted path frame (`--encoding ego-path-sorted`),
 #     4 rounds with the same noise, 16 and 25 swimmers (posts-search4/, posts25-search4/),
@@ -146,6 +146,7 @@ want maze-path12-noise && noisy longer maze-path12-noise maze-path8-noise 12 ego
 want posts-path10-noise && noisy sweep posts-path10-noise 10 ego-path env-4-posts 16
 want posts25-path10-noise && noisy sweep posts25-path10-noise 10 ego-path env-4-posts 25
 want maze-sorted8-noise && noisy sweep maze-sorted8-noise 8 ego-path-sorted env-4-maze 16
+want maze25-sorted8-noise && noisy sweep maze25-sorted8-noise 8 ego-path-sorted env-4-maze 25
 # The sweeps taught by the search among the walls (trainer::plan::Planner::on_map: each
 # candidate held on copies of the state, then rolled out under the map planner for up
 # to HORIZON steps), its straight-in candidates off, the training episodes steered with
