@@ -5,7 +5,8 @@
 # reference rolls its copies out under iteration k-1's policy (`--rollout-under`) instead
 # of under the baseline. Each run is evaluated on the speed table's episodes (`trainer eval
 # --seed 1`) and set, episode by episode, against the iteration before it. Writes
-# results/speed/rollout-iterations.csv (and prints it).
+# results/speed/rollout-iterations.csv (and prints it) and its figure,
+# results/speed/rollout-iterations.png (the `iterations_figure` example).
 #
 #   scripts/rollout-iterations.sh [PRESET:SWIMMERS:SEED[:ITERATIONS]...] [-- DISTILL OPTIONS...]
 #       (default cell env-2:16:1; a cell's iterations default to ITERATIONS, 2 unless set)
@@ -87,3 +88,5 @@ for cell in cells:
         })
 write_rows(rows, "results/speed/rollout-iterations.csv")
 PY
+cargo run --release -q -p trainer --example iterations_figure -- \
+    results/speed/rollout-iterations.csv results/speed/rollout-iterations.png
