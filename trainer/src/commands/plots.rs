@@ -477,4 +477,50 @@ mod tests {
         assert!(episode(&dir.path().join("x.png"), "empty", &Trajectory::default()).is_err());
         assert!(figure(Path::new("/proc/forbidden/f.png"), "t", &[panel], 1).is_err());
     }
+
+    /// `figure` keeps 0 on every y axis; `figure_fitted` spans the data only, so lines
+    /// between 140 and 160 fill the panel (read from the SVG's tick labels).
+    #[test]
+    fn fitted_axes_leave_out_zero() {
+        let dir = tempfile::tempdir().unwrap();
+        let panel = Panel {
+            title: "steps".into(),
+            x_label: "iteration".into(),
+            y_label: "steps".into(),
+            series: vec![Series {
+                label: "seed 1".into(),
+                points: vec![(0.0, 160.0), (10.0, 140.0)],
+            }],
+        };
+        // The texts of the SVG: titles, tick labels, the legend.
+        let labels = |fitted: bool| -> Vec<String> {
+            let path = dir.path().join(format!("f{fitted}.svg"));
+            let draw = if fitted { figure_fitted } else { figure };
+            draw(&path, "t", std::slice::from_ref(&panel), 1).unwrap();
+            let svg = std::fs::read_to_string(&path).unwrap();
+            svg.split('>')
+                .filter_map(|t| t.split('<').next())
+                .map(|t| t.trim().to_owned())
+                .filter(|t| !t.is_empty())
+                .collect()
+        };
+        let (zero, fitted) = (labels(false), labels(true));
+        let has = |l: &[String], t: &str| l.iter().any(|x| x == t);
+        // The x ticks are whole numbers ("0", "1", ...): "0.0" is the y axis's 0.
+        assert!(has(&zero, "0.0") && has(&zero, "160.0"), "{zero:?}");
+        assert!(
+            !has(&fitted, "0.0"),
+            "the fitted y axis still reaches 0: {fitted:?}"
+        );
+        let y_ticks: Vec<f64> = fitted
+            .iter()
+            .filter(|t| t.contains('.'))
+            .filter_map(|t| t.parse().ok())
+            .collect();
+        assert!(y_ticks.len() >= 3, "{fitted:?}");
+        assert!(
+            y_ticks.iter().all(|&y| (135.0..=165.0).contains(&y)),
+            "{y_ticks:?}"
+        );
+    }
 }
