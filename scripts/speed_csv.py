@@ -1,6 +1,7 @@
 """What the speed table's per-seed scripts share (scripts/straight-in0.sh,
-scripts/best-seeds.sh): the planner's mean steps per cell, a run set against another
-on the same episodes, and the CSV written whole or not at all."""
+scripts/best-seeds.sh, scripts/rollout-iterations.sh): the planner's mean steps per cell,
+a run set against another on the same episodes, and the CSV written whole or not at all.
+Run as a script, it sets runs against references (`main`)."""
 import csv
 import io
 import json
@@ -37,3 +38,38 @@ def write_rows(rows, out):
         f.write(buf.getvalue())
     os.replace(out + ".tmp", out)
     print(buf.getvalue(), end="")
+
+
+def episode_steps(run_dir):
+    """The policy's steps per evaluation episode of the run in `run_dir` (its eval.json)."""
+    path = os.path.join(run_dir, "eval.json")
+    if not os.path.isfile(path):
+        raise SystemExit(f"speed_csv: {path} is missing (trainer eval --run {run_dir} --seed 1)")
+    return json.load(open(path))["policy"]["steps"]
+
+
+def main(args):
+    """`python3 scripts/speed_csv.py RUN REF [RUN REF ...]`: each RUN set, episode by
+    episode, against its REF (runs evaluated on the same episodes), then all pairs pooled."""
+    if not args or len(args) % 2:
+        raise SystemExit("usage: python3 scripts/speed_csv.py RUN REF [RUN REF ...]")
+    pooled = []
+    for run, ref in zip(args[::2], args[1::2]):
+        steps, ref_steps = episode_steps(run), episode_steps(ref)
+        if len(steps) != len(ref_steps):
+            raise SystemExit(f"speed_csv: {run} has {len(steps)} episodes, {ref} {len(ref_steps)}")
+        m, se = against(steps, ref)
+        print(f"{run}: {sum(steps) / len(steps):.1f} steps against {ref}'s "
+              f"{sum(ref_steps) / len(ref_steps):.1f}: {m} per episode (standard error {se})")
+        pooled += [x - y for x, y in zip(steps, ref_steps)]
+    if len(args) > 2:
+        m = sum(pooled) / len(pooled)
+        sd = math.sqrt(sum((x - m) ** 2 for x in pooled) / len(pooled))
+        print(f"all pairs: {m:.1f} steps per episode (standard error "
+              f"{sd / math.sqrt(len(pooled)):.1f}) over {len(pooled)} episodes")
+
+
+if __name__ == "__main__":
+    import sys
+
+    main(sys.argv[1:])
