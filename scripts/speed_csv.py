@@ -18,14 +18,18 @@ def planner_steps(path="results/speed/speed.csv"):
     }
 
 
+def mean_se(d):
+    """The mean of the differences `d` and its standard error."""
+    m = sum(d) / len(d)
+    sd = math.sqrt(sum((x - m) ** 2 for x in d) / len(d))
+    return m, sd / math.sqrt(len(d))
+
+
 def against(steps, ref_dir):
     """The mean per-episode step difference of `steps` against the run in `ref_dir`
     (its eval.json, the same episodes) and its standard error, as printed figures."""
-    ref = json.load(open(os.path.join(ref_dir, "eval.json")))["policy"]["steps"]
-    d = [x - y for x, y in zip(steps, ref)]
-    m = sum(d) / len(d)
-    sd = math.sqrt(sum((x - m) ** 2 for x in d) / len(d))
-    return f"{m:.1f}", f"{sd / math.sqrt(len(d)):.1f}"
+    m, se = mean_se([x - y for x, y in zip(steps, episode_steps(ref_dir))])
+    return f"{m:.1f}", f"{se:.1f}"
 
 
 def write_rows(rows, out):
@@ -58,16 +62,15 @@ def main(args):
         steps, ref_steps = episode_steps(run), episode_steps(ref)
         if len(steps) != len(ref_steps):
             raise SystemExit(f"speed_csv: {run} has {len(steps)} episodes, {ref} {len(ref_steps)}")
-        m, se = against(steps, ref)
+        d = [x - y for x, y in zip(steps, ref_steps)]
+        m, se = mean_se(d)
         print(f"{run}: {sum(steps) / len(steps):.1f} steps against {ref}'s "
-              f"{sum(ref_steps) / len(ref_steps):.1f}: {m} per episode (standard error {se})")
-        pooled += [x - y for x, y in zip(steps, ref_steps)]
+              f"{sum(ref_steps) / len(ref_steps):.1f}: {m:.1f} per episode (standard error {se:.1f})")
+        pooled += d
     if len(args) > 2:
-        m = sum(pooled) / len(pooled)
-        sd = math.sqrt(sum((x - m) ** 2 for x in pooled) / len(pooled))
-        print(f"all pairs: {m:.1f} steps per episode (standard error "
-              f"{sd / math.sqrt(len(pooled)):.1f}) over {len(pooled)} episodes")
-
+        m, se = mean_se(pooled)
+        print(f"all pairs: {m:.1f} steps per episode (standard error {se:.1f}) "
+              f"over {len(pooled)} episodes")
 
 if __name__ == "__main__":
     import sys
