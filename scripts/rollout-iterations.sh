@@ -4,9 +4,10 @@
 # iteration 0; iteration k is `trainer distill` with the same options whose planning
 # reference rolls its copies out under iteration k-1's policy (`--rollout-under`) instead
 # of under the baseline. Each run is evaluated on the speed table's episodes (`trainer eval
-# --seed 1`) and set, episode by episode, against the iteration before it. Writes
-# results/speed/rollout-iterations.csv (and prints it) and its figure,
-# results/speed/rollout-iterations.png (the `iterations_figure` example).
+# --seed 1`) and set, episode by episode, against the iteration before it. Writes the
+# cells' rows into results/speed/rollout-iterations.csv (and prints it), keeping the rows
+# of cells not given, and draws its figure, results/speed/rollout-iterations.png (the
+# `iterations_figure` example).
 #
 #   scripts/rollout-iterations.sh [PRESET:SWIMMERS:SEED[:ITERATIONS]...] [-- DISTILL OPTIONS...]
 #       (default cell env-2:16:1; a cell's iterations default to ITERATIONS, 2 unless set)
@@ -58,7 +59,7 @@ done
 python3 - "$best_runs" "$iterations" "${cells[@]}" <<'PY'
 import json, os, sys
 sys.path.insert(0, "scripts")
-from speed_csv import against, planner_steps, write_rows
+from speed_csv import against, merge_rows, planner_steps, write_rows
 best_runs, iterations, cells = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
 planner = planner_steps()
 rows = []
@@ -86,7 +87,11 @@ for cell in cells:
             "of_planner": f"{steps / planner[(preset, n)]:.3f}",
             "vs_previous": vs[0], "se_vs_previous": vs[1],
         })
-write_rows(rows, "results/speed/rollout-iterations.csv")
+# The cells given replace their rows of the CSV (where they stood); the other cells' rows
+# are kept as they are, so a run of some cells leaves the rest of the table.
+out = "results/speed/rollout-iterations.csv"
+rows = merge_rows(out, rows, ("preset", "swimmers", "seed"))
+write_rows(rows, out)
 PY
 cargo run --release -q -p trainer --example iterations_figure -- \
     results/speed/rollout-iterations.csv results/speed/rollout-iterations.png

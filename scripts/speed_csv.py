@@ -44,6 +44,33 @@ def write_rows(rows, out):
     print(buf.getvalue(), end="")
 
 
+def merge_rows(path, rows, key):
+    """`rows` merged into the CSV at `path` (if it exists) by the columns `key`: a key's
+    old rows give way to its new ones, at the place of its first old row; keys only in
+    `rows` follow, in their order. Rows must have the CSV's columns."""
+    if not os.path.isfile(path):
+        return rows
+    old = list(csv.DictReader(open(path)))
+    if old and rows and list(old[0]) != list(rows[0]):
+        raise SystemExit(f"speed_csv: {path} has columns {list(old[0])}, new rows {list(rows[0])}")
+    k = lambda r: tuple(r[c] for c in key)
+    new = {}
+    for r in rows:
+        new.setdefault(k(r), []).append(r)
+    merged, placed = [], set()
+    for r in old:
+        if k(r) not in new:
+            merged.append(r)
+        elif k(r) not in placed:
+            merged += new[k(r)]
+            placed.add(k(r))
+    for r in rows:
+        if k(r) not in placed:
+            merged += new[k(r)]
+            placed.add(k(r))
+    return merged
+
+
 def episode_steps(run_dir):
     """The policy's steps per evaluation episode of the run in `run_dir` (its eval.json)."""
     path = os.path.join(run_dir, "eval.json")
