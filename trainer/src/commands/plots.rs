@@ -114,10 +114,38 @@ pub(crate) const COLOURS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
+/// How a panel's y axis spans its data.
+#[derive(Debug, Clone, Copy)]
+enum YAxis {
+    /// From 0 (or below, for negative data) to the data's top.
+    FromZero,
+    /// Fitted to the data: for differences of a few percent between lines.
+    Fitted,
+}
+
+impl YAxis {
+    /// The axis' bottom, for data from `y0` padded by `pad`.
+    fn bottom(self, y0: f64, pad: f64) -> f64 {
+        match self {
+            YAxis::FromZero => (y0 - pad).min(0.0),
+            YAxis::Fitted => y0 - pad,
+        }
+    }
+
+    /// Where the legend goes. Fitted axes hold falling lines (steps per iteration):
+    /// their upper right is free.
+    fn legend(self) -> SeriesLabelPosition {
+        match self {
+            YAxis::FromZero => SeriesLabelPosition::LowerRight,
+            YAxis::Fitted => SeriesLabelPosition::UpperRight,
+        }
+    }
+}
+
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
-    from_zero: bool,
+    y_axis: YAxis,
 ) -> Result<()>
 where
     DB::ErrorType: 'static,
@@ -136,11 +164,7 @@ where
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
     }
     let pad = ((y1 - y0) * 0.05).max(0.1);
-    let y0 = if from_zero {
-        (y0 - pad).min(0.0)
-    } else {
-        y0 - pad
-    };
+    let y0 = y_axis.bottom(y0, pad);
     let y1 = y1 + pad;
     let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
     let mut chart = ChartBuilder::on(area)
@@ -186,13 +210,7 @@ where
             .label_font((FONT, 13))
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
-            // Fitted axes hold falling lines (steps per iteration): their upper right
-            // is free.
-            .position(if from_zero {
-                SeriesLabelPosition::LowerRight
-            } else {
-                SeriesLabelPosition::UpperRight
-            })
+            .position(y_axis.legend())
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
     }
@@ -204,7 +222,7 @@ fn draw_panels<DB: DrawingBackend>(
     title: &str,
     panels: &[Panel],
     cols: usize,
-    from_zero: bool,
+    y_axis: YAxis,
 ) -> Result<()>
 where
     DB::ErrorType: 'static,
@@ -214,7 +232,7 @@ where
     let rows = panels.len().div_ceil(cols.max(1)).max(1);
     let areas = root.split_evenly((rows, cols.max(1)));
     for (area, panel) in areas.iter().zip(panels) {
-        draw_panel(area, panel, from_zero)?;
+        draw_panel(area, panel, y_axis)?;
     }
     Ok(())
 }
@@ -222,30 +240,24 @@ where
 /// A figure of `panels` in a grid of `cols` columns, written to `path`; every y axis
 /// starts at 0 or below.
 pub fn figure(path: &Path, title: &str, panels: &[Panel], cols: usize) -> Result<()> {
-    figure_of(path, title, panels, cols, true)
+    figure_of(path, title, panels, cols, YAxis::FromZero)
 }
 
 /// As [`figure`], with each y axis fitted to its panel's data instead of starting at 0:
 /// for differences of a few percent between lines.
 pub fn figure_fitted(path: &Path, title: &str, panels: &[Panel], cols: usize) -> Result<()> {
-    figure_of(path, title, panels, cols, false)
+    figure_of(path, title, panels, cols, YAxis::Fitted)
 }
 
-fn figure_of(
-    path: &Path,
-    title: &str,
-    panels: &[Panel],
-    cols: usize,
-    from_zero: bool,
-) -> Result<()> {
+fn figure_of(path: &Path, title: &str, panels: &[Panel], cols: usize, y_axis: YAxis) -> Result<()> {
     let cols = cols.clamp(1, panels.len().max(1));
     let rows = panels.len().div_ceil(cols).max(1) as u32;
     let size = (520 * cols as u32, 380 * rows + 40);
     draw_file(
         path,
         size,
-        |r| draw_panels(r, title, panels, cols, from_zero),
-        |r| draw_panels(r, title, panels, cols, from_zero),
+        |r| draw_panels(r, title, panels, cols, y_axis),
+        |r| draw_panels(r, title, panels, cols, y_axis),
     )
 }
 
