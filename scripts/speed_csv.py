@@ -64,11 +64,7 @@ def merge_rows(path, rows, key):
         elif k(r) not in placed:
             merged += new[k(r)]
             placed.add(k(r))
-    for r in rows:
-        if k(r) not in placed:
-            merged += new[k(r)]
-            placed.add(k(r))
-    return merged
+    return merged + [r for key, rs in new.items() if key not in placed for r in rs]
 
 
 def episode_steps(run_dir):
