@@ -64,7 +64,7 @@ def merge_rows(path, rows, key):
         elif k(r) not in placed:
             merged += new[k(r)]
             placed.add(k(r))
-    return merged + [r for key, rs in new.items() if key not in placed for r in rs]
+    return merged + [r for cell, rs in new.items() if cell not in placed for r in rs]
 
 
 def episode_steps(run_dir):
